@@ -1,0 +1,39 @@
+# Targets assume the Debian packages from bootstrap.sh; run `sh bootstrap.sh TARGET`
+# on a fresh machine. Every target is idempotent and quick when nothing changed.
+SYSTEM_PYTHON ?= /usr/bin/python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+OUT ?= out/demo
+SCENE ?= houdini_style_scenes/dam_break.toml
+PRESET ?= preview
+PYTEST_ARGS ?=
+
+.PHONY: venv demo test test-fast bench clean
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || $(SYSTEM_PYTHON) -m venv --system-site-packages $(VENV)
+	# numpy stays at the version Debian's pyopenvdb was built against.
+	$(SYSTEM_PYTHON) -c 'import numpy; print("numpy==" + numpy.__version__)' > $(VENV)/constraints.txt
+	$(PY) -m pip install -q --disable-pip-version-check -c $(VENV)/constraints.txt -e '.[test]'
+	touch $@
+
+venv: $(VENV)/.installed
+
+demo: venv
+	$(VENV)/bin/foamfx sim $(SCENE) --preset $(PRESET) --out $(OUT)
+	$(VENV)/bin/foamfx export $(OUT) --usd --vdb
+	$(VENV)/bin/foamfx render $(OUT) --out $(OUT)/render
+	@echo "demo: cache, USD, VDB and preview images are in $(OUT)"
+
+test: venv
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+test-fast: venv
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+bench: venv
+	$(PY) -m benchmarks all --json out/bench.json
+
+clean:
+	rm -rf out .pytest_cache
+	find . -name __pycache__ -prune -exec rm -rf {} +

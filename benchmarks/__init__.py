@@ -1,0 +1,1 @@
+"""foamfx benchmarks: ``python -m benchmarks NAME [options] [--json PATH]``."""

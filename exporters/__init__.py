@@ -1,0 +1,1 @@
+"""Exporters (installed as foamfx.exporters)."""

@@ -1,0 +1,5 @@
+import sys
+
+from foamfx.cli import main
+
+sys.exit(main())

@@ -1,0 +1,25 @@
+"""The one place numba options live.
+
+Every kernel module does ``from foamfx._jit import njit, prange`` so caching,
+fastmath or threading policy changes in one line. ``cache=True`` keeps the
+compiled machine code in ``__pycache__`` so only the first run pays for
+compilation.
+
+Parallel kernels (``njit_parallel``) are only used where each output element is
+written by exactly one iteration (gathers, per-particle updates) or where
+reductions are split into fixed blocks summed in order, so results do not depend
+on the thread count or scheduling.
+"""
+
+import numba
+
+#: Serial kernel: scatter loops, triangular solves, anything order-dependent.
+njit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+
+#: Parallel kernel: every write in a ``prange`` body goes to a distinct element.
+njit_parallel = numba.njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
+
+prange = numba.prange
+
+#: Block size of the deterministic blocked reductions (see ``blocked_dot``).
+REDUCTION_BLOCK = 4096

@@ -1,0 +1,23 @@
+"""``foamfx bench NAME``: runs the benchmark runner of a source checkout."""
+
+import sys
+from pathlib import Path
+
+from foamfx.errors import FoamfxError
+
+
+def register(sub):
+    p = sub.add_parser("bench", help="run benchmarks (from a source checkout)",
+                       description="Same as `python -m benchmarks ...` in the repository root.")
+    p.add_argument("rest", nargs="*", help="arguments passed to `python -m benchmarks`")
+    p.set_defaults(func=_run)
+
+
+def _run(args):
+    root = Path(__file__).resolve().parent.parent
+    if not (root / "benchmarks" / "__main__.py").exists():
+        raise FoamfxError(f"{root / 'benchmarks'}: benchmarks ship with the source checkout only")
+    sys.path.insert(0, str(root))
+    from benchmarks.__main__ import main
+
+    return main(args.rest)

@@ -1,0 +1,294 @@
+"""Particle caches on disk: the contract between the solver and everything else.
+
+Layout (see docs/cache_format.md)::
+
+    OUT/water/manifest.json        scene, resolved parameters, version, fps, dx, domain
+    OUT/water/frame_000001.npz     every particle attribute of frame 1
+    OUT/water/frame_000002.npz     ...
+    OUT/foam/...                   the foam cache, same layout
+
+A frame file is an uncompressed ``.npz`` (a zip of ``.npy`` arrays) with one
+array per attribute plus ``__meta__``, a JSON string with the frame number,
+time in seconds and solver statistics. Files are read with
+``allow_pickle=False``: a cache from elsewhere cannot run code. Every file is
+written atomically, so a frame that exists is complete.
+
+Readers use :func:`open`::
+
+    water = foamfx.cache.open("out/dam_break")      # OUT or OUT/water
+    for frame in water:                              # frames in order
+        x = frame["position"]                        # (n, 3) float32, metres
+    water[12]["omega"]                               # by frame number
+
+This module imports nothing from the solver: foam, exporters and the renderer
+depend on it, never on :mod:`foamfx.solver`.
+"""
+
+import builtins
+import json
+import re
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from foamfx.atomic import atomic_open, remove_stale_temporaries, write_text
+from foamfx.errors import CacheError, NumericalError
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+FRAME_PATTERN = re.compile(r"^frame_(\d{6})\.npz$")
+META_KEY = "__meta__"
+
+
+@dataclass(frozen=True)
+class Attribute:
+    """One per-particle attribute: dtype, components per particle, unit, meaning."""
+
+    name: str
+    dtype: str
+    components: int
+    units: str
+    description: str
+
+    def shape(self, n):
+        return (n,) if self.components == 1 else (n, self.components)
+
+
+#: Attributes of every water frame. The foam pass reads exactly these.
+WATER_ATTRIBUTES = {
+    a.name: a
+    for a in [
+        Attribute("id", "int64", 1, "", "persistent particle id, unique over the whole shot"),
+        Attribute("position", "float32", 3, "m", "world-space position"),
+        Attribute("velocity", "float32", 3, "m/s", "velocity"),
+        Attribute("omega", "float32", 3, "rad/s", "angular velocity, Eq. (13)"),
+        Attribute("angular_momentum", "float32", 3, "kg m^2/s", "angular momentum L, Eq. (12)"),
+        Attribute("acceleration", "float32", 1, "m/s^2",
+                  "acceleration magnitude d = |v(n+1) - v(n)| / dt of the last substep (paper §3.1.1)"),
+    ]
+}
+
+
+def frame_filename(frame):
+    return f"frame_{int(frame):06d}.npz"
+
+
+def _check_finite(name, array, path):
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        bad = int((~np.isfinite(array)).sum())
+        raise NumericalError(f"{path}: {name}: {bad} NaN/Inf values; refusing to write them")
+
+
+class CacheWriter:
+    """Writes a cache folder: the manifest, then one frame file at a time."""
+
+    def __init__(self, folder, attributes):
+        self.folder = Path(folder)
+        self.attributes = dict(attributes)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(self.folder)
+
+    def write_manifest(self, manifest):
+        manifest = dict(manifest)
+        manifest.setdefault("format_version", FORMAT_VERSION)
+        manifest["attributes"] = {
+            a.name: {"dtype": a.dtype, "components": a.components, "units": a.units,
+                     "description": a.description}
+            for a in self.attributes.values()
+        }
+        write_text(self.folder / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+    def write_frame(self, frame, arrays, meta=None):
+        """Write ``frame`` atomically. ``arrays`` holds every declared attribute.
+
+        Arrays are cast to the declared dtype (float32 for exports); a missing
+        or extra attribute, a wrong length or a NaN/Inf is refused.
+        """
+        path = self.folder / frame_filename(frame)
+        missing = set(self.attributes) - set(arrays)
+        extra = set(arrays) - set(self.attributes)
+        if missing or extra:
+            raise ValueError(f"{path}: attributes missing {sorted(missing)}, undeclared {sorted(extra)}")
+        n = None
+        out = {}
+        for name, spec in self.attributes.items():
+            a = np.ascontiguousarray(arrays[name], dtype=spec.dtype)
+            n = a.shape[0] if n is None else n
+            if a.shape != spec.shape(n):
+                raise ValueError(f"{path}: {name}: shape {a.shape}, expected {spec.shape(n)}")
+            _check_finite(name, a, path)
+            out[name] = a
+        meta = dict(meta or {})
+        meta["frame"] = int(frame)
+        meta["count"] = int(n or 0)
+        out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
+        with atomic_open(path) as f:
+            np.savez(f, **out)
+        return path
+
+
+class Frame:
+    """One frame of a cache: a read-only mapping from attribute name to array."""
+
+    def __init__(self, path, names):
+        self.path = Path(path)
+        self._names = list(names)
+        self._arrays = {}
+        try:
+            self._npz = np.load(self.path, allow_pickle=False)
+            members = set(self._npz.files)
+            self.meta = json.loads(str(self._npz[META_KEY])) if META_KEY in members else {}
+        except FileNotFoundError:
+            raise CacheError(f"{self.path}: frame file is missing") from None
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+            raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
+        absent = [n for n in self._names if n not in members]
+        if absent:
+            raise CacheError(f"{self.path}: attribute {absent[0]!r} missing from frame file")
+
+    @property
+    def frame(self):
+        return int(self.meta.get("frame", -1))
+
+    @property
+    def time(self):
+        """Simulated time of this frame in seconds."""
+        return float(self.meta.get("time", float("nan")))
+
+    def __len__(self):
+        return len(self._names)
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def keys(self):
+        return list(self._names)
+
+    def items(self):
+        return [(k, self[k]) for k in self._names]
+
+    def __contains__(self, name):
+        return name in self._names
+
+    def __getitem__(self, name):
+        if name not in self._names:
+            raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
+        if name not in self._arrays:
+            try:
+                self._arrays[name] = self._npz[name]
+            except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+                raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
+        return self._arrays[name]
+
+    @property
+    def count(self):
+        """Number of particles in this frame."""
+        return int(self.meta["count"]) if "count" in self.meta else len(self["id"])
+
+    def close(self):
+        self._npz.close()
+
+    def __repr__(self):
+        return f"<Frame {self.frame} of {self.path.parent}: {self.count} particles>"
+
+
+def _short(e):
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+class Cache:
+    """A cache folder opened for reading (see :func:`open`)."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        manifest_path = self.folder / MANIFEST
+        try:
+            self.manifest = json.loads(manifest_path.read_text())
+        except FileNotFoundError:
+            raise CacheError(f"{manifest_path}: no cache manifest here") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise CacheError(f"{manifest_path}: corrupt manifest ({_short(e)})") from None
+        if not isinstance(self.manifest, dict) or "attributes" not in self.manifest:
+            raise CacheError(f"{manifest_path}: attributes: missing from manifest")
+        version = self.manifest.get("format_version")
+        if version != FORMAT_VERSION:
+            raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads {FORMAT_VERSION}")
+        self.attributes = {
+            name: Attribute(name, spec["dtype"], int(spec["components"]), spec.get("units", ""),
+                            spec.get("description", ""))
+            for name, spec in self.manifest["attributes"].items()
+        }
+
+    @property
+    def kind(self):
+        return self.manifest.get("kind", self.folder.name)
+
+    @property
+    def frames(self):
+        """Sorted frame numbers whose files exist (each is complete: writes are atomic)."""
+        found = []
+        for p in self.folder.iterdir():
+            m = FRAME_PATTERN.match(p.name)
+            if m:
+                found.append(int(m.group(1)))
+        return sorted(found)
+
+    @property
+    def fps(self):
+        return float(self.manifest["fps"])
+
+    @property
+    def dx(self):
+        return float(self.manifest["dx"])
+
+    def path(self, frame):
+        return self.folder / frame_filename(frame)
+
+    def __getitem__(self, frame):
+        path = self.path(frame)
+        if not path.exists():
+            frames = self.frames
+            span = f"{frames[0]}..{frames[-1]}" if frames else "none"
+            raise CacheError(f"{path}: frame {frame} not in cache (frames: {span})")
+        return Frame(path, self.attributes)
+
+    def __iter__(self):
+        for f in self.frames:
+            yield self[f]
+
+    def __len__(self):
+        return len(self.frames)
+
+    def __repr__(self):
+        frames = self.frames
+        span = f"{frames[0]}-{frames[-1]}" if frames else "empty"
+        return f"<Cache {self.kind} {self.folder} frames {span}>"
+
+
+def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: foamfx.cache.open(DIR)
+    """Open a cache for reading.
+
+    ``path`` is either the cache folder itself (``OUT/water``) or a simulation
+    output folder holding ``kind`` (``OUT``). Raises :class:`CacheError` with the
+    offending path if there is no readable cache.
+    """
+    path = Path(path)
+    if (path / MANIFEST).exists():
+        return Cache(path)
+    if (path / kind / MANIFEST).exists():
+        return Cache(path / kind)
+    if not path.exists():
+        raise CacheError(f"{path}: no such file or directory")
+    raise CacheError(f"{path}: not a foamfx cache (no {MANIFEST} here or in {kind}/)")
+
+
+def exists(path, kind="water"):
+    """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
+    path = Path(path)
+    return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()
+
+
+# keep the builtin reachable for code in this module that needs it
+_builtin_open = builtins.open

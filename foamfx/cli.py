@@ -1,0 +1,66 @@
+"""``foamfx`` command line.
+
+Each command lives in its own module exposing ``register(subparsers)``, which
+adds a subparser with ``func=callable(args) -> int``. Heavy imports (numba,
+pxr, pyopenvdb) happen inside ``func`` so ``foamfx --help`` is instant.
+
+A :class:`foamfx.errors.FoamfxError` becomes one line on stderr and exit
+status 2 (3 for NaN/Inf); anything else is a bug and keeps its traceback.
+"""
+
+import argparse
+import importlib
+import sys
+
+from foamfx import __version__
+from foamfx.errors import FoamfxError
+
+#: Modules that contribute commands, in the order ``--help`` lists them.
+COMMAND_MODULES = [
+    "foamfx.solver.cli",        # sim
+    "foamfx.exporters.cli",     # export, validate-export
+    "foamfx.render.cli",        # render
+    "foamfx.inspect",           # inspect
+    "foamfx.validate.cli",      # validate fig5|fig6
+    "foamfx.bench_cli",         # bench
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but usage errors exit 2 with one line (argparse already uses 2)."""
+
+    def error(self, message):
+        self.exit(2, f"foamfx: error: {message}\n")
+
+
+def build_parser():
+    parser = _Parser(prog="foamfx", description="Whitewater cache tool.")
+    parser.add_argument("--version", action="version", version=f"foamfx {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name and e.name.startswith("foamfx"):
+                continue  # command not built yet in this checkout
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except FoamfxError as e:
+        print(f"foamfx: error: {e}", file=sys.stderr)
+        return e.exit_status
+    except KeyboardInterrupt:
+        print("foamfx: interrupted; finished frames are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
