@@ -13,11 +13,24 @@ on the thread count or scheduling.
 
 import numba
 
+_OPTIONS = {"cache": True, "fastmath": False, "error_model": "numpy"}
+
+
+def _decorator(defaults):
+    def decorate(func=None, **extra):
+        options = {**defaults, **extra}
+        if func is None:  # used as @njit(inline="always")
+            return numba.njit(**options)
+        return numba.njit(**options)(func)
+
+    return decorate
+
+
 #: Serial kernel: scatter loops, triangular solves, anything order-dependent.
-njit = numba.njit(cache=True, fastmath=False, error_model="numpy")
+njit = _decorator(_OPTIONS)
 
 #: Parallel kernel: every write in a ``prange`` body goes to a distinct element.
-njit_parallel = numba.njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
+njit_parallel = _decorator({**_OPTIONS, "parallel": True})
 
 prange = numba.prange
 

@@ -71,6 +71,23 @@ WATER_ATTRIBUTES = {
 }
 
 
+#: Attributes of every foam frame (written by the foam pass; exporters and the
+#: renderer treat any further attribute in a manifest generically).
+FOAM_TYPES = {"spray": 0, "foam": 1, "bubble": 2}
+FOAM_ATTRIBUTES = {
+    a.name: a
+    for a in [
+        Attribute("id", "int64", 1, "", "persistent foam particle id"),
+        Attribute("position", "float32", 3, "m", "world-space position"),
+        Attribute("velocity", "float32", 3, "m/s", "velocity"),
+        Attribute("omega", "float32", 3, "rad/s", "angular velocity picked up from the water, Eq. (14)"),
+        Attribute("angular_momentum", "float32", 3, "kg m^2/s", "angular momentum carried from the water"),
+        Attribute("lifespan", "float32", 1, "s", "remaining life; the particle dissolves at 0"),
+        Attribute("foam_type", "int32", 1, "", "0 spray, 1 foam, 2 bubble (FOAM_TYPES)"),
+    ]
+}
+
+
 def frame_filename(frame):
     return f"frame_{int(frame):06d}.npz"
 

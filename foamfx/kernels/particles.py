@@ -1,0 +1,136 @@
+"""Per-particle bookkeeping kernels: cell sort, permutation, advection, checks."""
+
+import math
+
+import numpy as np
+
+from foamfx._jit import REDUCTION_BLOCK, njit, njit_parallel, prange
+
+
+@njit_parallel
+def cell_index(x, origin, dx, nx, ny, nz, out):
+    """Flat cell index ``(i * ny + j) * nz + k`` of each particle (clamped into the grid).
+
+    x : (n, 3) float64, m; out : (n,) int64
+    """
+    for p in prange(x.shape[0]):
+        i = min(max(int(math.floor((x[p, 0] - origin[0]) / dx)), 0), nx - 1)
+        j = min(max(int(math.floor((x[p, 1] - origin[1]) / dx)), 0), ny - 1)
+        k = min(max(int(math.floor((x[p, 2] - origin[2]) / dx)), 0), nz - 1)
+        out[p] = (i * ny + j) * nz + k
+
+
+@njit
+def counting_sort(keys, nkeys, order, start):
+    """Stable counting sort of integer ``keys`` in [0, nkeys).
+
+    order : (n,) int64 out, particle indices in key order (ties keep input order)
+    start : (nkeys + 1,) int64 out, ``order[start[c]:start[c+1]]`` have key c
+    """
+    start[:] = 0
+    for p in range(keys.shape[0]):
+        start[keys[p] + 1] += 1
+    for c in range(nkeys):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    for p in range(keys.shape[0]):
+        c = keys[p]
+        order[fill[c]] = p
+        fill[c] += 1
+
+
+@njit_parallel
+def gather_rows(src, order, dst):
+    """dst[i] = src[order[i]] for 2D arrays (n, m)."""
+    m = src.shape[1]
+    for i in prange(order.shape[0]):
+        s = order[i]
+        for c in range(m):
+            dst[i, c] = src[s, c]
+
+
+def permute(array, order):
+    """A copy of ``array`` with rows in ``order`` (any trailing shape, any dtype)."""
+    flat = array.reshape(array.shape[0], -1)
+    out = np.empty_like(flat)
+    gather_rows(flat, order, out)
+    return out.reshape(array.shape)
+
+
+@njit_parallel
+def advance_positions(x, vel, dt, out):
+    """Explicit Euler drift: out = x + dt * vel. (n, 3) float64, m and m/s."""
+    for p in prange(x.shape[0]):
+        for a in range(3):
+            out[p, a] = x[p, a] + dt * vel[p, a]
+
+
+@njit_parallel
+def clamp_to_box(x, vel, lower, upper):
+    """Keep particles inside [lower, upper] (m); zero the velocity component that left."""
+    for p in prange(x.shape[0]):
+        for a in range(3):
+            if x[p, a] < lower[a]:
+                x[p, a] = lower[a]
+                if vel[p, a] < 0.0:
+                    vel[p, a] = 0.0
+            elif x[p, a] > upper[a]:
+                x[p, a] = upper[a]
+                if vel[p, a] > 0.0:
+                    vel[p, a] = 0.0
+
+
+@njit_parallel
+def acceleration_magnitude(v_before, v_after, dt, out):
+    """d = |v_after - v_before| / dt (paper §3.1.1), (n,) float64 m/s^2."""
+    for p in prange(v_before.shape[0]):
+        s = 0.0
+        for a in range(3):
+            dv = v_after[p, a] - v_before[p, a]
+            s += dv * dv
+        out[p] = math.sqrt(s) / dt
+
+
+@njit_parallel
+def _count_nonfinite_blocks(flat, partial):
+    nblocks = partial.shape[0]
+    for b in prange(nblocks):
+        lo = b * REDUCTION_BLOCK
+        hi = min(lo + REDUCTION_BLOCK, flat.shape[0])
+        c = 0
+        for i in range(lo, hi):
+            if not math.isfinite(flat[i]):
+                c += 1
+        partial[b] = c
+
+
+def count_nonfinite(array):
+    """Number of NaN/Inf entries of a float array (parallel, deterministic)."""
+    flat = np.ascontiguousarray(array).reshape(-1)
+    if flat.size == 0:
+        return 0
+    partial = np.zeros((flat.size + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, dtype=np.int64)
+    _count_nonfinite_blocks(flat, partial)
+    return int(partial.sum())
+
+
+@njit_parallel
+def _max_norm_blocks(v, partial):
+    for b in prange(partial.shape[0]):
+        lo = b * REDUCTION_BLOCK
+        hi = min(lo + REDUCTION_BLOCK, v.shape[0])
+        m = 0.0
+        for i in range(lo, hi):
+            s = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+            if s > m:
+                m = s
+        partial[b] = m
+
+
+def max_speed(v):
+    """max |v| over rows of an (n, 3) array, m/s."""
+    if v.shape[0] == 0:
+        return 0.0
+    partial = np.zeros((v.shape[0] + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK)
+    _max_norm_blocks(v, partial)
+    return float(np.sqrt(partial.max()))

@@ -1,0 +1,320 @@
+"""Scene files: declarative TOML, validated into typed, frozen models.
+
+A scene is data, not code: sections ``[scene]``, ``[domain]``, ``[solver]``,
+``[solver.pressure]``, ``[angular]``, ``[[fluids]]``, ``[[emitters]]``,
+``[[colliders]]``, ``[[forces]]``, ``[[cameras]]`` and ``[presets.NAME]`` (partial
+overrides of any of the above, deep-merged; arrays of tables are replaced
+whole). docs/scene_format.md lists every key with its default and unit.
+
+Validation is pydantic's (strict types, unknown keys rejected); any problem
+becomes a :class:`foamfx.errors.SceneError` with one line naming the file and
+the dotted key, e.g. ``dam_break.toml: domain.resolution: must be > 0``.
+"""
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from foamfx.errors import SceneError
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+FrameRange = Annotated[list[int], Field(min_length=2, max_length=2)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+# -- shapes ---------------------------------------------------------------------------------------
+
+class BoxShape(_Model):
+    shape: Literal["box"]
+    center: Vec3
+    size: Vec3
+    rotation: Vec3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if min(self.size) <= 0:
+            raise ValueError("size: every component must be > 0")
+        return self
+
+
+class SphereShape(_Model):
+    shape: Literal["sphere"]
+    center: Vec3
+    radius: float = Field(gt=0)
+
+
+class CylinderShape(_Model):
+    shape: Literal["cylinder"]
+    center: Vec3
+    radius: float = Field(gt=0)
+    height: float = Field(gt=0)
+    axis: Vec3 = [0.0, 1.0, 0.0]
+
+
+class MeshShape(_Model):
+    shape: Literal["mesh"]
+    file: str  # OBJ / STL / PLY, relative to the scene file
+    translate: Vec3 = [0.0, 0.0, 0.0]
+    rotate: Vec3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
+    scale: float = Field(1.0, gt=0)
+
+
+Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, MeshShape], Field(discriminator="shape")]
+VolumeShape = Annotated[Union[BoxShape, SphereShape, CylinderShape], Field(discriminator="shape")]
+
+
+class Motion(_Model):
+    """Rigid motion: translation plus rotation about a pivot (defaults to the shape centre)."""
+
+    linear_velocity: Vec3 = [0.0, 0.0, 0.0]  # m/s
+    angular_velocity: Vec3 = [0.0, 0.0, 0.0]  # rad/s, axis * rate
+    pivot: Optional[Vec3] = None  # m
+    ramp_time: float = Field(0.0, ge=0)  # s, speeds ramp from 0
+    start_time: float = 0.0  # s
+    end_time: Optional[float] = None  # s; None = never stops
+
+
+# -- sections -------------------------------------------------------------------------------------
+
+class SceneSection(_Model):
+    name: str
+    description: str = ""
+    fps: float = Field(24.0, gt=0)
+    frames: FrameRange = [1, 48]  # inclusive; the first frame is the initial state
+    seed: int = 0
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.frames[1] < self.frames[0]:
+            raise ValueError("frames: end before start")
+        return self
+
+
+class DomainSection(_Model):
+    origin: Vec3 = [0.0, 0.0, 0.0]  # m
+    size: Vec3 = [1.0, 1.0, 1.0]  # m
+    resolution: int = Field(64, gt=0, le=2048)  # cells along the longest side
+    dim: Literal[2, 3] = 3
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if min(self.size[:2] if self.dim == 2 else self.size) <= 0:
+            raise ValueError("size: every component must be > 0")
+        return self
+
+
+class PressureSection(_Model):
+    tolerance: float = Field(1e-6, gt=0, lt=1)  # max|residual| / max|rhs|
+    max_iterations: int = Field(500, gt=0)
+    preconditioner: Literal["mic0", "jacobi"] = "mic0"
+
+
+class SolverSection(_Model):
+    transfer: Literal["apic", "flip"] = "apic"
+    flip_ratio: float = Field(0.95, ge=0, le=1)  # share of FLIP update in the velocity blend
+    cfl: float = Field(5.0, gt=0)
+    min_substeps: int = Field(1, ge=1)
+    max_substeps: int = Field(6, ge=1)
+    particles_per_cell: Literal[8] = 8
+    seed_jitter: float = Field(0.5, ge=0, le=1)  # random offset, as a fraction of a cell octant
+    gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2
+    density: float = Field(1000.0, gt=0)  # kg/m^3
+    advection: Literal["rk2", "euler"] = "rk2"
+    pressure: PressureSection = PressureSection()
+
+    @model_validator(mode="after")
+    def _substeps(self):
+        if self.max_substeps < self.min_substeps:
+            raise ValueError("max_substeps: smaller than min_substeps")
+        return self
+
+
+class AngularSection(_Model):
+    enabled: bool = True
+    source: Literal["torque", "apic"] = "torque"
+    method: Literal["grid", "exact"] = "grid"
+    support: float = Field(2.0, gt=0)  # kernel support in cells (h = support * dx)
+    inertia_factor: float = Field(1.0 / 30.0, gt=0)  # k in I = k m
+    damping: float = Field(0.0, ge=0)  # 1/s
+    feedback: bool = False  # let omega act on the water (paper Fig. 5a)
+
+
+class FluidBlock(_Model):
+    """Water present at the first frame."""
+
+    volume: VolumeShape
+    velocity: Vec3 = [0.0, 0.0, 0.0]  # m/s
+    angular_velocity: Vec3 = [0.0, 0.0, 0.0]  # rad/s, rigid spin about the volume's centre
+    omega: Optional[Vec3] = None  # initial particle angular velocity (rad/s); default: none
+
+
+class Emitter(_Model):
+    """Adds water inside ``volume`` on a frame range, moving at ``velocity``."""
+
+    name: str = ""
+    volume: VolumeShape
+    velocity: Vec3 = [0.0, 0.0, 0.0]  # m/s in the emitter's frame (rotates with it)
+    frames: FrameRange = [1, 1_000_000]  # inclusive
+    motion: Optional[Motion] = None
+
+
+class Collider(_Model):
+    name: str = ""
+    solid: Shape
+    motion: Optional[Motion] = None
+    invert: bool = False  # solid outside the shape (a container)
+    friction: float = Field(0.0, ge=0, le=1)
+
+
+class GravityForce(_Model):
+    type: Literal["uniform"]
+    acceleration: Vec3  # m/s^2, added to the solver's gravity
+
+
+class TornadoForce(_Model):
+    """A swirl about ``axis`` through ``center``: tangential, inward and updraft acceleration.
+
+    Each component (m/s^2) falls off as ``r/radius`` inside and ``radius/r``
+    outside the core radius, and the strength ramps from 0 at ``start_time`` to
+    full at ``start_time + ramp_time``.
+    """
+
+    type: Literal["tornado"]
+    center: Vec3
+    axis: Vec3 = [0.0, 1.0, 0.0]
+    radius: float = Field(gt=0)  # m, core radius
+    tangential: float = 0.0  # m/s^2, positive = counter-clockwise seen from +axis
+    inward: float = 0.0  # m/s^2 toward the axis
+    updraft: float = 0.0  # m/s^2 along the axis
+    start_time: float = 0.0  # s
+    ramp_time: float = Field(0.0, ge=0)  # s
+
+    @model_validator(mode="after")
+    def _axis(self):
+        if sum(a * a for a in self.axis) == 0.0:
+            raise ValueError("axis: must not be the zero vector")
+        return self
+
+
+Force = Annotated[Union[GravityForce, TornadoForce], Field(discriminator="type")]
+
+
+class Camera(_Model):
+    name: str
+    position: Vec3
+    look_at: Vec3
+    up: Vec3 = [0.0, 1.0, 0.0]
+    fov_deg: float = Field(45.0, gt=0, lt=180)
+
+
+class Scene(_Model):
+    scene: SceneSection
+    domain: DomainSection = DomainSection()
+    solver: SolverSection = SolverSection()
+    angular: AngularSection = AngularSection()
+    fluids: list[FluidBlock] = []
+    emitters: list[Emitter] = []
+    colliders: list[Collider] = []
+    forces: list[Force] = []
+    cameras: list[Camera] = []
+
+
+# -- loading --------------------------------------------------------------------------------------
+
+def deep_merge(base, override):
+    """``base`` with ``override``'s tables merged in recursively; other values replace."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _describe(error):
+    loc = ".".join(str(p) for p in error["loc"] if not str(p).startswith(("BoxShape", "function-")))
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        return loc, "unknown key"
+    if kind == "missing":
+        return loc, "required key is missing"
+    msg = error["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if kind in ("union_tag_invalid",):
+        msg = f"unknown kind {error['input'].get('shape') or error['input'].get('type')!r}" if isinstance(
+            error.get("input"), dict) else msg
+    return loc, msg
+
+
+class LoadedScene:
+    """A validated scene plus where it came from."""
+
+    def __init__(self, model, path, preset, raw):
+        self.model = model
+        self.path = Path(path)
+        self.preset = preset
+        self.raw = raw  # the merged dict that was validated
+
+    def resolve(self, relative):
+        """A path from the scene file, relative to its folder."""
+        p = Path(relative)
+        return p if p.is_absolute() else (self.path.parent / p)
+
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+
+def load(path, preset=None):
+    """Read, merge ``preset`` and validate a scene file; :class:`SceneError` on any problem."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SceneError(f"{path}: scene file not found") from None
+    except IsADirectoryError:
+        raise SceneError(f"{path}: is a directory, not a scene file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SceneError(f"{path}: not valid TOML ({e})") from None
+    presets = raw.pop("presets", {})
+    if not isinstance(presets, dict):
+        raise SceneError(f"{path}: presets: must be a table of [presets.NAME] tables")
+    merged = raw
+    if preset is not None:
+        if preset not in presets:
+            names = ", ".join(sorted(presets)) or "none"
+            raise SceneError(f"{path}: presets.{preset}: no such preset (available: {names})")
+        merged = deep_merge(raw, presets[preset])
+    where = f"{path}" + (f" [preset {preset}]" if preset else "")
+    try:
+        model = Scene.model_validate(merged)
+    except ValidationError as e:
+        loc, msg = _describe(e.errors()[0])
+        raise SceneError(f"{where}: {loc}: {msg}") from None
+    for name, section in presets.items():
+        try:
+            Scene.model_validate(deep_merge(raw, section))
+        except ValidationError as e:
+            loc, msg = _describe(e.errors()[0])
+            raise SceneError(f"{path}: presets.{name}.{loc}: {msg}") from None
+    scene = LoadedScene(model, path, preset, merged)
+    for i, collider in enumerate(model.colliders):
+        if isinstance(collider.solid, MeshShape) and not scene.resolve(collider.solid.file).is_file():
+            raise SceneError(f"{where}: colliders.{i}.solid.file: mesh file "
+                             f"{scene.resolve(collider.solid.file)} not found")
+    return scene
+
+
+def preset_names(path):
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return []
+    return sorted(raw.get("presets", {}))

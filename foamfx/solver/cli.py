@@ -1,0 +1,38 @@
+"""``foamfx sim SCENE --out DIR``."""
+
+import sys
+
+
+def register(sub):
+    p = sub.add_parser("sim", help="simulate water into DIR/water (resumes unless --force)",
+                       description="Simulate a scene into DIR/water. An existing cache of the same "
+                                   "scene is resumed after its last finished frame.")
+    p.add_argument("scene", help="scene file (.toml), e.g. houdini_style_scenes/dam_break.toml")
+    p.add_argument("--out", required=True, help="output folder (the cache goes to OUT/water)")
+    p.add_argument("--preset", help="a [presets.NAME] of the scene, e.g. tiny")
+    p.add_argument("--frames", help="frame range A:B (inclusive), overrides the scene's")
+    p.add_argument("--force", action="store_true", help="discard an existing cache and start over")
+    p.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _run(args):
+    from foamfx.errors import FoamfxError
+
+    if args.threads is not None:
+        import numba
+
+        if not 1 <= args.threads <= numba.config.NUMBA_NUM_THREADS:
+            raise FoamfxError(f"--threads: must be 1..{numba.config.NUMBA_NUM_THREADS}, got {args.threads}")
+        numba.set_num_threads(args.threads)
+    from foamfx.solver.run import parse_frames, simulate
+
+    frames = parse_frames(args.frames) if args.frames else None
+    summary = simulate(args.scene, args.out, preset=args.preset, frames=frames, force=args.force,
+                       quiet=args.quiet)
+    if not args.quiet:
+        a, b = summary["frames"]
+        print(f"foamfx sim: frames {a}-{b} in {summary['out']} ({summary['particles']:,} particles, "
+              f"{summary['seconds']:.1f} s)", file=sys.stderr)
+    return 0

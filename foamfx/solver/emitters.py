@@ -1,0 +1,119 @@
+"""Initial water (``[[fluids]]``) and sources (``[[emitters]]``).
+
+An emitter is a volume that, on its frame range, refills every cell inside it
+holding fewer than half the nominal 8 particles, and drives the water inside it
+at its velocity. With a motion the volume moves and its velocity turns with it
+(the paper's rotating emitter, Fig. 10).
+"""
+
+import numpy as np
+
+from foamfx.solver.colliders import Collider
+from foamfx.solver.geometry import make_motion, make_shape
+from foamfx.solver.seeding import cell_centers, cells_in_box, flat_index, samples_in_cells
+from foamfx.solver.state import Particles
+
+
+def _world_bounds(volume, t):
+    """Axis-aligned box (lower, upper) enclosing a Collider-wrapped volume at time t."""
+    center, radius, _ = np.split(volume.bound_row(t), [3, 4])
+    return center - radius[0], center + radius[0]
+
+
+def _new_particles(x, v, first_id, L=None):
+    n = x.shape[0]
+    p = Particles.empty(n)
+    p.x[...] = x
+    p.v[...] = v
+    p.id[...] = np.arange(first_id, first_id + n, dtype=np.int64)
+    if L is not None:
+        p.L[...] = L
+    return p
+
+
+def _keep_clear_of_solids(points, colliders, radius, t=0.0):
+    if len(colliders) == 0:
+        return np.ones(points.shape[0], dtype=bool)
+    return colliders.phi(points, t) > radius
+
+
+def seed_fluid_blocks(blocks, grid, colliders, rng, radius, mass, first_id, inertia_factor, jitter):
+    """Particles filling each ``[[fluids]]`` volume at t = 0 (outside solids)."""
+    out = Particles.empty()
+    for block in blocks:
+        volume = Collider(make_shape(block.volume, None, grid.dx))
+        lower, upper = _world_bounds(volume, 0.0)
+        x = samples_in_cells(cells_in_box(lower, upper, grid), grid, rng, jitter)
+        x = x[(volume.phi(x, 0.0) < 0.0) & _keep_clear_of_solids(x, colliders, radius)]
+        center = np.asarray(block.volume.center)
+        v = np.asarray(block.velocity) + np.cross(np.asarray(block.angular_velocity), x - center)
+        if grid.is_2d:
+            v[:, 2] = 0.0
+        L = None
+        if block.omega is not None:
+            L = inertia_factor * mass * np.asarray(block.omega, dtype=np.float64)
+        out.append(_new_particles(x, v, first_id + len(out), L))
+    return out
+
+
+class EmitterSet:
+    """The scene's emitters; ``emit`` is called once per substep after the cell sort."""
+
+    def __init__(self, emitters, grid, colliders, fps, frame_start, radius, jitter):
+        self.models = list(emitters)
+        self.volumes = [Collider(make_shape(e.volume, None, grid.dx), make_motion(e.motion))
+                        for e in self.models]
+        self.grid = grid
+        self.colliders = colliders
+        self.fps = fps
+        self.frame_start = frame_start
+        self.radius = radius
+        self.jitter = jitter
+
+    def __len__(self):
+        return len(self.models)
+
+    def frame_at(self, t):
+        return self.frame_start + int(np.floor(t * self.fps + 1e-9))
+
+    def _velocity(self, i, points, t):
+        model, volume = self.models[i], self.volumes[i]
+        v = np.broadcast_to(np.asarray(model.velocity, dtype=np.float64), points.shape).copy()
+        if volume.motion is not None:
+            v = v @ volume.motion.rotation_at(t).T + volume.motion.velocity(points, t)
+        if self.grid.is_2d:
+            v[:, 2] = 0.0
+        return v
+
+    def emit(self, t, particles, cell_start, rng, next_id):
+        """Refill and drive the active emitters at time ``t``; returns the number added.
+
+        ``particles`` must be sorted by cell with ``cell_start`` matching; new
+        particles are appended (the caller re-sorts).
+        """
+        frame = self.frame_at(t)
+        added = 0
+        for i, model in enumerate(self.models):
+            if not (model.frames[0] <= frame <= model.frames[1]):
+                continue
+            volume = self.volumes[i]
+            cells = cells_in_box(*_world_bounds(volume, t), self.grid)
+            if cells.shape[0] == 0:
+                continue
+            cells = cells[volume.phi(cell_centers(cells, self.grid), t) < 0.0]
+            flat = flat_index(cells, self.grid)
+            counts = cell_start[flat + 1] - cell_start[flat]
+            # drive the water already inside the volume
+            members = np.repeat(cell_start[flat], counts) + (
+                np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts))
+            if members.size:
+                inside = members[volume.phi(particles.x[members], t) < 0.0]
+                particles.v[inside] = self._velocity(i, particles.x[inside], t)
+                particles.C[inside] = 0.0
+            # refill cells that ran dry
+            x = samples_in_cells(cells[counts < 4], self.grid, rng, self.jitter)
+            x = x[(volume.phi(x, t) < 0.0) & _keep_clear_of_solids(x, self.colliders, self.radius, t)]
+            if x.shape[0]:
+                particles.append(_new_particles(x, self._velocity(i, x, t), next_id + added))
+                added += x.shape[0]
+        return added

@@ -1,0 +1,37 @@
+"""Scene shapes and motions -> solver geometry objects (:mod:`foamfx.solver.colliders`)."""
+
+import math
+
+from foamfx.scene import BoxShape, CylinderShape, MeshShape, SphereShape
+from foamfx.solver.colliders import Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere
+
+
+def make_shape(model, scene, dx):
+    """A solver shape from a scene shape table; meshes are resolved relative to the scene."""
+    if isinstance(model, BoxShape):
+        return Box(model.center, model.size, model.rotation)
+    if isinstance(model, SphereShape):
+        return Sphere(model.center, model.radius)
+    if isinstance(model, CylinderShape):
+        return Cylinder(model.center, model.radius, model.height, model.axis)
+    if isinstance(model, MeshShape):
+        return Mesh(scene.resolve(model.file), model.translate, model.rotate, model.scale, resolution=dx)
+    raise TypeError(f"unknown shape {model!r}")
+
+
+def make_motion(model):
+    if model is None:
+        return None
+    end = math.inf if model.end_time is None else model.end_time
+    return Motion(model.linear_velocity, model.angular_velocity, model.pivot, model.ramp_time,
+                  model.start_time, end)
+
+
+def build_colliders(scene, grid):
+    """The scene's ``[[colliders]]`` as a ColliderSet on ``grid``."""
+    colliders = [
+        Collider(make_shape(c.solid, scene, grid.dx), make_motion(c.motion), invert=c.invert,
+                 friction=c.friction, name=c.name or f"colliders.{i}")
+        for i, c in enumerate(scene.model.colliders)
+    ]
+    return ColliderSet(colliders, grid)

@@ -1,0 +1,70 @@
+"""Particle state of the water solver: flat structure-of-arrays.
+
+Everything here is checkpointed bit-exactly (:mod:`foamfx.solver.checkpoint`);
+the cache gets float32 copies of the exported attributes.
+"""
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from foamfx.kernels.particles import permute
+
+
+@dataclass
+class Particles:
+    """Water particles. n rows everywhere.
+
+    x : (n, 3) float64, m           position
+    v : (n, 3) float64, m/s         velocity
+    C : (n, 3, 3) float32, 1/s      APIC affine matrix, C[a, b] = d v_a / d x_b
+    id : (n,) int64                 persistent id, never reused
+    L : (n, 3) float64, kg m^2/s    angular momentum, Eq. (12)
+    d : (n,) float32, m/s^2         |v(n+1) - v(n)| / dt of the last substep
+    """
+
+    x: np.ndarray
+    v: np.ndarray
+    C: np.ndarray
+    id: np.ndarray
+    L: np.ndarray
+    d: np.ndarray
+
+    DTYPES = {"x": np.float64, "v": np.float64, "C": np.float32, "id": np.int64, "L": np.float64,
+              "d": np.float32}
+    TRAILING = {"x": (3,), "v": (3,), "C": (3, 3), "id": (), "L": (3,), "d": ()}
+
+    @classmethod
+    def empty(cls, n=0):
+        return cls(**{name: np.zeros((n,) + cls.TRAILING[name], dtype=cls.DTYPES[name])
+                      for name in cls.DTYPES})
+
+    @classmethod
+    def names(cls):
+        return [f.name for f in fields(cls)]
+
+    def __len__(self):
+        return self.x.shape[0]
+
+    def arrays(self):
+        return {name: getattr(self, name) for name in self.names()}
+
+    def reorder(self, order):
+        """Permute every array into ``order`` (int64 indices)."""
+        for name in self.names():
+            setattr(self, name, permute(getattr(self, name), order))
+
+    def append(self, other):
+        for name in self.names():
+            setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)]))
+
+    def select(self, mask):
+        for name in self.names():
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[mask]))
+
+    @classmethod
+    def from_arrays(cls, arrays):
+        missing = [n for n in cls.DTYPES if n not in arrays]
+        if missing:
+            raise KeyError(f"particle arrays missing {missing}")
+        return cls(**{n: np.ascontiguousarray(arrays[n], dtype=cls.DTYPES[n]) for n in cls.DTYPES})
