@@ -32,6 +32,11 @@ njit = _decorator(_OPTIONS)
 #: Parallel kernel: every write in a ``prange`` body goes to a distinct element.
 njit_parallel = _decorator({**_OPTIONS, "parallel": True})
 
+#: Small helper called from kernels' inner loops, inlined at numba IR level: an
+#: ordinary call passes every array through a reference-count round trip, which
+#: made parallel kernels 5-30x slower in measurements.
+njit_inline = _decorator({**_OPTIONS, "inline": "always"})
+
 prange = numba.prange
 
 #: Block size of the deterministic blocked reductions (see ``blocked_dot``).

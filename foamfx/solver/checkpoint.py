@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open
+from foamfx.atomic import atomic_open, remove_stale_temporaries
 from foamfx.errors import CacheError
 from foamfx.solver.state import Particles
 
@@ -33,6 +33,11 @@ def available(cache_dir):
     if not folder.is_dir():
         return []
     return sorted(int(m.group(1)) for p in folder.iterdir() if (m := PATTERN.match(p.name)))
+
+
+def clean(cache_dir):
+    """Remove temporaries a killed run left in the checkpoint folder."""
+    remove_stale_temporaries(Path(cache_dir) / FOLDER)
 
 
 def write(cache_dir, frame, solver):

@@ -251,8 +251,12 @@ class FlipSolver:
             transfer.p2g(p.x, p.v, p.C, slabs, colour, self.affine, g.origin_array, g.dx,
                          self.faces[0], self.face_den[0], self.faces[1], self.face_den[1],
                          self.faces[2], self.face_den[2])
-        for num, den in zip(self.faces, self.face_den):
+        for num, den, valid in zip(self.faces, self.face_den, self.valid):
             transfer.normalise_faces(num, den, num)
+            # faces no particle reached get their neighbours' velocity, so the
+            # liquid's rim does not start the step at rest (free fall stays free)
+            np.greater(den, 0.0, out=valid, casting="unsafe")
+            extrapolate_velocity(num, valid, 2)
         if self.planar:
             self.faces[2][...] = 0.0
 

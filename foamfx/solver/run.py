@@ -136,7 +136,8 @@ def simulate(scene_path, out, preset=None, frames=None, force=False, quiet=False
     if force:
         _clear(water_dir)
     solver = FlipSolver(scene)
-    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)
+    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)  # cleans its temporaries
+    checkpoint.clean(water_dir)
     first, last = scene.model.scene.frames
     resume = _resume_frame(water_dir, scene)
     writer.write_manifest(build_manifest(scene, solver))

@@ -18,13 +18,13 @@ def cells_in_box(lower, upper, grid):
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
-def samples_in_cells(cells, grid, rng, jitter=0.5):
+def samples_in_cells(cells, grid, rng, jitter=0.3):
     """8 jittered samples per cell of ``cells`` (m, 3) int -> (8 m, 3) float64 positions (m).
 
     One sample per octant of each cell, at the octant's centre plus a uniform
     random offset of ``jitter`` times the octant's width (1: anywhere in the
-    octant; 0: a regular lattice, which aliases in FLIP). The default 0.5 keeps
-    a still free surface within +-dx/8 of flat, so a pool at rest stays at rest.
+    octant; 0: a regular lattice, which aliases in FLIP). The default 0.3 keeps
+    a still free surface within +-0.04 dx of flat, so a pool at rest stays at rest.
     In a 2D slab run every sample is put on the mid-plane.
     """
     jitter = 0.5 + jitter * (rng.random((cells.shape[0], 8, 3)) - 0.5)

@@ -1,0 +1,215 @@
+"""Pressure projection of the FLIP water solver (orchestration of foamfx.kernels.pressure*).
+
+:class:`PressureSolver` makes the face velocities discrete-divergence-free in
+every FLUID cell, with Neumann walls/solids and a ghost-fluid free surface
+(``p = 0`` at the ``phi = 0`` crossing). See docs/pressure.md.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from foamfx.errors import NumericalError
+from foamfx.kernels import pressure as kp
+from foamfx.kernels import pressure_pcg as pcg
+
+PRECONDITIONERS = ("mic0", "jacobi")
+#: MIC(0) modification weight and pivot safety (Bridson's values).
+MIC_TUNING = 0.97
+MIC_SAFETY = 0.25
+#: Smallest ghost-fluid fraction; caps the surface diagonal at 1/THETA_MIN.
+THETA_MIN = 1e-2
+
+
+@dataclass
+class PressureStats:
+    """What one projection did.
+
+    iterations : PCG iterations run (0 when the warm start already met the tolerance).
+    residual : final max|r| / max|b| (0 when b == 0).
+    pressure : (nx, ny, nz) float64, Pa, view of the solver's pressure (0 outside FLUID);
+        overwritten by the next call, copy it to keep it.
+    converged : False when max_iterations was hit (or CG broke down) first.
+    fluid_cells : number of unknowns.
+    singular_regions : FLUID regions without any AIR face (pressure mean fixed to 0).
+    setup_seconds, solve_seconds, update_seconds : wall time of system build, PCG, face update.
+    """
+
+    iterations: int
+    residual: float
+    pressure: np.ndarray
+    converged: bool = True
+    fluid_cells: int = 0
+    singular_regions: int = 0
+    setup_seconds: float = 0.0
+    solve_seconds: float = 0.0
+    update_seconds: float = 0.0
+
+    @property
+    def seconds(self):
+        return self.setup_seconds + self.solve_seconds + self.update_seconds
+
+
+class _Compact:
+    """Per-unknown work arrays, grown (by 25 %) only when the fluid cell count exceeds them."""
+
+    def __init__(self):
+        self.capacity = 0
+
+    def ensure(self, n):
+        if n <= self.capacity:
+            return
+        cap = max(int(1.25 * n), 1024)
+        self.cells = np.empty(cap, dtype=np.int32)
+        self.nbr = np.empty((cap, 6), dtype=np.int32)
+        self.has_air = np.empty(cap, dtype=np.uint8)
+        self.label = np.empty(cap, dtype=np.int32)
+        for name in ("diag", "precon", "b", "x", "r", "z", "s", "a_s"):
+            setattr(self, name, np.empty(cap, dtype=np.float64))
+        self.capacity = cap
+
+    def view(self, name, n):
+        return getattr(self, name)[:n]
+
+
+class PressureSolver:
+    """Ghost-fluid pressure projection with MIC(0)- or Jacobi-preconditioned CG.
+
+    grid : foamfx.grid.MacGrid. tolerance : stop when max|r| <= tolerance * max|b|.
+    max_iterations : PCG iteration cap (the result is still applied, converged=False).
+    preconditioner : "mic0" (default, fastest measured) or "jacobi".
+    theta_min : smallest ghost-fluid surface fraction (default 0.01).
+    """
+
+    def __init__(self, grid, tolerance=1e-6, max_iterations=500, preconditioner="mic0",
+                 theta_min=THETA_MIN):
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"pressure: preconditioner must be one of {PRECONDITIONERS}, "
+                             f"got {preconditioner!r}")
+        self.grid = grid
+        self.tolerance = float(tolerance)
+        self.max_iterations = int(max_iterations)
+        self.preconditioner = preconditioner
+        self.theta_min = float(theta_min)
+        self._pressure = np.zeros(grid.shape, dtype=np.float64)
+        self._fluid_index = np.empty(grid.shape, dtype=np.int32)
+        self._offsets = np.empty(grid.nx + 1, dtype=np.int64)
+        self._work = _Compact()
+
+    def reset(self):
+        """Forget the warm start (next solve starts from p = 0)."""
+        self._pressure[...] = 0.0
+
+    @property
+    def warm_start(self):
+        """The last solve's pressure (Pa), the next solve's first guess; checkpointed."""
+        return self._pressure
+
+    @warm_start.setter
+    def warm_start(self, pressure):
+        self._pressure[...] = pressure
+
+    def project(self, u, v, w, cell_type, phi, dt, density=1000.0):
+        """Make u, v, w (in place) divergence-free in every FLUID cell; returns PressureStats.
+
+        u, v, w : face velocities, m/s, shapes grid.u_shape / v_shape / w_shape, float64.
+        cell_type : (nx, ny, nz) int8 (AIR / FLUID / SOLID). phi : (nx, ny, nz) float64, m,
+        liquid level set (ghost-fluid surface position). dt : s. density : kg/m^3.
+        """
+        t0 = time.perf_counter()
+        g = self.grid
+        self._check_inputs(u, v, w, cell_type, phi, dt, density)
+        for name, a in (("u", u), ("v", v), ("w", w)):
+            bad = kp.count_nonfinite(a)
+            if bad:
+                raise NumericalError(f"pressure: {name}: {bad} NaN/Inf in velocity before projection")
+
+        n = int(kp.fluid_offsets(cell_type, self._offsets))
+        if n == 0:
+            self._pressure[...] = 0.0
+            return PressureStats(0, 0.0, self._pressure, True, 0, 0, time.perf_counter() - t0)
+        work = self._work
+        work.ensure(n)
+        cells, nbr, has_air = work.view("cells", n), work.view("nbr", n), work.view("has_air", n)
+        diag, precon, b, x = (work.view(k, n) for k in ("diag", "precon", "b", "x"))
+        kp.index_fluid_cells(cell_type, self._offsets, self._fluid_index, cells)
+        kp.build_fluid_system(cell_type, phi, self._fluid_index, cells, self.theta_min,
+                              nbr, diag, has_air)
+        label = work.view("label", n)
+        singular = kp.label_components(nbr, has_air, label)
+        n_singular = int(singular.sum())
+
+        kp.divergence_rhs(u, v, w, cells, density * g.dx / dt, b)
+        if n_singular:
+            kp.remove_singular_mean(label, singular, b)
+        kp.gather_cells(self._pressure, cells, x)
+        if self.preconditioner == "mic0":
+            pcg.mic0_factor(nbr, diag, MIC_TUNING, MIC_SAFETY, precon)
+        else:
+            np.divide(1.0, diag, out=precon, where=diag > 0.0)
+            precon[diag <= 0.0] = 0.0
+        t1 = time.perf_counter()
+
+        iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x)
+        if n_singular:
+            kp.remove_singular_mean(label, singular, x)
+        if kp.count_nonfinite(x):
+            raise NumericalError("pressure: NaN/Inf in pressure after the solve")
+        t2 = time.perf_counter()
+
+        self._pressure[...] = 0.0
+        kp.scatter_cells(x, cells, self._pressure)
+        kp.apply_pressure_gradient(self._pressure, cell_type, phi, self.theta_min,
+                                   dt / (density * g.dx), u, v, w)
+        t3 = time.perf_counter()
+        return PressureStats(iterations, residual, self._pressure, converged, n, n_singular,
+                             t1 - t0, t2 - t1, t3 - t2)
+
+    def _pcg(self, n, nbr, diag, precon, b, x):
+        """Preconditioned CG on A x = b from the warm start x; returns (iterations, rel. residual, converged)."""
+        work = self._work
+        r, z, s, a_s = (work.view(k, n) for k in ("r", "z", "s", "a_s"))
+        bmax = kp.max_abs(b)
+        if bmax == 0.0:
+            x[:] = 0.0
+            return 0, 0.0, True
+        target = self.tolerance * bmax
+        rmax = pcg.residual(nbr, diag, x, b, r)
+        if rmax <= target:
+            return 0, rmax / bmax, True
+        mic = self.preconditioner == "mic0"
+        if mic:
+            sigma = pcg.mic0_apply_dot(nbr, precon, r, z)
+        else:
+            sigma = pcg.jacobi_apply_dot(precon, r, z)
+        s[:] = z
+        for it in range(1, self.max_iterations + 1):
+            s_as = pcg.matvec_dot(nbr, diag, s, a_s)
+            if not s_as > 0.0:  # breakdown (s in the null space, or NaN)
+                return it - 1, rmax / bmax, False
+            alpha = sigma / s_as
+            if mic:
+                rmax = pcg.mic0_forward_update(nbr, precon, alpha, a_s, r, z)
+            else:
+                rmax, sigma_new = pcg.jacobi_update(precon, alpha, a_s, r, z)
+            if rmax <= target:
+                pcg.axpy(alpha, s, x)
+                return it, rmax / bmax, True
+            if mic:
+                sigma_new = pcg.mic0_backward_dot(nbr, precon, r, z)
+            pcg.step_and_update_search(alpha, sigma_new / sigma, z, s, x)
+            sigma = sigma_new
+        return self.max_iterations, rmax / bmax, False
+
+    def _check_inputs(self, u, v, w, cell_type, phi, dt, density):
+        g = self.grid
+        expect = (("u", u, g.u_shape, np.float64), ("v", v, g.v_shape, np.float64),
+                  ("w", w, g.w_shape, np.float64), ("cell_type", cell_type, g.shape, np.int8),
+                  ("phi", phi, g.shape, np.float64))
+        for name, a, shape, dtype in expect:
+            if a.shape != tuple(shape) or a.dtype != dtype or not a.flags.c_contiguous:
+                raise ValueError(f"pressure: {name} must be C-contiguous {np.dtype(dtype).name} "
+                                 f"{tuple(shape)}, got {a.dtype} {a.shape}")
+        if not (dt > 0.0 and density > 0.0):
+            raise ValueError(f"pressure: dt and density must be > 0, got {dt}, {density}")

@@ -1,0 +1,42 @@
+"""Helpers for tests that run the solver (not fixtures: plain functions)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from foamfx.scene import LoadedScene, Scene, deep_merge, load
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = ROOT / "houdini_style_scenes"
+TEST_SCENES = ROOT / "tests" / "scenes"
+
+
+def scene_with(path, preset=None, **overrides):
+    """Load a scene and deep-merge ``overrides`` (section -> dict) into it."""
+    base = load(path, preset)
+    merged = deep_merge(base.raw, overrides)
+    return LoadedScene(Scene.model_validate(merged), base.path, preset, merged)
+
+
+def run_solver(scene, frames):
+    """A FlipSolver on ``scene`` advanced by ``frames`` frames; returns it."""
+    from foamfx.solver.flip import FlipSolver
+
+    solver = FlipSolver(scene)
+    solver.initialize()
+    for _ in range(frames):
+        solver.advance_frame()
+    return solver
+
+
+def foamfx_cli(*args, timeout=600, **kwargs):
+    """Run ``python -m foamfx ARGS`` and return the CompletedProcess (text)."""
+    return subprocess.run([sys.executable, "-m", "foamfx", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT, **kwargs)
+
+
+def angular_momentum_about(x, v, mass, center):
+    """Total orbital angular momentum (3,) of point masses about ``center``."""
+    return mass * np.cross(x - np.asarray(center), v).sum(axis=0)

@@ -1,0 +1,118 @@
+"""Physics of the water core: rest, free fall, volume, stirring, 2D, determinism."""
+
+import numpy as np
+import pytest
+
+from helpers import SCENES, TEST_SCENES, angular_momentum_about, run_solver, scene_with
+
+G = 9.81
+
+
+def surface_height(solver):
+    """Mean over occupied columns of the highest particle in each column (m)."""
+    g = solver.grid
+    x = solver.particles.x
+    cols = (np.floor(x[:, 0] / g.dx).astype(int) * g.nz + np.floor(x[:, 2] / g.dx).astype(int))
+    top = np.full(g.nx * g.nz, -np.inf)
+    np.maximum.at(top, cols, x[:, 1])
+    return float(top[np.isfinite(top)].mean())
+
+
+def occupancy_volume(solver):
+    """Water volume (m^3) as cells x min(particles / 8, 1): compaction shows as loss."""
+    counts = np.diff(solver.cell_start)
+    return float(np.minimum(counts / 8.0, 1.0).sum() * solver.grid.cell_volume)
+
+
+def test_water_at_rest_stays_at_rest_for_two_seconds():
+    scene = scene_with(SCENES / "water_box_rest.toml", "tiny", scene={"frames": [1, 49]})
+    from foamfx.solver.flip import FlipSolver
+
+    solver = FlipSolver(scene)
+    solver.initialize()
+    h0 = surface_height(solver)
+    limit = 0.05 * np.sqrt(G * solver.grid.dx)
+    worst_speed, worst_drift = 0.0, 0.0
+    for _ in range(48):  # 2 s at 24 fps
+        solver.advance_frame()
+        worst_speed = max(worst_speed, float(np.linalg.norm(solver.particles.v, axis=1).max()))
+        worst_drift = max(worst_drift, abs(surface_height(solver) - h0))
+    assert solver.time == pytest.approx(2.0)
+    assert worst_speed < limit, f"max speed {worst_speed:.4f} m/s >= {limit:.4f}"
+    assert worst_drift < 0.5 * solver.grid.dx
+
+
+def fall_error(min_substeps):
+    scene = scene_with(TEST_SCENES / "free_fall.toml", solver={"min_substeps": min_substeps})
+    from foamfx.solver.flip import FlipSolver
+
+    solver = FlipSolver(scene)
+    solver.initialize()
+    y0 = solver.particles.x[:, 1].mean()
+    for _ in range(24):
+        solver.advance_frame()
+    analytic = y0 - 0.5 * G * solver.time ** 2
+    fallen = y0 - analytic
+    # every particle falls together: the blob keeps its shape
+    spread = np.ptp(solver.particles.v[:, 1])
+    return (solver.particles.x[:, 1].mean() - analytic) / fallen, spread
+
+
+def test_free_fall_follows_the_analytic_parabola():
+    err_fine, spread = fall_error(6)
+    err_coarse, _ = fall_error(3)
+    assert abs(err_fine) < 0.01, f"centroid off the parabola by {err_fine:.2%} of the fall"
+    assert spread < 1e-6
+    # first-order splitting of gravity and advection: half the step, half the error
+    assert err_coarse / err_fine == pytest.approx(2.0, rel=0.1)
+
+
+@pytest.mark.slow
+def test_dam_break_keeps_its_volume_for_two_seconds():
+    scene = scene_with(SCENES / "dam_break.toml", "tiny", domain={"resolution": 24},
+                       scene={"frames": [1, 61]}, angular={"enabled": False})
+    from foamfx.solver.flip import FlipSolver
+
+    solver = FlipSolver(scene)
+    solver.initialize()
+    v0 = occupancy_volume(solver)
+    assert v0 == pytest.approx(0.25, rel=0.01)
+    volumes = []
+    for _ in range(60):
+        solver.advance_frame()
+        volumes.append(occupancy_volume(solver))
+    volumes = np.array(volumes) / v0
+    assert np.all(np.abs(volumes - 1.0) < 0.05), f"volume ratio range {volumes.min():.3f}..{volumes.max():.3f}"
+
+
+def test_rotating_box_spins_the_water_its_way():
+    solver = run_solver(scene_with(TEST_SCENES / "stir.toml"), 24)
+    p = solver.particles
+    L = angular_momentum_about(p.x, p.v, solver.particle_mass, [0.5, 0.0, 0.5])
+    # rigid-rotation angular momentum at the box's rate, as a scale
+    r2 = (p.x[:, 0] - 0.5) ** 2 + (p.x[:, 2] - 0.5) ** 2
+    rigid = solver.particle_mass * r2.sum() * 4.0
+    assert L[1] > 0.05 * rigid, f"L_y = {L[1]:.3f}, rigid {rigid:.3f}"
+    assert abs(L[0]) < 0.05 * L[1] and abs(L[2]) < 0.05 * L[1]
+    # nothing inside the spinning box
+    assert (solver.colliders.phi(p.x, solver.time) > 0.0).all()
+
+
+def test_2d_slab_run_never_leaves_the_plane():
+    scene = scene_with(SCENES / "dam_break.toml", "tiny", domain={"dim": 2, "resolution": 24})
+    solver = run_solver(scene, 10)
+    p = solver.particles
+    assert solver.grid.shape[2] == 1
+    assert np.all(p.x[:, 2] == solver.grid.mid_plane_z())
+    assert np.all(p.v[:, 2] == 0.0)
+    assert np.ptp(p.x[:, 0]) > 0.5  # the column collapsed along x
+
+
+def test_same_scene_and_seed_give_identical_state():
+    scene = scene_with(SCENES / "dam_break.toml", "tiny")
+    a = run_solver(scene, 6).particles
+    b = run_solver(scene, 6).particles
+    for name in a.names():
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    other = run_solver(scene_with(SCENES / "dam_break.toml", "tiny", scene={"seed": 99}), 6).particles
+    assert not np.array_equal(a.x, other.x)
