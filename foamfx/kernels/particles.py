@@ -81,17 +81,6 @@ def clamp_to_box(x, vel, lower, upper):
 
 
 @njit_parallel
-def acceleration_magnitude(v_before, v_after, dt, out):
-    """d = |v_after - v_before| / dt (paper §3.1.1), (n,) float64 m/s^2."""
-    for p in prange(v_before.shape[0]):
-        s = 0.0
-        for a in range(3):
-            dv = v_after[p, a] - v_before[p, a]
-            s += dv * dv
-        out[p] = math.sqrt(s) / dt
-
-
-@njit_parallel
 def _count_nonfinite_blocks(flat, partial):
     nblocks = partial.shape[0]
     for b in prange(nblocks):

@@ -144,8 +144,8 @@ def _gather_component(grid, grid_old, a, px, py, pz, ox, oy, oz, dx, want_grad, 
 
 
 @njit_parallel
-def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, flip_ratio, update_affine, planar,
-        vel, C):
+def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affine, planar,
+        vel, C, accel):
     """Grid to particles: ``vel <- r (vel + du) + (1 - r) v_pic``, and ``C <- grad v``.
 
     x : (n, 3) float64, m
@@ -154,12 +154,15 @@ def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, flip_ratio, update_affine, 
     update_affine : write C (n, 3, 3) float32 (APIC rows c_a = grad v_a, 1/s)
     planar : 2D slab run: z velocity and every z derivative are zeroed
     vel : (n, 3) float64 in/out, m/s
+    accel : (n,) float32 out, d = |v(n+1) - v(n)| / dt, m/s^2 (paper §3.1.1)
     """
     ox, oy, oz = origin[0], origin[1], origin[2]
     want_delta = flip_ratio > 0.0
     for p in prange(x.shape[0]):
         px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+        change = 0.0
         for a in range(3):
+            before = vel[p, a]
             grid = u if a == 0 else (v if a == 1 else w)
             old = u_old if a == 0 else (v_old if a == 1 else w_old)
             val, gx, gy, gz, delta = _gather_component(grid, old, a, px, py, pz, ox, oy, oz, dx,
@@ -178,6 +181,8 @@ def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, flip_ratio, update_affine, 
                 C[p, a, 0] = gx
                 C[p, a, 1] = gy
                 C[p, a, 2] = gz
+            change += (vel[p, a] - before) ** 2
+        accel[p] = math.sqrt(change) / dt
 
 
 @njit_parallel
@@ -190,3 +195,30 @@ def sample_velocity(x, u, v, w, origin, dx, out):
             grid = u if a == 0 else (v if a == 1 else w)
             val, _, _, _, _ = _gather_component(grid, grid, a, px, py, pz, ox, oy, oz, dx, False, False)
             out[p, a] = val
+
+
+@njit_parallel
+def advect_particles(x, u, v, w, origin, dx, dt, midpoint, planar):
+    """Move particles through the MAC velocity field, in place.
+
+    x : (n, 3) float64, m. With ``midpoint`` (RK2) the velocity is sampled at
+    x + dt/2 * u(x), else at x (explicit Euler). ``planar`` keeps z fixed.
+    Each particle only reads the grid and writes its own row.
+    """
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for p in prange(x.shape[0]):
+        px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+        vx, _, _, _, _ = _gather_component(u, u, 0, px, py, pz, ox, oy, oz, dx, False, False)
+        vy, _, _, _, _ = _gather_component(v, v, 1, px, py, pz, ox, oy, oz, dx, False, False)
+        vz = 0.0
+        if not planar:
+            vz, _, _, _, _ = _gather_component(w, w, 2, px, py, pz, ox, oy, oz, dx, False, False)
+        if midpoint:
+            mx, my, mz = px + 0.5 * dt * vx, py + 0.5 * dt * vy, pz + 0.5 * dt * vz
+            vx, _, _, _, _ = _gather_component(u, u, 0, mx, my, mz, ox, oy, oz, dx, False, False)
+            vy, _, _, _, _ = _gather_component(v, v, 1, mx, my, mz, ox, oy, oz, dx, False, False)
+            if not planar:
+                vz, _, _, _, _ = _gather_component(w, w, 2, mx, my, mz, ox, oy, oz, dx, False, False)
+        x[p, 0] = px + dt * vx
+        x[p, 1] = py + dt * vy
+        x[p, 2] = pz + dt * vz

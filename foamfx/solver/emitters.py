@@ -13,6 +13,9 @@ from foamfx.solver.geometry import make_motion, make_shape
 from foamfx.solver.seeding import cell_centers, cells_in_box, flat_index, samples_in_cells
 from foamfx.solver.state import Particles
 
+#: Cells seeded per batch when filling the initial water (8 samples each).
+SEED_CHUNK_CELLS = 1 << 14
+
 
 def _world_bounds(volume, t):
     """Axis-aligned box (lower, upper) enclosing a Collider-wrapped volume at time t."""
@@ -38,21 +41,32 @@ def _keep_clear_of_solids(points, colliders, radius, t=0.0):
 
 
 def seed_fluid_blocks(blocks, grid, colliders, rng, radius, mass, first_id, inertia_factor, jitter):
-    """Particles filling each ``[[fluids]]`` volume at t = 0 (outside solids)."""
+    """Particles filling each ``[[fluids]]`` volume at t = 0 (outside solids).
+
+    Cells are seeded in chunks so the temporaries stay small next to the
+    particles themselves (a 128^3 dam break seeds 4 M particles).
+    """
     out = Particles.empty()
     for block in blocks:
         volume = Collider(make_shape(block.volume, None, grid.dx))
-        lower, upper = _world_bounds(volume, 0.0)
-        x = samples_in_cells(cells_in_box(lower, upper, grid), grid, rng, jitter)
-        x = x[(volume.phi(x, 0.0) < 0.0) & _keep_clear_of_solids(x, colliders, radius)]
+        cells = cells_in_box(*_world_bounds(volume, 0.0), grid)
+        chunks = []
+        for start in range(0, cells.shape[0], SEED_CHUNK_CELLS):
+            x = samples_in_cells(cells[start:start + SEED_CHUNK_CELLS], grid, rng, jitter)
+            chunks.append(x[(volume.phi(x, 0.0) < 0.0) & _keep_clear_of_solids(x, colliders, radius)])
+        del cells
+        x = np.concatenate(chunks) if chunks else np.zeros((0, 3))
+        del chunks
+        p = _new_particles(x, 0.0, first_id + len(out))
         center = np.asarray(block.volume.center)
-        v = np.asarray(block.velocity) + np.cross(np.asarray(block.angular_velocity), x - center)
+        p.v[...] = np.asarray(block.velocity)
+        if any(block.angular_velocity):
+            p.v += np.cross(np.asarray(block.angular_velocity), p.x - center)
         if grid.is_2d:
-            v[:, 2] = 0.0
-        L = None
+            p.v[:, 2] = 0.0
         if block.omega is not None:
-            L = inertia_factor * mass * np.asarray(block.omega, dtype=np.float64)
-        out.append(_new_particles(x, v, first_id + len(out), L))
+            p.L[...] = inertia_factor * mass * np.asarray(block.omega, dtype=np.float64)
+        out.append(p)
     return out
 
 

@@ -110,9 +110,12 @@ class FlipSolver:
     def _allocate_grid(self):
         g = self.grid
         self.faces = [np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)]
-        self.faces_old = [np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)]
+        # the pre-force velocities are only needed for FLIP's increment
+        self.faces_old = ([np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)] if self.flip_ratio > 0
+                          else self.faces)
+        # P2G weights and solid face velocities are never needed at the same time
         self.face_den = [np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)]
-        self.solid_faces = [np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)]
+        self.solid_faces = self.face_den
         self.valid = [np.zeros(s, dtype=np.uint8) for s in (g.u_shape, g.v_shape, g.w_shape)]
         self.phi = np.zeros(g.shape)
         self.solid_phi = np.full(g.shape, np.inf)
@@ -199,19 +202,20 @@ class FlipSolver:
                 extrapolate_velocity(face, self.valid[axis], layers)
             self._enforce_solids(t + dt)
         with self._stage("g2p", sec):
-            v_before = p.v.copy()
-            transfer.g2p(p.x, *self.faces, *self.faces_old, g.origin_array, g.dx, self.flip_ratio,
-                         self.track_affine, self.planar, p.v, p.C)
-            d = np.empty(len(p))
-            pk.acceleration_magnitude(v_before, p.v, dt, d)
-            p.d = d.astype(np.float32)
+            v_before = p.v.copy() if self.angular is not None else None
+            transfer.g2p(p.x, *self.faces, *self.faces_old, g.origin_array, g.dx, dt, self.flip_ratio,
+                         self.track_affine, self.planar, p.v, p.C, p.d)
             self._check_finite("g2p", "velocity", p.v)
         with self._stage("angular", sec):
             if self.angular is not None:
-                dv_ext = np.empty_like(p.v)
-                force_kernels.body_force_velocity_change(p.x, self.forces.gravity, rows, dt, self.planar,
-                                                         dv_ext)
+                if rows.shape[0]:  # force fields vary in space: per particle
+                    dv_ext = np.empty_like(p.v)
+                    force_kernels.body_force_velocity_change(p.x, self.forces.gravity, rows, dt,
+                                                             self.planar, dv_ext)
+                else:  # gravity alone is one vector
+                    dv_ext = self.forces.gravity * dt
                 self.angular.step(p.x, v_before, p.v, dv_ext, dt, p.L, p.C)
+                del v_before, dv_ext
         with self._stage("advect", sec):
             self._advect(dt, t + dt)
             self._check_finite("advect", "position", p.x)
@@ -268,17 +272,8 @@ class FlipSolver:
     def _advect(self, dt, t_new):
         g = self.grid
         p = self.particles
-        vel = np.empty_like(p.x)
-        transfer.sample_velocity(p.x, *self.faces, g.origin_array, g.dx, vel)
-        if self.params.advection == "rk2":
-            mid = np.empty_like(p.x)
-            pk.advance_positions(p.x, vel, 0.5 * dt, mid)
-            transfer.sample_velocity(mid, *self.faces, g.origin_array, g.dx, vel)
-        if self.planar:
-            vel[:, 2] = 0.0
-        new_x = np.empty_like(p.x)
-        pk.advance_positions(p.x, vel, dt, new_x)
-        p.x = new_x
+        transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
+                                  self.params.advection == "rk2", self.planar)
         if len(self.colliders):
             self.colliders.push_out(p.x, p.v, self.particle_radius, t_new, 2 if self.planar else 3)
         margin = np.full(3, self.particle_radius)

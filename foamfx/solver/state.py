@@ -55,6 +55,10 @@ class Particles:
             setattr(self, name, permute(getattr(self, name), order))
 
     def append(self, other):
+        if len(self) == 0:  # adopt the arrays: no copy of a freshly seeded block
+            for name in self.names():
+                setattr(self, name, getattr(other, name))
+            return
         for name in self.names():
             setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)]))
 

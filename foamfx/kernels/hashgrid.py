@@ -1,0 +1,339 @@
+"""Uniform-grid neighbour search for particles (water, and later foam querying water).
+
+Points are binned into cubic cells whose edge is the search radius, then
+sorted by cell with a stable counting sort, so a cell's points are one
+contiguous run of :attr:`HashGrid.order`. A query within ``radius`` visits the
+3 x 3 x 3 block of cells around it (more rings if it asks for a larger radius
+than the grid was built for) and tests the distance of each point found.
+
+Two layouts, chosen by :func:`build`:
+
+- **dense**: one slot per cell of the points' bounding box, used when the box
+  has at most ``max(n, 2**20)`` cells (memory: 8 bytes per cell). A cell's key
+  is its linear index ``(i * ny + j) * nz + k``.
+- **hashed**: a spatial hash table of fixed size (the next power of two
+  >= n, at least 1024) when the box would be too large (a few spray particles
+  far from the splash). A cell's key is ``(73856093 i ^ 19349663 j ^ 83492791 k)
+  mod table_size``; several cells may share a slot, the distance test removes
+  the strangers and a query never visits one slot twice.
+
+"Within radius" means ``|q - p| < radius`` (strict). The cell edge is the
+radius enlarged by one part in a million, so round-off at cell borders can
+never hide a neighbour. Everything is deterministic: the same points give the
+same order and the same neighbour lists, whatever the thread count.
+"""
+
+import math
+
+import numpy as np
+
+from foamfx._jit import njit, njit_inline, njit_parallel, prange
+
+#: A dense layout is used while the bounding box has at most max(n, this) cells.
+DENSE_MIN_CELLS = 1 << 20
+#: Smallest hash table.
+MIN_TABLE_SIZE = 1024
+#: Relative enlargement of the cell edge over the radius (round-off margin).
+CELL_MARGIN = 1e-6
+#: Queries are processed in blocks of this many (one scratch array per block).
+QUERY_BLOCK = 1024
+
+_P1, _P2, _P3 = 73856093, 19349663, 83492791
+_COORD_CLIP = float(1 << 40)
+
+
+class HashGrid:
+    """A built neighbour grid over ``points``; see :func:`build`.
+
+    Attributes
+    ----------
+    cell_size : float, m (search radius times 1 + 1e-6)
+    origin : (3,) float64, m -- lower corner of cell (0, 0, 0)
+    dims : (3,) int64 -- cells per axis of the bounding box (dense layout)
+    table_size : int -- hash slots, 0 for the dense layout
+    cell_start : (nkeys + 1,) int64 -- points of key ``c`` are
+        ``order[cell_start[c]:cell_start[c + 1]]``
+    order : (n,) int64 -- point indices sorted by key (stable)
+    points_sorted : (n, 3) float64, m -- ``points[order]``, for cache-friendly queries
+    """
+
+    def __init__(self, cell_size, origin, dims, table_size, cell_start, order, points_sorted):
+        self.cell_size = float(cell_size)
+        self.origin = origin
+        self.dims = dims
+        self.table_size = int(table_size)
+        self.cell_start = cell_start
+        self.order = order
+        self.points_sorted = points_sorted
+
+    @property
+    def hashed(self):
+        return self.table_size > 0
+
+    @property
+    def n(self):
+        return self.order.shape[0]
+
+    def kernel_args(self):
+        """The arrays and scalars every query kernel takes, in order."""
+        return (self.cell_start, self.order, self.points_sorted, self.origin,
+                1.0 / self.cell_size, self.dims, self.table_size)
+
+    def rings(self, radius):
+        """Cells to visit on each side of the query's cell for ``radius``."""
+        return max(1, int(math.ceil(radius / self.cell_size)))
+
+    def __repr__(self):
+        layout = f"hashed({self.table_size})" if self.hashed else f"dense{tuple(self.dims)}"
+        return f"HashGrid(n={self.n}, cell_size={self.cell_size:.6g}, {layout})"
+
+
+# -- building -----------------------------------------------------------------
+
+
+@njit_inline
+def cell_coord(x, origin, inv_cell):
+    """Integer cell coordinate of one float coordinate (clipped far outside)."""
+    c = (x - origin) * inv_cell
+    if c > _COORD_CLIP:
+        c = _COORD_CLIP
+    elif c < -_COORD_CLIP:
+        c = -_COORD_CLIP
+    return np.int64(math.floor(c))
+
+
+@njit_inline
+def cell_key(i, j, k, dims, table_size):
+    """Key of cell (i, j, k): dense linear index, hash slot, or -1 if outside the dense box."""
+    if table_size > 0:
+        h = (i * _P1) ^ (j * _P2) ^ (k * _P3)
+        return h & (table_size - 1)
+    if i < 0 or j < 0 or k < 0 or i >= dims[0] or j >= dims[1] or k >= dims[2]:
+        return -1
+    return (i * dims[1] + j) * dims[2] + k
+
+
+@njit_parallel
+def point_keys(points, origin, inv_cell, dims, table_size, keys_out):
+    """Cell key of every point.
+
+    points : (n, 3) float64, m; origin : (3,) float64, m; inv_cell : 1/m;
+    dims : (3,) int64; table_size : int (0 = dense); keys_out : (n,) int64.
+    """
+    for p in prange(points.shape[0]):
+        i = cell_coord(points[p, 0], origin[0], inv_cell)
+        j = cell_coord(points[p, 1], origin[1], inv_cell)
+        k = cell_coord(points[p, 2], origin[2], inv_cell)
+        keys_out[p] = cell_key(i, j, k, dims, table_size)
+
+
+@njit
+def counting_sort(keys, nkeys, start_out, order_out):
+    """Stable counting sort of ``keys`` in ``[0, nkeys)``.
+
+    keys : (n,) int64; start_out : (nkeys + 1,) int64, run starts (written);
+    order_out : (n,) int64, indices sorted by key, ties in input order (written).
+    Serial: the scatter order is what makes the sort stable.
+    """
+    start_out[:] = 0
+    for p in range(keys.shape[0]):
+        start_out[keys[p] + 1] += 1
+    for c in range(nkeys):
+        start_out[c + 1] += start_out[c]
+    cursor = start_out[:-1].copy()
+    for p in range(keys.shape[0]):
+        c = keys[p]
+        order_out[cursor[c]] = p
+        cursor[c] += 1
+
+
+@njit_parallel
+def gather_rows(values, order, out):
+    """``out[j] = values[order[j]]`` for (n, 3) float64 arrays."""
+    for j in prange(order.shape[0]):
+        p = order[j]
+        out[j, 0] = values[p, 0]
+        out[j, 1] = values[p, 1]
+        out[j, 2] = values[p, 2]
+
+
+def build(points, radius, mode="auto"):
+    """Build a neighbour grid over ``points`` for searches within ``radius``.
+
+    Parameters
+    ----------
+    points : (n, 3) float64, m
+    radius : float, m, > 0 -- the cell edge (the search radius queries use most)
+    mode : "auto" (dense when the bounding box has at most max(n, 2**20)
+        cells, hashed otherwise), "dense" or "hashed"
+
+    Returns
+    -------
+    HashGrid
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    radius = float(radius)
+    if not (radius > 0.0 and math.isfinite(radius)):
+        raise ValueError(f"hashgrid: radius must be a positive finite number, got {radius}")
+    if mode not in ("auto", "dense", "hashed"):
+        raise ValueError(f"hashgrid: unknown mode {mode!r}")
+    n = points.shape[0]
+    if n and not np.isfinite(points).all():
+        raise ValueError("hashgrid: points contain NaN or Inf")
+    cell = radius * (1.0 + CELL_MARGIN)
+    lo = points.min(axis=0) if n else np.zeros(3)
+    hi = points.max(axis=0) if n else np.zeros(3)
+    origin = lo.astype(np.float64)
+    # the same rounding as point_keys, and monotone, so every point's cell is inside dims
+    dims = np.array([cell_coord(hi[a], origin[a], 1.0 / cell) + 1 for a in range(3)],
+                    dtype=np.int64)
+    if mode == "auto":
+        cells = float(np.prod(dims.astype(np.float64)))
+        mode = "dense" if cells <= max(n, DENSE_MIN_CELLS) else "hashed"
+    if mode == "dense":
+        table_size, nkeys = 0, int(np.prod(dims))
+    else:
+        table_size = max(MIN_TABLE_SIZE, 1 << max(0, n - 1).bit_length())
+        nkeys = table_size
+    keys = np.empty(n, dtype=np.int64)
+    point_keys(points, origin, 1.0 / cell, dims, table_size, keys)
+    cell_start = np.empty(nkeys + 1, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    counting_sort(keys, nkeys, cell_start, order)
+    points_sorted = np.empty_like(points)
+    gather_rows(points, order, points_sorted)
+    return HashGrid(cell, origin, dims, table_size, cell_start, order, points_sorted)
+
+
+# -- querying -----------------------------------------------------------------
+
+
+@njit_inline
+def stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys_out):
+    """Distinct keys of the cells within ``rings`` cells of a query point.
+
+    Writes them to ``keys_out`` ((2 rings + 1)**3,) int64 and returns how many.
+    Dense: only cells inside the box. Hashed: each slot at most once.
+    A non-finite query gets no cells.
+    """
+    if not (math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)):
+        return 0
+    ci = cell_coord(qx, origin[0], inv_cell)
+    cj = cell_coord(qy, origin[1], inv_cell)
+    ck = cell_coord(qz, origin[2], inv_cell)
+    count = 0
+    for i in range(ci - rings, ci + rings + 1):
+        for j in range(cj - rings, cj + rings + 1):
+            for k in range(ck - rings, ck + rings + 1):
+                key = cell_key(i, j, k, dims, table_size)
+                if key < 0:
+                    continue
+                if table_size > 0:
+                    seen = False
+                    for m in range(count):
+                        if keys_out[m] == key:
+                            seen = True
+                            break
+                    if seen:
+                        continue
+                keys_out[count] = key
+                count += 1
+    return count
+
+
+@njit_inline
+def _count_one(qx, qy, qz, r2, cell_start, points_sorted, nkeys_found, keys):
+    count = 0
+    for m in range(nkeys_found):
+        key = keys[m]
+        for s in range(cell_start[key], cell_start[key + 1]):
+            dx = qx - points_sorted[s, 0]
+            dy = qy - points_sorted[s, 1]
+            dz = qz - points_sorted[s, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                count += 1
+    return count
+
+
+@njit_parallel
+def count_kernel(queries, radius, rings, cell_start, order, points_sorted, origin, inv_cell,
+                 dims, table_size, counts_out):
+    """Number of points within ``radius`` (strict) of each query.
+
+    queries : (m, 3) float64, m; radius : m; rings : cells per side to visit;
+    the grid arrays as from :meth:`HashGrid.kernel_args`; counts_out : (m,) int64.
+    """
+    nq = queries.shape[0]
+    r2 = radius * radius
+    side = 2 * rings + 1
+    nblocks = (nq + QUERY_BLOCK - 1) // QUERY_BLOCK
+    for b in prange(nblocks):
+        keys = np.empty(side * side * side, dtype=np.int64)
+        for q in range(b * QUERY_BLOCK, min(nq, (b + 1) * QUERY_BLOCK)):
+            qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+            nk = stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys)
+            counts_out[q] = _count_one(qx, qy, qz, r2, cell_start, points_sorted, nk, keys)
+
+
+@njit_parallel
+def fill_kernel(queries, radius, rings, cell_start, order, points_sorted, origin, inv_cell,
+                dims, table_size, offsets, indices_out):
+    """Write the neighbour indices of each query into its CSR row.
+
+    offsets : (m + 1,) int64 from the counts; indices_out : (offsets[-1],) int64,
+    row q = ``indices_out[offsets[q]:offsets[q + 1]]`` in ascending point index.
+    """
+    nq = queries.shape[0]
+    r2 = radius * radius
+    side = 2 * rings + 1
+    nblocks = (nq + QUERY_BLOCK - 1) // QUERY_BLOCK
+    for b in prange(nblocks):
+        keys = np.empty(side * side * side, dtype=np.int64)
+        for q in range(b * QUERY_BLOCK, min(nq, (b + 1) * QUERY_BLOCK)):
+            qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+            nk = stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys)
+            w = offsets[q]
+            for m in range(nk):
+                key = keys[m]
+                for s in range(cell_start[key], cell_start[key + 1]):
+                    dx = qx - points_sorted[s, 0]
+                    dy = qy - points_sorted[s, 1]
+                    dz = qz - points_sorted[s, 2]
+                    if dx * dx + dy * dy + dz * dz < r2:
+                        indices_out[w] = order[s]
+                        w += 1
+            indices_out[offsets[q]:w].sort()
+
+
+def _queries(queries):
+    return np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
+
+
+def count_neighbours(grid, queries, radius):
+    """Number of grid points within ``radius`` of each query point.
+
+    grid : HashGrid; queries : (m, 3) float64, m (need not be grid points; a
+    grid point queried counts itself); radius : m. Returns (m,) int64.
+    """
+    queries = _queries(queries)
+    counts = np.zeros(queries.shape[0], dtype=np.int64)
+    if grid.n:
+        count_kernel(queries, float(radius), grid.rings(radius), *grid.kernel_args(), counts)
+    return counts
+
+
+def neighbour_pairs(grid, queries, radius):
+    """CSR neighbour lists: ``(offsets (m+1,) int64, indices (nnz,) int64)``.
+
+    The neighbours of query ``q`` are ``indices[offsets[q]:offsets[q+1]]``,
+    ascending point indices into the points the grid was built from.
+    """
+    queries = _queries(queries)
+    counts = count_neighbours(grid, queries, radius)
+    offsets = np.zeros(queries.shape[0] + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    indices = np.empty(int(offsets[-1]), dtype=np.int64)
+    if grid.n and indices.size:
+        fill_kernel(queries, float(radius), grid.rings(radius), *grid.kernel_args(),
+                    offsets, indices)
+    return offsets, indices
