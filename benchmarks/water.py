@@ -22,7 +22,7 @@ DESCRIPTION = "3D dam break at N^3: seconds per substep by stage, PCG iterations
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "houdini_style_scenes" / "dam_break.toml"
 GROUPS = {  # benchmark stage -> solver stages
-    "p2g": ("sort", "emit", "feedback", "p2g"),
+    "p2g": ("sort", "emit", "p2g"),
     "forces": ("forces",),
     "pressure": ("classify", "pressure", "extrapolate"),
     "g2p": ("g2p",),

@@ -122,7 +122,7 @@ class SolverSection(_Model):
     min_substeps: int = Field(1, ge=1)
     max_substeps: int = Field(6, ge=1)
     particles_per_cell: Literal[8] = 8
-    seed_jitter: float = Field(0.5, ge=0, le=1)  # random offset, as a fraction of a cell octant
+    seed_jitter: float = Field(0.3, ge=0, le=1)  # random offset, as a fraction of a cell octant
     gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2
     density: float = Field(1000.0, gt=0)  # kg/m^3
     advection: Literal["rk2", "euler"] = "rk2"
@@ -143,6 +143,7 @@ class AngularSection(_Model):
     inertia_factor: float = Field(1.0 / 30.0, gt=0)  # k in I = k m
     damping: float = Field(0.0, ge=0)  # 1/s
     feedback: bool = False  # let omega act on the water (paper Fig. 5a)
+    feedback_rate: float = Field(10.0, ge=0)  # 1/s, how fast feedback turns the water toward omega
 
 
 class FluidBlock(_Model):

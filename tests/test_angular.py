@@ -42,25 +42,31 @@ def product_kernel_torque(x, f, h):
     k = tent @ tent.T
     w = k / k.sum(1, keepdims=True)
     r = x[None, :, :] - x[:, None, :]  # r[p, n] = x_n - x_p
-    return (np.cross(r, f[None, :, :]) * w[:, :, None]).sum(1)
+    rbar = (r * w[:, :, None]).sum(1)
+    return (np.cross(r, f[None, :, :]) * w[:, :, None]).sum(1) - np.cross(rbar, w @ f)
 
 
 # -- Eq. (11) -----------------------------------------------------------------
 
 
 @pytest.mark.parametrize("method", ["exact", "grid"])
-def test_uniform_force_on_symmetric_neighbourhood_gives_no_torque(method):
+def test_uniform_force_gives_no_torque_even_on_one_sided_neighbourhoods(method):
     # lattice spacing DX/2 with a node of the grid method's lattice (spacing H/2) at the
-    # centre: every particle within H of the border-free interior sees a mirror-symmetric
-    # neighbourhood
+    # centre: the 125 interior particles see a mirror-symmetric neighbourhood, the rest
+    # a one-sided one (the block's surface)
     x = lattice(6, 0.5 * DX, centre=(0.4, 0.2, 0.6))
     force = np.tile([[0.3, -2.0, 0.7]], (x.shape[0], 1))
     tau = TORQUES[method](x, force, H)
     interior = np.all(np.abs(x - [0.4, 0.2, 0.6]) <= 2 * 0.5 * DX + 1e-12, axis=1)
     assert interior.sum() == 125
-    assert np.abs(tau[interior]).max() < 1e-14
-    # a one-sided (surface) neighbourhood does get a torque from the same force
-    assert np.abs(tau[~interior]).max() > 1e-4
+    assert np.abs(tau).max() < 1e-14
+    # Eq. (11) alone (no mean-force term) would spin the surface: check the block is one-sided
+    r = x[None, :, :] - x[:, None, :]
+    r2 = (r ** 2).sum(-1)
+    w = np.where(r2 < H * H, (1 - r2 / H ** 2) ** 3, 0.0)
+    w /= w.sum(1, keepdims=True)
+    plain = (np.cross(r, force[None]) * w[:, :, None]).sum(1)
+    assert np.abs(plain[~interior]).max() > 1e-4
 
 
 def test_uniform_force_on_random_point_symmetric_neighbourhood_exact():
@@ -78,15 +84,24 @@ def test_body_forces_are_excluded_through_dv_ext():
     x = rng.random((300, 3)) * 0.2
     v_before = rng.normal(size=(300, 3))
     dt = 0.004
-    gravity_dv = np.array([0.0, -9.81 * dt, 0.0])
+    # a swirling body force (varies in space, so it would produce torque if counted)
+    field_dv = dt * np.stack([-(x[:, 1] - 0.1), x[:, 0] - 0.1, np.zeros(300)], axis=1) * 40.0
     for method in ("exact", "grid"):
         stage = AngularMomentumStage(DX, MASS, method=method)
         L = np.zeros((300, 3))
-        stage.step(x, v_before, v_before + gravity_dv, gravity_dv, dt, L)
-        counted = np.zeros((300, 3))  # the same gravity, not declared as a body force
-        stage.step(x, v_before, v_before + gravity_dv, np.zeros(3), dt, counted)
-        assert np.abs(counted).max() > 1e-12
-        assert np.abs(L).max() < 1e-9 * np.abs(counted).max()  # round-off of v1 - v0 - dv
+        stage.step(x, v_before, v_before + field_dv, field_dv, dt, L)
+        counted = np.zeros((300, 3))  # the same field, not declared as a body force
+        stage.step(x, v_before, v_before + field_dv, np.zeros(3), dt, counted)
+        # a spin-up at 40 rad/s^2 gives torques of order m * 40 * h^2 (times dt in L)
+        assert np.abs(counted).max() > 0.01 * MASS * 40.0 * H ** 2 * dt
+        assert np.abs(L).max() < 1e-6 * np.abs(counted).max()  # round-off of v1 - v0 - dv
+
+
+def by_hand(weights, levers, forces):
+    """sum W r x f - (sum W r) x (sum W f) for one particle, W = weights / sum(weights)."""
+    W = np.asarray(weights, dtype=float) / np.sum(weights)
+    r, f = np.asarray(levers, dtype=float), np.asarray(forces, dtype=float)
+    return (W[:, None] * np.cross(r, f)).sum(0) - np.cross(W @ r, W @ f)
 
 
 def test_two_particles_by_hand():
@@ -95,9 +110,12 @@ def test_two_particles_by_hand():
     force = np.array([[0.0, 0.0, 0.0], [0.0, 3.0, 0.0]])  # N, on the neighbour only
     w = (1.0 - 0.25) ** 3  # kernel weight at r = h/2; the particle itself weighs 1
     tau = ak.torque_exact(x, force, H)
-    # (x_n - x_p) x f_n = (r, 0, 0) x (0, 3, 0) = (0, 0, 3 r): counter-clockwise about +z
-    np.testing.assert_allclose(tau[0], [0.0, 0.0, 3.0 * r * w / (1.0 + w)], rtol=1e-13)
-    np.testing.assert_array_equal(tau[1], [0.0, 0.0, 0.0])  # its neighbour feels no force
+    # particle 0: W r x f = w/(1+w) (r,0,0) x (0,3,0) = 3 r w/(1+w) z, minus
+    # rbar x fbar = (w/(1+w))^2 3 r z: 3 r w / (1+w)^2, counter-clockwise about +z
+    np.testing.assert_allclose(tau[0], [0.0, 0.0, 3.0 * r * w / (1.0 + w) ** 2], rtol=1e-13)
+    # particle 1 carries the force itself: rbar = -r w/(1+w) x, fbar = 3/(1+w) y, the
+    # same torque: the force on one end spins the pair as a whole
+    np.testing.assert_allclose(tau[1], [0.0, 0.0, 3.0 * r * w / (1.0 + w) ** 2], rtol=1e-13)
 
 
 def test_three_particles_by_hand():
@@ -106,18 +124,21 @@ def test_three_particles_by_hand():
     x = np.array([p, p + [a, 0, 0], p + [0, b, 0]])
     f1 = np.array([0.0, 2.0, 1.0])
     f2 = np.array([-1.5, 0.0, 0.5])
-    force = np.array([[0.0, 0.0, 0.0], f1, f2])
+    zero = np.zeros(3)
+    force = np.array([zero, f1, f2])
     w_a = (1 - 0.36) ** 3
     w_b = (1 - 0.49) ** 3
     w_ab = (1 - (0.36 + 0.49)) ** 3  # |x1 - x2|^2 = a^2 + b^2 = 0.85 h^2
-    # lever arms x_n - x_p:
-    # particle 0: (a,0,0) x (0,2,1) = (0, -a, 2a); (0,b,0) x (-1.5,0,0.5) = (0.5b, 0, 1.5b)
-    tau0 = (w_a * np.array([0.0, -a, 2 * a]) + w_b * np.array([0.5 * b, 0.0, 1.5 * b]))
-    tau0 /= 1 + w_a + w_b
-    # particle 1: neighbours 0 (no force) and 2: (-a, b, 0) x (-1.5, 0, 0.5)
-    tau1 = w_ab * np.array([0.5 * b, 0.5 * a, 1.5 * b]) / (1 + w_a + w_ab)
-    # particle 2: neighbour 1: (a, -b, 0) x (0, 2, 1) = (-b, -a, 2a)
-    tau2 = w_ab * np.array([-b, -a, 2 * a]) / (1 + w_b + w_ab)
+    A, B = np.array([a, 0, 0]), np.array([0, b, 0])
+    # each particle: itself (weight 1, lever 0) and its neighbours, levers x_n - x_p
+    tau0 = by_hand([1, w_a, w_b], [zero, A, B], [zero, f1, f2])
+    tau1 = by_hand([1, w_a, w_ab], [zero, -A, B - A], [f1, zero, f2])
+    tau2 = by_hand([1, w_b, w_ab], [zero, -B, A - B], [f2, zero, f1])
+    # particle 0 written out: W r x f = (w_a (0, -a, 2a) + w_b (0.5b, 0, 1.5b)) / S
+    S = 1 + w_a + w_b
+    rbar, fbar = (w_a * A + w_b * B) / S, (w_a * f1 + w_b * f2) / S
+    first = (w_a * np.array([0.0, -a, 2 * a]) + w_b * np.array([0.5 * b, 0.0, 1.5 * b])) / S
+    np.testing.assert_allclose(tau0, first - np.cross(rbar, fbar), rtol=1e-14)
     tau = ak.torque_exact(x, force, H)
     np.testing.assert_allclose(tau, np.array([tau0, tau1, tau2]), rtol=1e-12, atol=1e-16)
 
@@ -130,7 +151,9 @@ def test_exact_method_matches_brute_force_sum():
     r2 = (r ** 2).sum(-1)
     w = np.where(r2 < H * H, (1 - r2 / H ** 2) ** 3, 0.0)
     w /= w.sum(1, keepdims=True)
-    expected = (np.cross(r, force[None]) * w[:, :, None]).sum(1)
+    rbar = (r * w[:, :, None]).sum(1)
+    fbar = w @ force
+    expected = (np.cross(r, force[None]) * w[:, :, None]).sum(1) - np.cross(rbar, fbar)
     np.testing.assert_allclose(ak.torque_exact(x, force, H), expected, rtol=1e-10,
                                atol=1e-14 * np.abs(expected).max())
 
@@ -180,7 +203,7 @@ def test_angular_momentum_grows_linearly_under_constant_torque():
     stage = AngularMomentumStage(DX, MASS, method="exact")
     L = np.zeros((2, 3))
     w = (1.0 - 0.25) ** 3
-    tau_z = r * MASS * 5.0 * w / (1 + w)
+    tau_z = r * MASS * 5.0 * w / (1 + w) ** 2
     v = np.zeros((2, 3))
     for k in range(1, 6):
         stage.step(x, v, v + accel * dt, np.zeros(3), dt, L)
@@ -249,20 +272,28 @@ def test_rigid_rotation_affine_matrix_gives_its_angular_velocity():
                                    rtol=1e-5)
 
 
-def test_spin_feedback_replaces_skew_part_and_keeps_symmetric_part():
-    rng = np.random.default_rng(13)
-    C = rng.normal(size=(40, 3, 3))
-    omega = rng.normal(size=(40, 3))
-    sym_before = 0.5 * (C + C.transpose(0, 2, 1))
-    ak.apply_spin_feedback(C, omega)
-    np.testing.assert_allclose(0.5 * (C + C.transpose(0, 2, 1)), sym_before, rtol=1e-14)
-    np.testing.assert_allclose(0.5 * (C - C.transpose(0, 2, 1)), skew_matrix(omega), rtol=1e-14)
-    back = np.empty_like(omega)
-    ak.omega_from_affine(C, back)
-    np.testing.assert_allclose(back, omega, rtol=1e-14)
+def test_feedback_turns_relative_rotation_toward_omega():
+    # a ring of particles at rest whose omega says they should spin at 3 rad/s about z
+    n = 24
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    x = 0.3 * H * np.stack([np.cos(angle), np.sin(angle), np.zeros(n)], 1) + [0.5, 0.5, 0.5]
+    x = np.vstack([x, [[0.5, 0.5, 0.5]]])
+    v = np.zeros_like(x)
+    stage = AngularMomentumStage(DX, MASS, method="exact", feedback=True, feedback_rate=10.0)
+    omega = np.tile([0.0, 0.0, 3.0], (n + 1, 1))
+    L = omega * stage.inertia
+    dv = stage.feedback_velocity(x, v, L, 0.01)
+    # the ring is pushed counter-clockwise about its centre, the centre stays put
+    r = x[:n] - [0.5, 0.5, 0.5]
+    tangential = (np.cross([0.0, 0.0, 1.0], r) * dv[:n]).sum(1)
+    assert np.all(tangential > 0)
+    assert np.abs(dv[n]).max() < 1e-12
+    # a rigid rotation at exactly omega needs no correction
+    rigid = np.cross(omega, x - [0.5, 0.5, 0.5])
+    assert np.abs(stage.feedback_velocity(x, rigid, L, 0.01)).max() < 1e-12
 
 
-def test_stage_feedback_on_writes_spin_and_off_leaves_water_untouched():
+def test_feedback_off_leaves_water_untouched():
     rng = np.random.default_rng(14)
     n = 200
     x = rng.random((n, 3)) * 0.1
@@ -273,19 +304,9 @@ def test_stage_feedback_on_writes_spin_and_off_leaves_water_untouched():
     off = AngularMomentumStage(DX, MASS)
     L = np.zeros((n, 3))
     off.step(x, v0, v1, np.zeros(3), 0.01, L, C)
-    off.apply_feedback(C, L)
-    assert not off.feedback_applies
+    assert off.feedback_velocity(x, v1, L, 0.01) is None
     for a, b in zip((x, v0, v1, C), copies):
         assert np.array_equal(a, b)
-    on = AngularMomentumStage(DX, MASS, feedback=True)
-    assert on.feedback_applies
-    spin = skew_matrix(L / on.inertia)
-    for mat, tol in ((C, 1e-12), (C.astype(np.float32), 1e-6)):
-        sym = 0.5 * (mat + mat.transpose(0, 2, 1)).astype(np.float64)
-        on.apply_feedback(mat, L)
-        scale = tol * np.abs(mat).max()  # float32 entries round at the size of the largest
-        np.testing.assert_allclose(0.5 * (mat - mat.transpose(0, 2, 1)), spin, atol=scale)
-        np.testing.assert_allclose(0.5 * (mat + mat.transpose(0, 2, 1)), sym, atol=scale)
 
 
 # -- errors ----------------------------------------------------------------------

@@ -14,6 +14,18 @@ spun up counter-clockwise gives L pointing against its rotation, opposite to
 the APIC source and to the swirl foam should follow, so foamfx uses the
 torque-about-p sign (docs/angular_momentum.md, "Sign convention").
 
+Forces are measured relative to their neighbourhood mean. What foamfx sums is
+
+    tau_p = sum_n W(p, n) (x_n - x_p) x (f_n - fbar_p),   fbar_p = sum_n W(p, n) f_n
+          = sum_n W (x_n - x_p) x f_n  -  rbar_p x fbar_p,  rbar_p = sum_n W (x_n - x_p)
+
+For a full, symmetric neighbourhood rbar_p = 0 and this is Eq. (11) exactly.
+Where the neighbourhood is one-sided (free surface, walls) Eq. (11) alone turns
+any locally uniform force -- the pressure holding still water up, a sheet
+accelerating as a whole -- into torque that grows without end; the second term
+removes exactly that part, so only differences in force across a
+neighbourhood (shear, swirl) spin it up.
+
 W is Shepard-normalised over the neighbourhood, which includes p itself (it
 adds weight but no torque). Two kernels W:
 
@@ -24,9 +36,10 @@ adds weight but no torque). Two kernels W:
   at the world origin; its support is |dx|, |dy|, |dz| < h. The sum factors
   through the lattice nodes i, exactly::
 
-      tau_p = sum_i N_i(x_p) [(x_p - x_i) x F_i - M_i] / sum_i N_i(x_p) rho_i
+      sum_n W (x_n - x_p) x f_n = sum_i N_i(x_p) [M_i - (x_p - x_i) x F_i] / D_p
+      fbar_p = sum_i N_i(x_p) F_i / D_p,   rbar_p = sum_i N_i(x_p) [R_i - (x_p - x_i) rho_i] / D_p
       F_i = sum_n N_i(x_n) f_n,  M_i = sum_n N_i(x_n) (x_n - x_i) x f_n,
-      rho_i = sum_n N_i(x_n)
+      R_i = sum_n N_i(x_n) (x_n - x_i),  rho_i = sum_n N_i(x_n),  D_p = sum_i N_i(x_p) rho_i
 
   Particles are counting-sorted by lattice cell; the node sums are taken in
   8 parallel passes over the cells by parity of (i, j, k) (cells of one
@@ -51,6 +64,9 @@ MAX_CELLS = 1 << 27
 #: Weight-sum floor below which a particle gets zero torque (cannot happen
 #: with the particle itself in its neighbourhood; guards degenerate input).
 _TINY = 1e-300
+
+#: Values per lattice node of the grid method: F (3), M (3), rho (1), R (3).
+NODE_VALUES = 10
 
 
 def scratch(work, name, shape, dtype=np.float64):
@@ -128,6 +144,12 @@ def torque_exact_kernel(x, f, h, rings, cell_start, order, points_sorted, origin
             tx = 0.0
             ty = 0.0
             tz = 0.0
+            crx = 0.0
+            cry = 0.0
+            crz = 0.0
+            mfx = 0.0
+            mfy = 0.0
+            mfz = 0.0
             for m in range(nk):
                 key = keys[m]
                 for s in range(cell_start[key], cell_start[key + 1]):
@@ -143,10 +165,23 @@ def torque_exact_kernel(x, f, h, rings, cell_start, order, points_sorted, origin
                     tx += w * (ry * fz - rz * fy)
                     ty += w * (rz * fx - rx * fz)
                     tz += w * (rx * fy - ry * fx)
+                    crx += w * rx
+                    cry += w * ry
+                    crz += w * rz
+                    mfx += w * fx
+                    mfy += w * fy
+                    mfz += w * fz
             inv = 1.0 / wsum if wsum > _TINY else 0.0
-            tau_out[p, 0] = tx * inv
-            tau_out[p, 1] = ty * inv
-            tau_out[p, 2] = tz * inv
+            # minus (mean lever arm) x (mean force): a locally uniform force adds no torque
+            crx *= inv
+            cry *= inv
+            crz *= inv
+            mfx *= inv
+            mfy *= inv
+            mfz *= inv
+            tau_out[p, 0] = tx * inv - (cry * mfz - crz * mfy)
+            tau_out[p, 1] = ty * inv - (crz * mfx - crx * mfz)
+            tau_out[p, 2] = tz * inv - (crx * mfy - cry * mfx)
 
 
 def torque_exact(x, f, h, out=None):
@@ -237,7 +272,8 @@ def node_moments(cell_start, frac, f, s, cdims, nodes_out):
     cell_start : (ncells + 1,) int64 runs of the cell-sorted particles;
     frac : (n, 3) float64, position in the cell, units of s; f : (n, 3) float64, N;
     s : lattice spacing, m; cdims : (3,) int64 cells per axis;
-    nodes_out : ((cx+1)(cy+1)(cz+1), 7) float64 = (F [N], M [N m], rho [1]), written.
+    nodes_out : ((cx+1)(cy+1)(cz+1), 10) float64 = (F [N], M [N m], rho [1],
+    R [m], the first moment sum_n N_i(x_n) (x_n - x_i)), written.
 
     Cells are visited in 8 colours (parity of i, j, k); cells of one colour
     share no node, so each parallel iteration owns the nodes it adds to and a
@@ -246,7 +282,7 @@ def node_moments(cell_start, frac, f, s, cdims, nodes_out):
     cx, cy, cz = cdims[0], cdims[1], cdims[2]
     ny, nz = cy + 1, cz + 1
     for node in prange(nodes_out.shape[0]):
-        for a in range(7):
+        for a in range(NODE_VALUES):
             nodes_out[node, a] = 0.0
     for colour in range(8):
         px, py, pz = colour >> 2, (colour >> 1) & 1, colour & 1
@@ -282,6 +318,9 @@ def node_moments(cell_start, frac, f, s, cdims, nodes_out):
                                 nodes_out[node, 4] += w * my
                                 nodes_out[node, 5] += w * mz
                                 nodes_out[node, 6] += w
+                                nodes_out[node, 7] += w * s * (tx - kx)
+                                nodes_out[node, 8] += w * s * (ty - ky)
+                                nodes_out[node, 9] += w * s * (tz - kz)
 
 
 @njit_parallel
@@ -299,7 +338,7 @@ def gather_torque(cell_start, order, frac, nodes, s, cdims, tau_out):
     for row in prange(cx * cy):
         ci = row // cy
         cj = row - ci * cy
-        corner = np.empty((8, 7))  # F, Q, rho of the cell's 8 corners
+        corner = np.empty((8, NODE_VALUES))  # F, Q, rho, R' of the cell's 8 corners
         for ck in range(cz):
             cell = (ci * cy + cj) * cz + ck
             q0, q1 = cell_start[cell], cell_start[cell + 1]
@@ -318,6 +357,10 @@ def gather_torque(cell_start, order, frac, nodes, s, cdims, tau_out):
                         corner[c, 4] = s * (kz * fx - kx * fz) + nodes[node, 4]
                         corner[c, 5] = s * (kx * fy - ky * fx) + nodes[node, 5]
                         corner[c, 6] = nodes[node, 6]
+                        # first moment about the cell's origin corner: R_i + s k rho_i
+                        corner[c, 7] = nodes[node, 7] + s * kx * nodes[node, 6]
+                        corner[c, 8] = nodes[node, 8] + s * ky * nodes[node, 6]
+                        corner[c, 9] = nodes[node, 9] + s * kz * nodes[node, 6]
             for q in range(q0, q1):
                 tx, ty, tz = frac[q, 0], frac[q, 1], frac[q, 2]
                 ax = 0.0
@@ -327,6 +370,9 @@ def gather_torque(cell_start, order, frac, nodes, s, cdims, tau_out):
                 by = 0.0
                 bz = 0.0
                 den = 0.0
+                rx = 0.0
+                ry = 0.0
+                rz = 0.0
                 for kx in range(2):
                     wx = tx if kx else 1.0 - tx
                     for ky in range(2):
@@ -341,12 +387,19 @@ def gather_torque(cell_start, order, frac, nodes, s, cdims, tau_out):
                             by += w * corner[c, 4]
                             bz += w * corner[c, 5]
                             den += w * corner[c, 6]
+                            rx += w * corner[c, 7]
+                            ry += w * corner[c, 8]
+                            rz += w * corner[c, 9]
                 inv = 1.0 / den if den > _TINY else 0.0
                 p = order[q]
-                # sum (x_n - x_p) x f_n = M - (x_p - x_i) x F  (lever arm x_n - x_p)
-                tau_out[p, 0] = (bx - s * (ty * az - tz * ay)) * inv
-                tau_out[p, 1] = (by - s * (tz * ax - tx * az)) * inv
-                tau_out[p, 2] = (bz - s * (tx * ay - ty * ax)) * inv
+                # mean lever arm sum W (x_n - x_p) and mean force sum W f_n
+                crx, cry, crz = rx * inv - s * tx, ry * inv - s * ty, rz * inv - s * tz
+                mfx, mfy, mfz = ax * inv, ay * inv, az * inv
+                # sum W (x_n - x_p) x f_n = M - (x_p - x_i) x F  (lever arm x_n - x_p),
+                # minus (mean lever arm) x (mean force): a locally uniform force adds no torque
+                tau_out[p, 0] = (bx - s * (ty * az - tz * ay)) * inv - (cry * mfz - crz * mfy)
+                tau_out[p, 1] = (by - s * (tz * ax - tx * az)) * inv - (crz * mfx - crx * mfz)
+                tau_out[p, 2] = (bz - s * (tx * ay - ty * ax)) * inv - (crx * mfy - cry * mfx)
 
 
 def torque_grid(x, f, h, out=None, work=None, timings=None):
@@ -355,7 +408,7 @@ def torque_grid(x, f, h, out=None, work=None, timings=None):
     x : (n, 3) float64, m; f : (n, 3) float64, N; h : support, m (lattice s = h/2).
     work : optional dict the caller keeps to reuse scratch arrays between calls;
     timings : optional dict that receives seconds per phase.
-    Scratch memory: 56 bytes per lattice node over the particles' bounding box
+    Scratch memory: 80 bytes per lattice node over the particles' bounding box
     plus 64 bytes per particle.
     """
     x = np.ascontiguousarray(x, dtype=np.float64)
@@ -387,7 +440,7 @@ def torque_grid(x, f, h, out=None, work=None, timings=None):
     fs = scratch(work, "f_sorted", (n, 3), np.float64)
     sort_local(order, x, f, inv_s, frac, fs)
     t1 = time.perf_counter()
-    nodes = scratch(work, "nodes", (int(np.prod(cdims + 1)), 7), np.float64)
+    nodes = scratch(work, "nodes", (int(np.prod(cdims + 1)), NODE_VALUES), np.float64)
     node_moments(cell_start, frac, fs, s, cdims, nodes)
     t2 = time.perf_counter()
     gather_torque(cell_start, order, frac, nodes, s, cdims, out)
@@ -445,24 +498,3 @@ def omega_from_affine(C, omega_out):
         omega_out[p, 0] = 0.5 * (C[p, 2, 1] - C[p, 1, 2])
         omega_out[p, 1] = 0.5 * (C[p, 0, 2] - C[p, 2, 0])
         omega_out[p, 2] = 0.5 * (C[p, 1, 0] - C[p, 0, 1])
-
-
-@njit_parallel
-def apply_spin_feedback(C, omega):
-    """Replace the spin of each affine matrix with the particle's own: C <- sym(C) + [omega]_x.
-
-    C : (n, 3, 3) float32 or float64, 1/s, in place; omega : (n, 3) float64, rad/s. The
-    symmetric (strain-rate) part of C is kept; the next APIC particle-to-grid
-    transfer then carries each particle's spin into the grid (paper Fig. 5a).
-    """
-    for p in prange(C.shape[0]):
-        wx, wy, wz = omega[p, 0], omega[p, 1], omega[p, 2]
-        s01 = 0.5 * (C[p, 0, 1] + C[p, 1, 0])
-        s02 = 0.5 * (C[p, 0, 2] + C[p, 2, 0])
-        s12 = 0.5 * (C[p, 1, 2] + C[p, 2, 1])
-        C[p, 0, 1] = s01 - wz
-        C[p, 1, 0] = s01 + wz
-        C[p, 0, 2] = s02 + wy
-        C[p, 2, 0] = s02 - wy
-        C[p, 1, 2] = s12 - wx
-        C[p, 2, 1] = s12 + wx

@@ -12,9 +12,10 @@ Where it sits in a substep::
 
     v_before = v.copy()
     ... P2G, body forces, pressure projection, G2P (v, C updated) ...
+    dv = stage.feedback_velocity(x, v, L, dt)   # None unless feedback is on
+    if dv is not None:
+        v += dv                         # omega acts on the water (paper Fig. 5a)
     stage.step(x, v_before, v, dv_ext, dt, L, C)
-    if stage.feedback_applies:
-        stage.apply_feedback(C, L)      # before the next P2G
     omega = stage.omega(L, C)           # when writing a cache frame
 
 With feedback off (the default) the stage never changes x, v or C.
@@ -78,12 +79,14 @@ class AngularMomentumStage:
         default) or "exact" (neighbour sum with (1 - r^2/h^2)^3)
     inertia_factor : float -- k in I = k m (default 1/30, the paper; carries m^2)
     damping : float, 1/s -- L relaxes as exp(-damping t) (default 0, the paper)
-    feedback : bool -- write each particle's spin back into its APIC matrix C
-        (default False: one-way, the water is unchanged)
+    feedback : bool -- let omega act on the water through
+        :meth:`feedback_velocity` (default False: one-way, the water is unchanged)
+    feedback_rate : float, 1/s -- how fast feedback turns the water's relative
+        rotation toward omega (default 10)
     """
 
     def __init__(self, dx, particle_mass, source="torque", support=2.0, method="grid",
-                 inertia_factor=1.0 / 30.0, damping=0.0, feedback=False):
+                 inertia_factor=1.0 / 30.0, damping=0.0, feedback=False, feedback_rate=10.0):
         self.dx = _number("dx", dx, positive=True)
         self.particle_mass = _number("particle_mass", particle_mass, positive=True)
         if source not in SOURCES:
@@ -100,6 +103,7 @@ class AngularMomentumStage:
         self.inertia_factor = _number("inertia_factor", inertia_factor, positive=True)
         self.damping = _number("damping", damping, non_negative=True)
         self.feedback = bool(feedback)
+        self.feedback_rate = _number("feedback_rate", feedback_rate, non_negative=True)
         #: Seconds per sub-stage of the last :meth:`step`.
         self.timings = {}
         self._work = {}
@@ -113,11 +117,6 @@ class AngularMomentumStage:
     def inertia(self):
         """Scalar moment of inertia I = k m of one particle, kg m^2 (Eq. 13)."""
         return self.inertia_factor * self.particle_mass
-
-    @property
-    def feedback_applies(self):
-        """True when :meth:`apply_feedback` changes C (feedback on)."""
-        return self.feedback
 
     def step(self, x, v_before, v_after, dv_ext, dt, L, C=None):
         """Advance L over one substep of ``dt`` seconds, in place.
@@ -198,21 +197,29 @@ class AngularMomentumStage:
             kernels.angular_velocity(L, self.inertia, out)
         return out
 
-    def apply_feedback(self, C, L):
-        """With feedback on, set the spin part of each C to [L / I]_x (in place).
+    def feedback_velocity(self, x, v, L, dt):
+        """With feedback on, the velocity change (n, 3) m/s that lets omega act on the water.
 
-        C : (n, 3, 3) float32 or float64, 1/s, C-contiguous; L : (n, 3) float64.
-        No-op with feedback off.
+        Each particle's motion about its neighbours (within h) is turned toward
+        the neighbours' own angular velocity (Eqs. 14-15 applied water to
+        water, :mod:`foamfx.kernels.spin_feedback`) at ``feedback_rate`` 1/s:
+        the fraction 1 - exp(-rate dt) of the mismatch is removed per substep.
+        Cost: a neighbour search, O(n * neighbours); meant for the 2D
+        validation scenes and small shots. Returns None with feedback off.
         """
         if not self.feedback:
-            return
-        if not (isinstance(C, np.ndarray) and C.dtype in (np.float32, np.float64)
-                and C.flags.c_contiguous and C.shape == (L.shape[0], 3, 3)):
-            raise ValueError("angular: C must be a C-contiguous (n, 3, 3) float32 or float64 "
-                             "array, updated in place")
-        omega = kernels.scratch(self._work, "omega", (L.shape[0], 3))
-        kernels.angular_velocity(_vectors("L", L), self.inertia, omega)
-        kernels.apply_spin_feedback(C, omega)
+            return None
+        from foamfx.kernels import hashgrid
+        from foamfx.kernels.spin_feedback import relative_spin_correction
+
+        x = _vectors("x", x)
+        omega = self.omega(L)
+        grid = hashgrid.build(x, self.h)
+        offsets, neighbours = hashgrid.neighbour_pairs(grid, x, self.h)
+        dv = np.empty_like(x)
+        gain = 1.0 - math.exp(-self.feedback_rate * float(dt))
+        relative_spin_correction(x, _vectors("v", v), omega, offsets, neighbours, self.h, gain, dv)
+        return dv
 
     def __repr__(self):
         return (f"AngularMomentumStage(source={self.source!r}, method={self.method!r}, "

@@ -4,14 +4,14 @@
 
     emit          emitters add water and drive the water inside them
     sort          counting-sort particles by cell (x slowest) for race-free P2G
-    feedback      (optional) particle spin enters the affine matrices
     p2g           particles -> MAC faces (APIC affine or plain)
     classify      liquid level set from particles; fluid / air / solid cells
     forces        gravity and force fields on faces; solid face velocities
     pressure      ghost-fluid PCG projection
     extrapolate   velocities into air and solids
     g2p           faces -> particles: FLIP/PIC blend, affine matrices, d
-    angular       torque, angular momentum, omega (paper Eqs. 11-13)
+    angular       (optional feedback of omega on the water), torque, angular
+                  momentum, omega (paper Eqs. 11-13)
     advect        RK2 through the grid velocity, push out of solids, clamp
 
 Each stage is a call into a numba kernel module; this file only orders them and
@@ -39,7 +39,7 @@ from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
 from foamfx.solver.timestep import substep_count
 
-STAGES = ("emit", "sort", "feedback", "p2g", "classify", "forces", "pressure", "extrapolate", "g2p",
+STAGES = ("emit", "sort", "p2g", "classify", "forces", "pressure", "extrapolate", "g2p",
           "angular", "advect")
 
 
@@ -93,8 +93,8 @@ class FlipSolver:
             self.angular = AngularMomentumStage(grid.dx, self.particle_mass, source=a.source,
                                                 support=a.support, method=a.method,
                                                 inertia_factor=a.inertia_factor, damping=a.damping,
-                                                feedback=a.feedback)
-        self.affine = m.solver.transfer == "apic" or (a.enabled and a.feedback)
+                                                feedback=a.feedback, feedback_rate=a.feedback_rate)
+        self.affine = m.solver.transfer == "apic"
         self.track_affine = self.affine or (a.enabled and a.source == "apic")
         # flip_ratio blends FLIP's incremental update into either transfer:
         # apic + 0 is pure APIC, flip + 0 is plain PIC.
@@ -172,9 +172,6 @@ class FlipSolver:
                 self.next_id += added
                 self._sort()
             p = self.particles
-        with self._stage("feedback", sec):
-            if self.angular is not None and self.angular.feedback_applies:
-                self.angular.apply_feedback(p.C, p.L)
         with self._stage("p2g", sec):
             self._transfer_to_grid()
         with self._stage("classify", sec):
@@ -208,6 +205,11 @@ class FlipSolver:
             self._check_finite("g2p", "velocity", p.v)
         with self._stage("angular", sec):
             if self.angular is not None:
+                dv = self.angular.feedback_velocity(p.x, p.v, p.L, dt)
+                if dv is not None:  # omega acts on the water (off by default)
+                    if self.planar:
+                        dv[:, 2] = 0.0
+                    p.v += dv
                 if rows.shape[0]:  # force fields vary in space: per particle
                     dv_ext = np.empty_like(p.v)
                     force_kernels.body_force_velocity_change(p.x, self.forces.gravity, rows, dt,

@@ -1,0 +1,207 @@
+"""File layout, frame ranges and the particle data every exporter reads.
+
+::
+
+    DIR/usd/foamfx.usda               root stage (value clips + volume), small
+    DIR/usd/foamfx.topology.usda      prim/attribute structure shared by all frames
+    DIR/usd/foamfx.manifest.usda      which attributes the clips animate
+    DIR/usd/frames/foamfx.0001.usdc   one layer per frame, samples at t = frame
+    DIR/vdb/foamfx.0001.vdb           every grid of frame 1
+    DIR/ply/water.0001.ply            point clouds (--ply), DIR/vtu/... (--vtu)
+
+Frame numbers in file names are the cache's frame numbers and the USD time
+codes (at least four digits: ``foamfx.0001``, ``foamfx.12345``).
+"""
+
+import contextlib
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from foamfx import cache as fcache
+from foamfx.errors import CacheError, FoamfxError
+
+#: The caches an export reads, in the order they are written.
+KINDS = ("water", "foam")
+STEM = "foamfx"
+ROOT_NAME = f"{STEM}.usda"
+TOPOLOGY_NAME = f"{STEM}.topology.usda"
+MANIFEST_NAME = f"{STEM}.manifest.usda"
+USD_FRAME_PATTERN = re.compile(rf"^{STEM}\.(\d{{4,}})\.usdc$")
+VDB_FRAME_PATTERN = re.compile(rf"^{STEM}\.(\d{{4,}})\.vdb$")
+WATER_DENSITY = 1000.0  # kg/m^3, used when a manifest gives mass but no volume
+
+
+def frame_token(frame):
+    return f"{int(frame):04d}"
+
+
+def usd_frame_path(out_dir, frame):
+    return Path(out_dir) / "usd" / "frames" / f"{STEM}.{frame_token(frame)}.usdc"
+
+
+def vdb_frame_path(out_dir, frame):
+    return Path(out_dir) / "vdb" / f"{STEM}.{frame_token(frame)}.vdb"
+
+
+def points_frame_path(out_dir, kind, frame, fmt):
+    """``DIR/ply/water.0001.ply`` or ``DIR/vtu/water.0001.vtu``."""
+    return Path(out_dir) / fmt / f"{kind}.{frame_token(frame)}.{fmt}"
+
+
+def list_frames(folder, pattern):
+    """``{frame: path}`` of the files in ``folder`` whose names match ``pattern``."""
+    folder = Path(folder)
+    found = {}
+    if folder.is_dir():
+        for p in folder.iterdir():
+            m = pattern.match(p.name)
+            if m:
+                found[int(m.group(1))] = p
+    return dict(sorted(found.items()))
+
+
+def parse_frames(text):
+    """``"A:B"`` (inclusive), ``"A:"``, ``":B"`` or ``"A"`` -> (first, last), None = open."""
+    if text is None:
+        return None
+    m = re.fullmatch(r"\s*(-?\d+)?\s*(:)?\s*(-?\d+)?\s*", str(text))
+    if not m or (m.group(1) is None and m.group(3) is None):
+        raise FoamfxError(f"--frames: {text!r} is not A:B, A:, :B or A (whole frame numbers)")
+    first = int(m.group(1)) if m.group(1) is not None else None
+    last = int(m.group(3)) if m.group(3) is not None else None
+    if m.group(2) is None:
+        last = first
+    if first is not None and last is not None and first > last:
+        raise FoamfxError(f"--frames: {text!r}: first frame {first} is after last frame {last}")
+    return first, last
+
+
+def select_frames(frames, span):
+    if span is None:
+        return list(frames)
+    first, last = span
+    return [f for f in frames if (first is None or f >= first) and (last is None or f <= last)]
+
+
+def open_caches(out_dir):
+    """``{kind: Cache}`` for the water and foam caches found in ``out_dir``."""
+    out_dir = Path(out_dir)
+    if not out_dir.exists():
+        raise FoamfxError(f"{out_dir}: no such directory")
+    if not out_dir.is_dir():
+        raise FoamfxError(f"{out_dir}: not a directory")
+    if (out_dir / fcache.MANIFEST).exists():
+        raise FoamfxError(f"{out_dir}: this is a cache folder; pass the simulation folder above it "
+                          f"({out_dir.parent})")
+    caches = {kind: fcache.open(out_dir / kind) for kind in KINDS
+              if (out_dir / kind / fcache.MANIFEST).exists()}
+    if not caches:
+        raise CacheError(f"{out_dir}: no foamfx cache here (expected water/{fcache.MANIFEST} "
+                         f"or foam/{fcache.MANIFEST})")
+    return caches
+
+
+def particle_radius(manifest):
+    """Particle radius in m (manifest ``particle_radius``, else half of dx)."""
+    if "particle_radius" in manifest:
+        return float(manifest["particle_radius"])
+    return 0.5 * float(manifest["dx"])
+
+
+def particle_volume(manifest):
+    """Volume one particle stands for, m^3.
+
+    ``particle_volume`` if the manifest has it, else ``particle_mass`` /
+    ``rest_density`` (1000 kg/m^3 when absent), else (dx/2)^3 (eight
+    particles per cell, the seeding the solver uses).
+    """
+    if "particle_volume" in manifest:
+        return float(manifest["particle_volume"])
+    if "particle_mass" in manifest:
+        return float(manifest["particle_mass"]) / float(manifest.get("rest_density", WATER_DENSITY))
+    return (0.5 * float(manifest["dx"])) ** 3
+
+
+def domain_origin(manifest):
+    origin = (manifest.get("domain") or {}).get("origin", (0.0, 0.0, 0.0))
+    return np.asarray(origin, dtype=np.float64)
+
+
+@dataclass
+class ParticleSet:
+    """One cache's particles at one frame: what every exporter writes.
+
+    ``arrays`` maps each attribute the manifest declares to its array, checked
+    against the declared dtype and shape; ``attributes`` are the declarations.
+    """
+
+    kind: str
+    frame: int
+    attributes: dict
+    arrays: dict
+    manifest: dict
+    path: Path
+
+    @property
+    def count(self):
+        return int(self.arrays["position"].shape[0])
+
+    @property
+    def radius(self):
+        return particle_radius(self.manifest)
+
+
+def empty_set(cache, frame):
+    """A zero-particle set for a frame this cache lacks (prims stay consistent)."""
+    arrays = {name: np.zeros(spec.shape(0), dtype=spec.dtype) for name, spec in cache.attributes.items()}
+    return ParticleSet(cache.kind, frame, dict(cache.attributes), arrays, cache.manifest, cache.path(frame))
+
+
+def load_set(cache, frame):
+    """Read one frame of ``cache`` as a :class:`ParticleSet` (CacheError on bad data)."""
+    if frame not in set(cache.frames):
+        return empty_set(cache, frame)
+    fr = cache[frame]
+    arrays = {}
+    n = None
+    for name, spec in cache.attributes.items():
+        a = np.asarray(fr[name])
+        if n is None:
+            n = a.shape[0] if a.ndim else -1
+        if a.shape != spec.shape(max(n, 0)) or a.dtype != np.dtype(spec.dtype):
+            raise CacheError(f"{fr.path}: {name}: {a.dtype}{list(a.shape)} but the manifest declares "
+                             f"{spec.dtype}{list(spec.shape(max(n, 0)))}")
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            raise CacheError(f"{fr.path}: {name}: NaN/Inf values")
+        arrays[name] = a
+    if "position" not in arrays or "id" not in arrays:
+        raise CacheError(f"{cache.folder / fcache.MANIFEST}: attributes: a cache needs 'position' and 'id'")
+    return ParticleSet(cache.kind, frame, dict(cache.attributes), arrays, cache.manifest, fr.path)
+
+
+def stage_settings(caches):
+    """fps, metres per unit and up axis shared by every root and frame layer."""
+    first = next(iter(caches.values())).manifest
+    try:
+        fps = float(first["fps"])
+    except (KeyError, TypeError, ValueError):
+        raise CacheError(f"{next(iter(caches.values())).folder / fcache.MANIFEST}: fps: missing or not a number") from None
+    return {"fps": fps, "meters_per_unit": float(first.get("meters_per_unit", 1.0)),
+            "up_axis": str(first.get("up_axis", "Y")).upper()}
+
+
+@contextlib.contextmanager
+def timed(timings, name):
+    """Add the seconds spent in the block to ``timings[name]`` (no-op when timings is None)."""
+    if timings is None:
+        yield
+        return
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        timings[name] = timings.get(name, 0.0) + time.perf_counter() - start

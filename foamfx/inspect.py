@@ -1,0 +1,415 @@
+"""``foamfx inspect PATH``: what is in a cache, a USD file or a VDB file.
+
+Scripts use the same functions::
+
+    from foamfx.inspect import inspect_cache, attribute_stats
+    report = inspect_cache("out/dam_break")              # OUT, OUT/water or OUT/foam
+    report["caches"]["water"]["stats"]["omega"]["max"]   # max |omega| of the last frame, rad/s
+
+Statistics (:func:`attribute_stats`) are over the finite values; vectors are
+summarised by their magnitude plus per-component min/max; NaN and Inf are
+counted per array element. ``pxr`` and ``pyopenvdb`` are imported only for
+USD and VDB files. See docs/inspecting.md.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from foamfx import cache as cache_io
+from foamfx.atomic import atomic_path
+from foamfx.errors import FoamfxError
+
+PERCENTILES = (1, 5, 50, 95, 99)
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+VDB_SUFFIXES = (".vdb",)
+
+
+def _number(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def attribute_stats(array):
+    """Statistics of one per-particle array (n,) or (n, k) as a JSON-ready dict.
+
+    Keys: dtype, count (particles), components, of ("value" or "magnitude"),
+    finite (particles whose values are all finite), nan, inf (element counts),
+    min, mean, max, p1, p5, p50, p95, p99 (numpy's linear percentiles, None
+    when nothing is finite) and for vectors component_min / component_max.
+    """
+    a = np.asarray(array)
+    if a.dtype.kind not in "biuf":
+        return {"dtype": str(a.dtype), "count": int(a.shape[0]) if a.ndim else 1}
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim > 2:
+        a = a.reshape(a.shape[0], -1)
+    vector = a.ndim == 2
+    out = {"dtype": str(a.dtype), "count": int(a.shape[0]), "components": int(a.shape[1]) if vector else 1,
+           "of": "magnitude" if vector else "value"}
+    data = a.astype(np.float64)
+    out["nan"] = int(np.isnan(data).sum())
+    out["inf"] = int(np.isinf(data).sum())
+    finite = np.isfinite(data).all(axis=1) if vector else np.isfinite(data)
+    rows = data[finite]
+    values = np.sqrt(np.einsum("ij,ij->i", rows, rows)) if vector else rows
+    out["finite"] = int(values.size)
+    empty = values.size == 0
+    out["min"] = None if empty else _number(values.min())
+    out["mean"] = None if empty else _number(values.mean())
+    out["max"] = None if empty else _number(values.max())
+    pct = [None] * len(PERCENTILES) if empty else [_number(p) for p in np.percentile(values, PERCENTILES)]
+    out.update({f"p{q}": p for q, p in zip(PERCENTILES, pct)})
+    if vector:
+        out["component_min"] = [None] * a.shape[1] if empty else [_number(x) for x in rows.min(axis=0)]
+        out["component_max"] = [None] * a.shape[1] if empty else [_number(x) for x in rows.max(axis=0)]
+    return out
+
+
+# --- caches ------------------------------------------------------------------------------------
+
+def _open_caches(path):
+    """[(kind, Cache)] for OUT (water and foam), or one cache folder."""
+    path = Path(path)
+    if not path.exists():
+        raise FoamfxError(f"{path}: no such file or directory")
+    if (path / cache_io.MANIFEST).exists():
+        c = cache_io.open(path)
+        return [(c.kind, c)]
+    found = [(kind, cache_io.open(path, kind)) for kind in ("water", "foam") if cache_io.exists(path, kind)]
+    return found or [("water", cache_io.open(path))]
+
+
+def _counts_by_type(c, frame):
+    if "foam_type" not in c.attributes:
+        return {str(c.kind): frame.count}
+    types = np.asarray(frame["foam_type"]).astype(np.int64)
+    names = {v: k for k, v in cache_io.FOAM_TYPES.items()}
+    counts = {name: 0 for name in cache_io.FOAM_TYPES}
+    values, n = np.unique(types, return_counts=True)
+    for v, k in zip(values, n):
+        key = names.get(int(v), "other")
+        counts[key] = counts.get(key, 0) + int(k)
+    return counts
+
+
+def _cache_report(c, frame=None):
+    frames = c.frames
+    report = {"folder": str(c.folder), "kind": c.kind, "format_version": c.manifest.get("format_version"),
+              "fps": c.manifest.get("fps"), "dx": c.manifest.get("dx"),
+              "attributes": {a.name: {"dtype": a.dtype, "components": a.components, "units": a.units}
+                             for a in c.attributes.values()}}
+    span = list(range(frames[0], frames[-1] + 1)) if frames else []
+    report["frames"] = {"first": frames[0] if frames else None, "last": frames[-1] if frames else None,
+                        "count": len(frames), "missing": sorted(set(span) - set(frames))}
+    chosen = [frame] if frame is not None else frames
+    per_frame = []
+    for f in chosen:
+        fr = c[f]
+        per_frame.append({"frame": f, "time": _number(fr.time), "count": fr.count,
+                          "counts_by_type": _counts_by_type(c, fr)})
+    report["per_frame"] = per_frame
+    counts = [p["count"] for p in per_frame]
+    report["count"] = {"min": min(counts), "max": max(counts), "total": int(sum(counts))} if counts else {}
+    report["stats_frame"] = chosen[-1] if chosen else None
+    report["stats"] = {}
+    if chosen:
+        fr = c[chosen[-1]]
+        report["stats"] = {name: attribute_stats(fr[name]) for name in fr}
+    return report
+
+
+def inspect_cache(path, frame=None):
+    """Report on a cache folder (OUT, OUT/water, OUT/foam, or one frame_NNNNNN.npz).
+
+    Returns ``{"type": "cache", "path", "caches": {kind: report}}``; each
+    report has the frame range, per-frame particle counts by type and the
+    statistics of every attribute of ``frame`` (default: the last frame).
+    """
+    path = Path(path)
+    m = cache_io.FRAME_PATTERN.match(path.name)
+    if m and path.is_file():
+        path, frame = path.parent, int(m.group(1)) if frame is None else frame
+    caches = _open_caches(path)
+    return {"type": "cache", "path": str(path),
+            "caches": {kind: _cache_report(c, frame) for kind, c in caches}}
+
+
+# --- USD ----------------------------------------------------------------------------------------
+
+def _open_stage(path):
+    from pxr import Usd
+
+    path = Path(path)
+    if not path.is_file():
+        raise FoamfxError(f"{path}: no such file")
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Exception as e:  # noqa: BLE001 - pxr raises Tf.ErrorException for unreadable layers
+        why = (str(e).strip().splitlines() or [type(e).__name__])[-1].split(" : ")[-1].strip()
+        raise FoamfxError(f"{path}: not a readable USD file ({why})") from None
+    if stage is None:
+        raise FoamfxError(f"{path}: not a readable USD file")
+    return stage
+
+
+def _point_prims(stage):
+    from pxr import UsdGeom
+
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.PointBased):
+            yield prim, prim.GetAttribute("points")
+        elif prim.IsA(UsdGeom.PointInstancer):
+            yield prim, prim.GetAttribute("positions")
+
+
+def _usd_arrays(prim, time):
+    """{name: (usd type, interpolation, numpy array)} of the per-point data of ``prim`` at ``time``."""
+    from pxr import UsdGeom
+
+    out = {}
+    for name in ("points", "positions", "velocities", "accelerations", "ids", "widths", "protoIndices",
+                 "angularVelocities"):
+        attr = prim.GetAttribute(name)
+        if attr and attr.HasValue():
+            out[name] = (str(attr.GetTypeName()), None, attr.Get(time))
+    for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvars():
+        if pv.HasValue():
+            out[str(pv.GetPrimvarName())] = (str(pv.GetTypeName()), str(pv.GetInterpolation()), pv.Get(time))
+    return {k: (t, i, np.asarray(v)) for k, (t, i, v) in out.items() if v is not None}
+
+
+def inspect_usd(path, frame=None):
+    """Report on the point prims (Points, PointInstancer) of a USD file.
+
+    Per prim: the point count at every time sample and, at ``frame`` (default:
+    the last sample), the statistics of points, velocities, ids, widths and
+    every primvar.
+    """
+    from pxr import Usd, UsdGeom
+
+    stage = _open_stage(path)
+    report = {"type": "usd", "path": str(path), "start": stage.GetStartTimeCode(), "end": stage.GetEndTimeCode(),
+              "fps": stage.GetFramesPerSecond(), "time_codes_per_second": stage.GetTimeCodesPerSecond(),
+              "up_axis": str(UsdGeom.GetStageUpAxis(stage)),
+              "meters_per_unit": UsdGeom.GetStageMetersPerUnit(stage),
+              "default_prim": str(stage.GetDefaultPrim().GetPath()) if stage.GetDefaultPrim() else None,
+              "prims": {}}
+    for prim, points in _point_prims(stage):
+        samples = points.GetTimeSamples()
+        counts = [{"time": t, "count": len(points.Get(t) or [])} for t in samples]
+        if not samples:
+            counts = [{"time": None, "count": len(points.Get() or [])}]
+        time = Usd.TimeCode(frame) if frame is not None else (
+            Usd.TimeCode(samples[-1]) if samples else Usd.TimeCode.Default())
+        arrays = _usd_arrays(prim, time)
+        stats = {}
+        for name, (type_name, interpolation, values) in arrays.items():
+            stats[name] = dict(attribute_stats(values), usd_type=type_name, interpolation=interpolation)
+        report["prims"][str(prim.GetPath())] = {
+            "type": str(prim.GetTypeName()), "counts": counts,
+            "stats_time": None if time.IsDefault() else time.GetValue(), "stats": stats}
+    return report
+
+
+# --- VDB ----------------------------------------------------------------------------------------
+
+def _jsonable(v):
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (bool, int, str)) or v is None:
+        return v
+    if isinstance(v, float):
+        return _number(v)
+    return str(v)
+
+
+def inspect_vdb(path):
+    """Report on every grid of a .vdb file: name, value type, class, voxel size,
+    active voxel count, active bounding box, min/max of the active values, metadata."""
+    import pyopenvdb as vdb
+
+    path = Path(path)
+    if not path.is_file():
+        raise FoamfxError(f"{path}: no such file")
+    try:
+        grids, file_meta = vdb.readAll(str(path))
+    except Exception as e:  # noqa: BLE001 - pyopenvdb raises IOError/RuntimeError/ValueError for bad files
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise FoamfxError(f"{path}: not a readable VDB file ({why})") from None
+    report = {"type": "vdb", "path": str(path), "metadata": {k: _jsonable(v) for k, v in file_meta.items()},
+              "grids": {}}
+    for g in grids:
+        lo, hi = g.evalMinMax()
+        active = int(g.activeVoxelCount())
+        report["grids"][g.name] = {
+            "type": g.valueTypeName, "class": str(g.gridClass),
+            "voxel_size": _jsonable(tuple(g.transform.voxelSize())), "active_voxels": active,
+            "bbox": _jsonable(g.evalActiveVoxelBoundingBox()) if active else None,
+            "min": _jsonable(lo) if active else None, "max": _jsonable(hi) if active else None,
+            "background": _jsonable(g.background),
+            "metadata": {k: _jsonable(v) for k, v in g.metadata.items()}}
+    return report
+
+
+# --- dispatch, histogram, CLI ------------------------------------------------------------------
+
+def inspect_path(path, frame=None):
+    """:func:`inspect_cache`, :func:`inspect_usd` or :func:`inspect_vdb`, by what ``path`` is."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in USD_SUFFIXES:
+        return inspect_usd(path, frame)
+    if suffix in VDB_SUFFIXES:
+        return inspect_vdb(path)
+    if not path.exists():
+        raise FoamfxError(f"{path}: no such file or directory")
+    if path.is_dir() or cache_io.FRAME_PATTERN.match(path.name):
+        return inspect_cache(path, frame)
+    raise FoamfxError(f"{path}: not a cache folder, USD file ({', '.join(USD_SUFFIXES)}) or VDB file (.vdb)")
+
+
+def _histogram_values(path, attr, frame):
+    """(values, source, units, frame) for a histogram of ``attr`` from a cache or a USD file."""
+    path = Path(path)
+    if path.suffix.lower() in USD_SUFFIXES:
+        stage = _open_stage(path)
+        from pxr import Usd
+
+        for prim, points in _point_prims(stage):
+            samples = points.GetTimeSamples()
+            t = frame if frame is not None else (samples[-1] if samples else None)
+            arrays = _usd_arrays(prim, Usd.TimeCode(t) if t is not None else Usd.TimeCode.Default())
+            if attr in arrays:
+                return arrays[attr][2], str(prim.GetPath()), "", t
+        raise FoamfxError(f"{path}: {attr}: no point prim has this attribute or primvar")
+    m = cache_io.FRAME_PATTERN.match(path.name)
+    if m and path.is_file():
+        path, frame = path.parent, int(m.group(1)) if frame is None else frame
+    caches = _open_caches(path)
+    for kind, c in caches:
+        if attr in c.attributes and c.frames:
+            f = frame if frame is not None else c.frames[-1]
+            return c[f][attr], f"{kind} cache", c.attributes[attr].units, f
+    c = caches[0][1]
+    raise FoamfxError(f"{c.folder / cache_io.MANIFEST}: attributes: no {attr!r} (has {', '.join(c.attributes)})")
+
+
+def histogram(path, attr, out_png, frame=None, bins=64):
+    """Write a PNG histogram of ``attr`` (magnitude for vectors, finite values) of one frame.
+
+    Returns ``{"attribute", "frame", "count", "out"}``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    values, source, units, f = _histogram_values(path, attr, frame)
+    a = np.asarray(values, dtype=np.float64)
+    label = attr
+    if a.ndim == 2:
+        a = np.sqrt((a * a).sum(axis=1))
+        label = f"|{attr}|"
+    label += f" [{units}]" if units else ""
+    a = a[np.isfinite(a)]
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    ax.hist(a, bins=bins, color="#3a7bd5")
+    ax.set_xlabel(label)
+    ax.set_ylabel("particles")
+    ax.set_title(f"{Path(path).name} ({source}): {attr}, frame {f}, {a.size} finite values")
+    fig.tight_layout()
+    out_png = Path(out_png)
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return {"attribute": attr, "frame": f, "count": int(a.size), "out": str(out_png)}
+
+
+def _fmt(v):
+    if v is None:
+        return "-"
+    if isinstance(v, float) and v.is_integer() and abs(v) < 1e15:
+        return str(int(v))
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _stats_lines(stats, indent="    "):
+    cols = ["min", "mean", "max"] + [f"p{q}" for q in PERCENTILES] + ["nan", "inf"]
+    rows = [[name + (" |v|" if s.get("of") == "magnitude" else "")] + [_fmt(s.get(c)) for c in cols]
+            for name, s in stats.items() if "min" in s]
+    table = [["attribute"] + cols] + rows
+    widths = [max(len(r[i]) for r in table) for i in range(len(cols) + 1)]
+    return [indent + "  ".join(x.ljust(w) if i == 0 else x.rjust(w) for i, (x, w) in enumerate(zip(r, widths)))
+            for r in table]
+
+
+def format_report(report):
+    """The text ``foamfx inspect`` prints for a report of :func:`inspect_path`."""
+    lines = []
+    if report["type"] == "cache":
+        for kind, c in report["caches"].items():
+            fr = c["frames"]
+            lines.append(f"{c['folder']}: {kind} cache, format {c['format_version']}, {_fmt(c['fps'])} fps, "
+                         f"dx {_fmt(c['dx'])} m")
+            lines.append(f"  frames {fr['first']}..{fr['last']} ({fr['count']} frames"
+                         + (f", missing {fr['missing']})" if fr["missing"] else ")"))
+            per = c["per_frame"]
+            shown = per if len(per) <= 20 else per[:5] + [None] + per[-5:]
+            for p in shown:
+                if p is None:
+                    lines.append("    ...")
+                    continue
+                types = ", ".join(f"{k} {v}" for k, v in p["counts_by_type"].items())
+                lines.append(f"    frame {p['frame']:>6}  t {_fmt(p['time']):>8} s  {p['count']:>9} particles"
+                             f"  ({types})")
+            if c["stats"]:
+                lines.append(f"  attributes at frame {c['stats_frame']}:")
+                lines += _stats_lines(c["stats"])
+    elif report["type"] == "usd":
+        lines.append(f"{report['path']}: USD, time {_fmt(report['start'])}..{_fmt(report['end'])}, "
+                     f"{_fmt(report['fps'])} fps, upAxis {report['up_axis']}, "
+                     f"metersPerUnit {_fmt(report['meters_per_unit'])}")
+        for path, prim in report["prims"].items():
+            counts = ", ".join(f"{_fmt(c['time'])}: {c['count']}" for c in prim["counts"][:8])
+            more = " ..." if len(prim["counts"]) > 8 else ""
+            lines.append(f"  {path} ({prim['type']}): points per time sample {counts}{more}")
+            lines.append(f"  at time {_fmt(prim['stats_time'])}:")
+            lines += _stats_lines(prim["stats"])
+    else:
+        lines.append(f"{report['path']}: VDB, {len(report['grids'])} grids")
+        for name, g in report["grids"].items():
+            lines.append(f"  {name}: {g['type']} {g['class']}, voxel size {_fmt(g['voxel_size'][0])}, "
+                         f"{g['active_voxels']} active voxels, values {_fmt(g['min'])}..{_fmt(g['max'])}")
+    return "\n".join(lines)
+
+
+def register(sub):
+    p = sub.add_parser("inspect", help="frame range, counts and attribute statistics of a cache, USD or VDB file",
+                       description="Inspect a cache folder (OUT, OUT/water, OUT/foam), a USD file or a VDB file.")
+    p.add_argument("path", type=Path, metavar="PATH")
+    p.add_argument("--frame", type=int, help="one frame (default: counts of all frames, stats of the last)")
+    p.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (nothing else)")
+    p.add_argument("--hist", metavar="ATTR", help="write a histogram of ATTR (needs --out)")
+    p.add_argument("--out", type=Path, metavar="FILE.png", help="histogram PNG path")
+    p.set_defaults(func=_run)
+
+
+def _run(args):
+    if args.hist:
+        if args.out is None:
+            raise FoamfxError("--hist: needs --out FILE.png")
+        result = histogram(args.path, args.hist, args.out, args.frame)
+        print(json.dumps(result) if args.json else f"wrote {result['out']} ({result['count']} values of "
+              f"{result['attribute']}, frame {result['frame']})")
+        return 0
+    report = inspect_path(args.path, args.frame)
+    if args.json:
+        json.dump(report, sys.stdout, indent=2, sort_keys=True)
+        sys.stdout.write("\n")
+    else:
+        print(format_report(report))
+    return 0

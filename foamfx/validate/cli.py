@@ -1,0 +1,27 @@
+"""``foamfx validate fig5|fig6 --out DIR``: the paper's validation experiments (§5.1)."""
+
+import json
+import sys
+
+EXPERIMENTS = ("fig5", "fig6")
+
+
+def register(sub):
+    p = sub.add_parser("validate", help="run a validation experiment of the paper (fig5, fig6)",
+                       description="Run one of the paper's validation experiments and write "
+                                   "NAME.json (metrics) and NAME.png (plot) under --out.")
+    p.add_argument("experiment", choices=EXPERIMENTS)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=_run)
+
+
+def _run(args):
+    import importlib
+
+    module = importlib.import_module(f"foamfx.validate.{args.experiment}")
+    metrics = module.run(args.out, quiet=args.quiet)
+    if not args.quiet:
+        summary = {k: v for k, v in metrics.items() if k in ("experiment", "at", "final", "summary", "files")}
+        print(json.dumps(summary, indent=2), file=sys.stderr)
+    return 0

@@ -1,0 +1,237 @@
+"""Pressure projection: divergence-free results, ghost-fluid hydrostatics, warm start, errors."""
+
+import numba
+import numpy as np
+import pytest
+
+from foamfx.errors import NumericalError
+from foamfx.grid import AIR, FLUID, SOLID, MacGrid
+from foamfx.solver.pressure import PressureSolver
+
+PRECONDITIONERS = ["mic0", "jacobi"]
+GRAVITY = 9.81
+DENSITY = 1000.0
+
+
+def divergence(u, v, w, dx):
+    """Cell-centred discrete divergence (1/s)."""
+    return (np.diff(u, axis=0) + np.diff(v, axis=1) + np.diff(w, axis=2)) / dx
+
+
+def random_faces(grid, rng, two_d=False):
+    """Random face velocities with zero normal velocity on the domain walls."""
+    u = rng.normal(size=grid.u_shape)
+    v = rng.normal(size=grid.v_shape)
+    w = np.zeros(grid.w_shape) if two_d else rng.normal(size=grid.w_shape)
+    u[0], u[-1] = 0.0, 0.0
+    v[:, 0], v[:, -1] = 0.0, 0.0
+    w[:, :, 0], w[:, :, -1] = 0.0, 0.0
+    return u, v, w
+
+
+def zero_solid_faces(u, v, w, cell_type):
+    """Give faces touching a SOLID cell the (zero) solid velocity, as the solver does."""
+    solid = cell_type == SOLID
+    u[:-1][solid] = 0.0
+    u[1:][solid] = 0.0
+    v[:, :-1][solid] = 0.0
+    v[:, 1:][solid] = 0.0
+    w[:, :, :-1][solid] = 0.0
+    w[:, :, 1:][solid] = 0.0
+
+
+def pool(grid, depth_x=None, depth_y=0.5):
+    """Level set and cell types of water below y = depth_y (and left of x = depth_x)."""
+    c = grid.cell_centers()
+    phi = c[..., 1] - depth_y
+    if depth_x is not None:
+        phi = np.maximum(phi, c[..., 0] - depth_x)
+    phi = np.ascontiguousarray(phi)
+    cell_type = np.where(phi < 0.0, FLUID, AIR).astype(np.int8)
+    return phi, cell_type
+
+
+@pytest.mark.parametrize("preconditioner", PRECONDITIONERS)
+@pytest.mark.parametrize("shape", [(16, 16, 16), (32, 24, 1)])
+def test_closed_box_full_of_fluid_is_divergence_free(preconditioner, shape):
+    grid = MacGrid(shape, 1.0 / shape[0])
+    two_d = grid.is_2d
+    u, v, w = random_faces(grid, np.random.default_rng(1), two_d)
+    before = [a.copy() for a in (u, v, w)]
+    cell_type = np.full(grid.shape, FLUID, dtype=np.int8)
+    phi = np.full(grid.shape, -grid.dx)
+    solver = PressureSolver(grid, tolerance=1e-6, preconditioner=preconditioner)
+    stats = solver.project(u, v, w, cell_type, phi, dt=0.01)
+
+    assert stats.converged and stats.singular_regions == 1
+    scale = max(np.abs(a).max() for a in (u, v, w)) / grid.dx
+    assert np.abs(divergence(u, v, w, grid.dx)).max() <= 1e-4 * scale
+    # the constant null space was projected out: zero-mean pressure
+    assert abs(stats.pressure.mean()) <= 1e-9 * np.abs(stats.pressure).max()
+    # walls (Neumann) untouched; the field really changed inside
+    assert np.array_equal(u[[0, -1]], before[0][[0, -1]])
+    assert np.array_equal(v[:, [0, -1]], before[1][:, [0, -1]])
+    if two_d:
+        assert np.array_equal(w, before[2])
+    else:
+        assert np.array_equal(w[:, :, [0, -1]], before[2][:, :, [0, -1]])
+    assert np.abs(u - before[0]).max() > 0.1
+
+
+@pytest.mark.parametrize("preconditioner", PRECONDITIONERS)
+def test_half_full_box_free_surface_is_divergence_free(preconditioner):
+    grid = MacGrid((16, 16, 12), 1.0 / 16)
+    phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.47)
+    cell_type[6:9, 0:3, 4:8] = SOLID  # an obstacle inside the water
+    u, v, w = random_faces(grid, np.random.default_rng(2))
+    before = [a.copy() for a in (u, v, w)]
+    stats = PressureSolver(grid, preconditioner=preconditioner).project(
+        u, v, w, cell_type, phi, dt=0.005, density=DENSITY)
+
+    assert stats.converged and stats.singular_regions == 0
+    fluid = cell_type == FLUID
+    scale = max(np.abs(a).max() for a in (u, v, w)) / grid.dx
+    assert np.abs(divergence(u, v, w, grid.dx)[fluid]).max() <= 1e-4 * scale
+    assert np.all(stats.pressure[~fluid] == 0.0)
+    # faces between two AIR cells and faces touching a SOLID cell keep their velocity
+    air = cell_type == AIR
+    solid = cell_type == SOLID
+    untouched_u = (air[:-1] & air[1:]) | solid[:-1] | solid[1:]
+    assert np.array_equal(u[1:-1][untouched_u], before[0][1:-1][untouched_u])
+    untouched_v = (air[:, :-1] & air[:, 1:]) | solid[:, :-1] | solid[:, 1:]
+    assert np.array_equal(v[:, 1:-1][untouched_v], before[1][:, 1:-1][untouched_v])
+
+
+@pytest.mark.parametrize("preconditioner", PRECONDITIONERS)
+def test_still_pool_is_hydrostatic(preconditioner):
+    grid = MacGrid((12, 24, 6), 1.0 / 24)
+    depth = 0.43  # not on a cell centre or face: exercises the ghost-fluid fraction
+    phi, cell_type = pool(grid, depth_y=depth)
+    dt = 0.004
+    u, v, w = np.zeros(grid.u_shape), np.zeros(grid.v_shape), np.zeros(grid.w_shape)
+    v[:, 1:-1] -= GRAVITY * dt  # gravity on every interior face, walls stay 0
+    stats = PressureSolver(grid, tolerance=1e-8, preconditioner=preconditioner).project(
+        u, v, w, cell_type, phi, dt, density=DENSITY)
+
+    fluid = cell_type == FLUID
+    y = grid.cell_centers()[..., 1]
+    expected = DENSITY * GRAVITY * (depth - y)
+    assert np.allclose(stats.pressure[fluid], expected[fluid], rtol=0.02)
+    # faces touching water are at rest again (to 0.1 % of one gravity step)
+    water_v = np.zeros(grid.v_shape, dtype=bool)
+    water_v[:, :-1] |= fluid
+    water_v[:, 1:] |= fluid
+    assert np.abs(v[water_v]).max() <= 1e-3 * GRAVITY * dt
+    assert np.abs(u).max() <= 1e-3 * GRAVITY * dt and np.abs(w).max() <= 1e-3 * GRAVITY * dt
+
+
+def test_two_preconditioners_agree_and_closed_regions_are_separate():
+    """A solid wall splits the box: one sealed full region, one region with a surface."""
+    grid = MacGrid((16, 16, 4), 1.0 / 16)
+    phi, cell_type = pool(grid, depth_y=2.0)  # all fluid ...
+    phi[9:, 10:] = 0.5 * grid.dx  # ... except air on top of the right-hand part
+    cell_type[9:, 10:] = AIR
+    cell_type[8, :, :] = SOLID
+    cell_type[:8, 12, :] = SOLID  # lid on the left part: sealed region below it
+    pressures = []
+    for preconditioner in PRECONDITIONERS:
+        u, v, w = random_faces(grid, np.random.default_rng(3))
+        zero_solid_faces(u, v, w, cell_type)
+        stats = PressureSolver(grid, tolerance=1e-8, preconditioner=preconditioner).project(
+            u, v, w, cell_type, phi, dt=0.01)
+        fluid = cell_type == FLUID
+        scale = max(np.abs(a).max() for a in (u, v, w)) / grid.dx
+        assert np.abs(divergence(u, v, w, grid.dx)[fluid]).max() <= 1e-4 * scale
+        assert stats.singular_regions == 2  # sealed bottom-left, and the cells above the lid
+        pressures.append(stats.pressure.copy())
+    assert np.allclose(pressures[0], pressures[1], atol=1e-5 * np.abs(pressures[0]).max())
+
+
+def test_warm_start_reduces_iterations():
+    grid = MacGrid((24, 24, 24), 1.0 / 24)
+    phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.5)
+    rng = np.random.default_rng(4)
+    fields = random_faces(grid, rng)
+    nudge = [0.01 * rng.normal(size=a.shape) for a in fields]
+    solver = PressureSolver(grid)
+    first = solver.project(*[a.copy() for a in fields], cell_type, phi, 0.01)
+    perturbed = [a + b for a, b in zip(fields, nudge)]
+    warm = solver.project(*[a.copy() for a in perturbed], cell_type, phi, 0.01)
+    solver.reset()
+    cold = solver.project(*[a.copy() for a in perturbed], cell_type, phi, 0.01)
+    assert first.converged and warm.converged and cold.converged
+    assert warm.iterations < cold.iterations
+    assert np.allclose(warm.pressure, cold.pressure, atol=1e-4 * np.abs(cold.pressure).max())
+
+
+def test_iteration_cap_reports_not_converged():
+    grid = MacGrid((16, 16, 16), 1.0 / 16)
+    phi, cell_type = pool(grid)
+    u, v, w = random_faces(grid, np.random.default_rng(5))
+    stats = PressureSolver(grid, tolerance=1e-12, max_iterations=3).project(u, v, w, cell_type, phi, 0.01)
+    assert not stats.converged and stats.iterations == 3 and stats.residual > 1e-12
+
+
+def test_result_does_not_depend_on_thread_count():
+    grid = MacGrid((20, 20, 20), 1.0 / 20)
+    phi, cell_type = pool(grid, depth_x=0.6, depth_y=0.55)
+    results = []
+    previous = numba.get_num_threads()
+    try:
+        for threads in sorted({1, previous}):
+            numba.set_num_threads(threads)
+            for preconditioner in PRECONDITIONERS:
+                u, v, w = random_faces(grid, np.random.default_rng(6))
+                stats = PressureSolver(grid, preconditioner=preconditioner).project(
+                    u, v, w, cell_type, phi, 0.01)
+                results.append((preconditioner, stats.iterations, stats.pressure.copy(), u))
+    finally:
+        numba.set_num_threads(previous)
+    by_name = {}
+    for name, iterations, pressure, u in results:
+        if name in by_name:
+            assert by_name[name][0] == iterations
+            assert np.array_equal(by_name[name][1], pressure) and np.array_equal(by_name[name][2], u)
+        by_name[name] = (iterations, pressure, u)
+
+
+def test_nan_velocity_raises_numerical_error():
+    grid = MacGrid((8, 8, 8), 1.0 / 8)
+    phi, cell_type = pool(grid)
+    u, v, w = random_faces(grid, np.random.default_rng(7))
+    v[3, 4, 2] = np.nan
+    with pytest.raises(NumericalError, match="NaN/Inf in velocity before projection"):
+        PressureSolver(grid).project(u, v, w, cell_type, phi, 0.01)
+    v[3, 4, 2] = np.inf
+    with pytest.raises(NumericalError):
+        PressureSolver(grid, preconditioner="jacobi").project(u, v, w, cell_type, phi, 0.01)
+
+
+def test_pool_from_particles_is_hydrostatic():
+    """The whole chain: particles -> level set (radius 0.7 dx) -> cell types -> projection."""
+    from foamfx.kernels.levelset import classify_cells, particle_levelset
+
+    grid = MacGrid((8, 32, 4), 1.0 / 32)
+    depth = 0.75  # particles fill y < depth, 2 x 2 x 2 jittered per cell
+    rng = np.random.default_rng(8)
+    sub = np.stack(np.meshgrid(*[np.arange(2 * s) for s in (8, 24, 4)], indexing="ij"), -1).reshape(-1, 3)
+    x = (sub + 0.5 + 0.5 * (rng.random(sub.shape) - 0.5)) * grid.dx / 2
+    phi = np.empty(grid.shape)
+    particle_levelset(x, 0.7 * grid.dx, grid.origin_array, grid.dx, phi)
+    cell_type = np.empty(grid.shape, dtype=np.int8)
+    classify_cells(phi, np.ones(grid.shape), cell_type)
+    assert np.all(cell_type[:, :24] == FLUID) and np.all(cell_type[:, 25:] == AIR)
+
+    dt = 0.002
+    u, v, w = np.zeros(grid.u_shape), np.zeros(grid.v_shape), np.zeros(grid.w_shape)
+    v[:, 1:-1] -= GRAVITY * dt
+    stats = PressureSolver(grid, tolerance=1e-8).project(u, v, w, cell_type, phi, dt)
+    y = grid.cell_centers()[..., 1]
+    deep = y < 0.5
+    expected = DENSITY * GRAVITY * (depth - y[deep])
+    # within a few % at depth; the level set puts the surface < 0.5 dx above the particles
+    assert np.allclose(stats.pressure[deep], expected, rtol=0.05)
+    assert np.all(np.abs(stats.pressure[deep] - expected) <= DENSITY * GRAVITY * 0.5 * grid.dx)
+    slope = np.diff(stats.pressure[:, :16].mean(axis=(0, 2))) / grid.dx
+    assert np.allclose(slope, -DENSITY * GRAVITY, rtol=1e-3)
+    assert np.abs(v[:, 1:17]).max() <= 1e-3 * GRAVITY * dt  # deep water at rest

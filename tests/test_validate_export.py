@@ -1,0 +1,132 @@
+"""validate-export: clean exports pass, deliberately broken copies are caught."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from foamfx.errors import FoamfxError
+from foamfx.exporters.pipeline import export
+from foamfx.exporters.layout import usd_frame_path, vdb_frame_path
+from foamfx.exporters.validate import validate_export
+
+pytest.importorskip("pyopenvdb")
+from pxr import Sdf, Usd, UsdValidation, Vt  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def exported(foam_cache):
+    out, water, foam = foam_cache
+    export(out, usd=True, vdb=True, points=True)
+    return out
+
+
+def _broken_copy(out, tmp_path, name):
+    """A copy of the export to break; the caches come along so paths stay relative."""
+    copy = tmp_path / name
+    shutil.copytree(out, copy)
+    return copy
+
+
+def _edit_frame_layer(path, edit):
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    edit(layer)
+    layer.Save()
+    layer.Reload(True)
+
+
+def _cli(*args):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.run([sys.executable, "-m", "foamfx", *map(str, args)], capture_output=True, text=True,
+                          cwd=REPO, env=env, timeout=300)
+
+
+def test_clean_export_has_no_findings(exported):
+    assert validate_export(exported) == []
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    assert len(validators) > 10
+    layers = [exported / "usd" / "foamfx.usda"] + sorted((exported / "usd" / "frames").glob("*.usdc"))
+    for path in layers:
+        errors = [e for e in UsdValidation.ValidationContext(validators).Validate(Usd.Stage.Open(str(path)))
+                  if not e.HasNoError() and e.GetType() == UsdValidation.ValidationErrorType.Error]
+        assert errors == [], (path, [e.GetMessage() for e in errors])
+    run = _cli("validate-export", exported)
+    assert run.returncode == 0 and "valid" in run.stdout, run.stdout + run.stderr
+
+
+def test_missing_extent_is_caught(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "no_extent")
+    _edit_frame_layer(usd_frame_path(bad, 2),
+                      lambda layer: layer.GetPrimAtPath("/foamfx/water").RemoveProperty(
+                          layer.GetPropertyAtPath("/foamfx/water.extent")))
+    findings = validate_export(bad)
+    assert any("/foamfx/water.extent @t=2" in f and "not authored" in f for f in findings), findings
+    assert not any("t=1" in f or "t=3" in f for f in findings), findings
+
+
+def test_wrong_primvar_length_is_caught(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "short_primvar")
+
+    def shorten(layer):
+        attr = layer.GetAttributeAtPath("/foamfx/foam.primvars:lifespan")
+        short = Vt.FloatArray.FromNumpy(np.ones(5, dtype=np.float32))
+        layer.SetTimeSample(attr.path, 3.0, short)
+
+    _edit_frame_layer(usd_frame_path(bad, 3), shorten)
+    findings = validate_export(bad)
+    assert any("/foamfx/foam.primvars:lifespan @t=3: length 5 != 320" in f for f in findings), findings
+
+
+def test_wrong_extent_and_ids_length_are_caught(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "bad_extent")
+
+    def damage(layer):
+        layer.SetTimeSample(Sdf.Path("/foamfx/waterPoints.extent"), 1.0,
+                            Vt.Vec3fArray([(0, 0, 0), (0.5, 0.5, 0.5)]))
+        layer.SetTimeSample(Sdf.Path("/foamfx/waterPoints.ids"), 1.0, Vt.Int64Array.FromNumpy(np.arange(3)))
+
+    _edit_frame_layer(usd_frame_path(bad, 1), damage)
+    findings = validate_export(bad)
+    assert any("/foamfx/waterPoints.extent @t=1: authored" in f for f in findings), findings
+    assert any("/foamfx/waterPoints.ids @t=1: length 3 != point count 200" in f for f in findings), findings
+
+
+def test_missing_and_corrupt_vdb_files_are_caught(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "no_vdb")
+    vdb_frame_path(bad, 2).unlink()
+    path3 = vdb_frame_path(bad, 3)
+    path3.write_bytes(path3.read_bytes()[:200])
+    findings = validate_export(bad)
+    assert any("filePath @t=2" in f and "does not resolve" in f for f in findings), findings
+    assert any(str(path3) in f and ("unreadable" in f or "vdb_print" in f) for f in findings), findings
+    assert any("UnresolvableDependency" in f or "MissingReference" in f for f in findings), findings
+    run = _cli("validate-export", bad, "--quiet")
+    assert run.returncode == 1
+    lines = run.stdout.strip().splitlines()
+    assert len(lines) == len(findings) and all(line.strip() for line in lines)
+
+
+def test_wrong_grid_name_and_missing_root_metadata_are_caught(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "bad_root")
+    root = Sdf.Layer.FindOrOpen(str(bad / "usd" / "foamfx.usda"))
+    root.GetAttributeAtPath("/foamfx/volume/vel.fieldName").default = "velocity"
+    root.pseudoRoot.ClearInfo("metersPerUnit")
+    root.Save()
+    root.Reload(True)
+    findings = validate_export(bad)
+    assert any("grid 'velocity' missing" in f for f in findings), findings
+    assert any("metersPerUnit not authored" in f for f in findings), findings
+
+
+def test_nothing_exported_is_a_one_line_error(tmp_path):
+    with pytest.raises(FoamfxError, match="nothing exported"):
+        validate_export(tmp_path)
+    run = _cli("validate-export", tmp_path / "missing")
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
+    assert "missing" in run.stderr
