@@ -126,6 +126,7 @@ class SolverSection(_Model):
     gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2
     density: float = Field(1000.0, gt=0)  # kg/m^3
     advection: Literal["rk2", "euler"] = "rk2"
+    separation: bool = True  # spread particles packed into overfull cells (keeps volume)
     pressure: PressureSection = PressureSection()
 
     @model_validator(mode="after")

@@ -66,16 +66,25 @@ def advance_positions(x, vel, dt, out):
 
 
 @njit_parallel
-def clamp_to_box(x, vel, lower, upper):
-    """Keep particles inside [lower, upper] (m); zero the velocity component that left."""
+def reflect_into_box(x, vel, lower, upper):
+    """Keep particles inside [lower, upper] (m) by mirroring them at the bounds.
+
+    A particle that crossed a bound by d is put back d inside it (at most
+    half the box), and the velocity component that carried it out is zeroed.
+    Mirroring rather than clamping keeps particles that hit a wall together
+    from being stacked onto one plane, which would pack them ever denser and
+    lose volume. A zero-width axis (the 2D slab's z) pins that coordinate.
+    """
     for p in prange(x.shape[0]):
         for a in range(3):
-            if x[p, a] < lower[a]:
-                x[p, a] = lower[a]
+            lo = lower[a]
+            hi = upper[a]
+            if x[p, a] < lo:
+                x[p, a] = min(2.0 * lo - x[p, a], 0.5 * (lo + hi))
                 if vel[p, a] < 0.0:
                     vel[p, a] = 0.0
-            elif x[p, a] > upper[a]:
-                x[p, a] = upper[a]
+            elif x[p, a] > hi:
+                x[p, a] = max(2.0 * hi - x[p, a], 0.5 * (lo + hi))
                 if vel[p, a] > 0.0:
                     vel[p, a] = 0.0
 
@@ -123,3 +132,52 @@ def max_speed(v):
     partial = np.zeros((v.shape[0] + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK)
     _max_norm_blocks(v, partial)
     return float(np.sqrt(partial.max()))
+
+
+@njit_parallel
+def separate_clumps(x, cell_start, nx, ny, nz, threshold, spacing, out):
+    """Displacements (m) that spread particles packed into overfull cells.
+
+    x : (n, 3) float64 sorted by cell; cell_start : (nx*ny*nz + 1,) int64.
+    For every particle of a cell holding more than ``threshold`` particles,
+    each neighbour (same or adjacent cell) closer than ``spacing`` pushes it
+    away by half the overlap. out : (n, 3) float64, zero for everyone else.
+
+    The interpolated MAC velocity is not divergence-free point by point, so
+    slow water drifts into stagnation points near the floor and packs there:
+    the one place FLIP loses volume. Only packed cells pay for this pass.
+    """
+    for c in prange(nx * ny * nz):
+        first, last = cell_start[c], cell_start[c + 1]
+        if last - first <= threshold:
+            for p in range(first, last):
+                out[p, 0] = 0.0
+                out[p, 1] = 0.0
+                out[p, 2] = 0.0
+            continue
+        i = c // (ny * nz)
+        j = (c // nz) % ny
+        k = c % nz
+        for p in range(first, last):
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            for a in range(max(i - 1, 0), min(i + 2, nx)):
+                for b in range(max(j - 1, 0), min(j + 2, ny)):
+                    for d in range(max(k - 1, 0), min(k + 2, nz)):
+                        cc = (a * ny + b) * nz + d
+                        for q in range(cell_start[cc], cell_start[cc + 1]):
+                            if q == p:
+                                continue
+                            rx = x[p, 0] - x[q, 0]
+                            ry = x[p, 1] - x[q, 1]
+                            rz = x[p, 2] - x[q, 2]
+                            r = math.sqrt(rx * rx + ry * ry + rz * rz)
+                            if r < spacing and r > 1e-12:
+                                push = 0.5 * (spacing - r) / r
+                                sx += push * rx
+                                sy += push * ry
+                                sz += push * rz
+            out[p, 0] = sx
+            out[p, 1] = sy
+            out[p, 2] = sz

@@ -285,3 +285,4 @@ def subtract_gradient_axis(pressure, cell_type, phi, theta_min, scale, axis, fac
                 elif ta == AIR and tb == FLUID:
                     theta = ghost_theta(phi[i, j, k], phi[ia, ja, ka], theta_min)
                     face[i, j, k] -= scale * pressure[i, j, k] / theta
+

@@ -276,6 +276,8 @@ class FlipSolver:
         p = self.particles
         transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
                                   self.params.advection == "rk2", self.planar)
+        if self.params.separation:
+            self._separate_clumps()
         if len(self.colliders):
             self.colliders.push_out(p.x, p.v, self.particle_radius, t_new, 2 if self.planar else 3)
         margin = np.full(3, self.particle_radius)
@@ -283,7 +285,22 @@ class FlipSolver:
         upper = g.upper - margin
         if self.planar:
             lower[2] = upper[2] = g.mid_plane_z()
-        pk.clamp_to_box(p.x, p.v, lower, upper)
+        pk.reflect_into_box(p.x, p.v, lower, upper)
+
+    def _separate_clumps(self):
+        """Spread particles packed above twice the nominal 8 per cell (positions only).
+
+        Uses this substep's cell sort: clumps sit in slow water, so the cells
+        found before advection still hold each clumped particle's neighbours,
+        and no second sort is paid for.
+        """
+        g = self.grid
+        p = self.particles
+        shift = np.empty_like(p.x)
+        pk.separate_clumps(p.x, self.cell_start, g.nx, g.ny, g.nz, 16, 0.5 * g.dx, shift)
+        if self.planar:
+            shift[:, 2] = 0.0
+        p.x += shift
 
     def _check_finite(self, stage, name, array):
         bad = pk.count_nonfinite(array)
