@@ -117,7 +117,7 @@ class PressureSection(_Model):
 
 class SolverSection(_Model):
     transfer: Literal["apic", "flip"] = "apic"
-    flip_ratio: float = Field(0.95, ge=0, le=1)  # share of FLIP update in the velocity blend
+    flip_ratio: float = Field(0.0, ge=0, le=1)  # share of FLIP's incremental update in the velocity
     cfl: float = Field(5.0, gt=0)
     min_substeps: int = Field(1, ge=1)
     max_substeps: int = Field(6, ge=1)

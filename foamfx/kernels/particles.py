@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit, njit_parallel, prange
+from foamfx._jit import REDUCTION_BLOCK, njit_parallel, prange
 
 
 @njit_parallel
@@ -20,25 +20,6 @@ def cell_index(x, origin, dx, nx, ny, nz, out):
         out[p] = (i * ny + j) * nz + k
 
 
-@njit
-def counting_sort(keys, nkeys, order, start):
-    """Stable counting sort of integer ``keys`` in [0, nkeys).
-
-    order : (n,) int64 out, particle indices in key order (ties keep input order)
-    start : (nkeys + 1,) int64 out, ``order[start[c]:start[c+1]]`` have key c
-    """
-    start[:] = 0
-    for p in range(keys.shape[0]):
-        start[keys[p] + 1] += 1
-    for c in range(nkeys):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    for p in range(keys.shape[0]):
-        c = keys[p]
-        order[fill[c]] = p
-        fill[c] += 1
-
-
 @njit_parallel
 def gather_rows(src, order, dst):
     """dst[i] = src[order[i]] for 2D arrays (n, m)."""
@@ -51,6 +32,8 @@ def gather_rows(src, order, dst):
 
 def permute(array, order):
     """A copy of ``array`` with rows in ``order`` (any trailing shape, any dtype)."""
+    if array.shape[0] == 0:
+        return array.copy()
     flat = array.reshape(array.shape[0], -1)
     out = np.empty_like(flat)
     gather_rows(flat, order, out)

@@ -123,7 +123,8 @@ class EmitterSet:
             if members.size:
                 inside = members[volume.phi(particles.x[members], t) < 0.0]
                 particles.v[inside] = self._velocity(i, particles.x[inside], t)
-                particles.C[inside] = 0.0
+                if not particles.affine_dropped:
+                    particles.C[inside] = 0.0
             # refill cells that ran dry
             x = samples_in_cells(cells[counts < 4], self.grid, rng, self.jitter)
             x = x[(volume.phi(x, t) < 0.0) & _keep_clear_of_solids(x, self.colliders, self.radius, t)]

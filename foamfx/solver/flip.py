@@ -31,6 +31,7 @@ from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
 from foamfx.kernels import transfer
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
+from foamfx.kernels.hashgrid import counting_sort
 from foamfx.kernels.levelset import classify_cells, particle_levelset_sorted
 from foamfx.solver.emitters import EmitterSet, seed_fluid_blocks
 from foamfx.solver.forces import ForceField
@@ -121,6 +122,7 @@ class FlipSolver:
         self.solid_phi = np.full(g.shape, np.inf)
         self.cell_type = np.zeros(g.shape, dtype=np.int8)
         self.cell_start = np.zeros(g.nx * g.ny * g.nz + 1, dtype=np.int64)
+        self._unused_affine = np.zeros((1, 3, 3), dtype=np.float32)
 
     def initialize(self):
         """Seed the scene's fluid blocks at t = 0."""
@@ -200,8 +202,10 @@ class FlipSolver:
             self._enforce_solids(t + dt)
         with self._stage("g2p", sec):
             v_before = p.v.copy() if self.angular is not None else None
+            # a dropped C is a read-only view; g2p then writes nothing to its stand-in
+            affine_out = self._unused_affine if p.affine_dropped else p.C
             transfer.g2p(p.x, *self.faces, *self.faces_old, g.origin_array, g.dx, dt, self.flip_ratio,
-                         self.track_affine, self.planar, p.v, p.C, p.d)
+                         self.track_affine, self.planar, p.v, affine_out, p.d)
             self._check_finite("g2p", "velocity", p.v)
         with self._stage("angular", sec):
             if self.angular is not None:
@@ -233,10 +237,12 @@ class FlipSolver:
     def _sort(self):
         g = self.grid
         p = self.particles
+        if not self.track_affine and not p.affine_dropped and len(p):
+            p.drop_affine()  # nothing reads C: do not store or permute it
         keys = np.empty(len(p), dtype=np.int64)
         pk.cell_index(p.x, g.origin_array, g.dx, g.nx, g.ny, g.nz, keys)
         order = np.empty(len(p), dtype=np.int64)
-        pk.counting_sort(keys, g.nx * g.ny * g.nz, order, self.cell_start)
+        counting_sort(keys, g.nx * g.ny * g.nz, self.cell_start, order)
         p.reorder(order)
 
     def _slab_start(self):

@@ -11,6 +11,11 @@ import numpy as np
 from foamfx.kernels.particles import permute
 
 
+def _zero_affine(n):
+    view = np.broadcast_to(np.zeros((1, 3, 3), dtype=np.float32), (n, 3, 3))
+    return view
+
+
 @dataclass
 class Particles:
     """Water particles. n rows everywhere.
@@ -49,22 +54,41 @@ class Particles:
     def arrays(self):
         return {name: getattr(self, name) for name in self.names()}
 
+    @property
+    def affine_dropped(self):
+        """True when C is a shared zero view (a solver that never reads C)."""
+        return self.C.ndim == 3 and self.C.shape[0] > 0 and self.C.strides[0] == 0
+
+    def drop_affine(self):
+        """Replace C by a read-only zero view: saves 36 bytes per particle.
+
+        For plain FLIP/PIC transfers with the torque source, nothing reads or
+        writes C; every operation below keeps a dropped C dropped.
+        """
+        self.C = _zero_affine(len(self))
+
+    def _each(self, make):
+        dropped = self.affine_dropped
+        for name in self.names():
+            if name == "C" and dropped:
+                continue
+            setattr(self, name, make(name, getattr(self, name)))
+        if dropped:
+            self.drop_affine()
+
     def reorder(self, order):
         """Permute every array into ``order`` (int64 indices)."""
-        for name in self.names():
-            setattr(self, name, permute(getattr(self, name), order))
+        self._each(lambda name, a: permute(a, order))
 
     def append(self, other):
         if len(self) == 0:  # adopt the arrays: no copy of a freshly seeded block
             for name in self.names():
                 setattr(self, name, getattr(other, name))
             return
-        for name in self.names():
-            setattr(self, name, np.concatenate([getattr(self, name), getattr(other, name)]))
+        self._each(lambda name, a: np.concatenate([a, getattr(other, name)]))
 
     def select(self, mask):
-        for name in self.names():
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[mask]))
+        self._each(lambda name, a: np.ascontiguousarray(a[mask]))
 
     @classmethod
     def from_arrays(cls, arrays):
