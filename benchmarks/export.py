@@ -89,8 +89,6 @@ def water_particles(n, resolution, dx, seed=0):
 
 def _case(case, params):
     """Run one case in this process; return its result row."""
-    import numpy as np
-
     from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
     from foamfx.exporters.layout import ParticleSet
 

@@ -94,7 +94,7 @@ def run(args):
                 raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         if not args.no_angular:
-            plain, with_am = rows[-2], rows[-1]
+            with_am = rows[-1]
             with_am["angular_share"] = with_am["angular_s"] / (with_am["substep_s"] - with_am["angular_s"])
     return rows
 

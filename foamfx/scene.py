@@ -312,11 +312,3 @@ def load(path, preset=None):
             raise SceneError(f"{where}: colliders.{i}.solid.file: mesh file "
                              f"{scene.resolve(collider.solid.file)} not found")
     return scene
-
-
-def preset_names(path):
-    try:
-        raw = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return []
-    return sorted(raw.get("presets", {}))

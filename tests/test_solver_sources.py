@@ -1,7 +1,6 @@
 """Emitters, the tornado force field and mesh colliders inside the solver."""
 
 import numpy as np
-import pytest
 
 from foamfx.solver.flip import FlipSolver
 from foamfx.validate.common import scene_from_dict

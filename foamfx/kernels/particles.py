@@ -41,14 +41,6 @@ def permute(array, order):
 
 
 @njit_parallel
-def advance_positions(x, vel, dt, out):
-    """Explicit Euler drift: out = x + dt * vel. (n, 3) float64, m and m/s."""
-    for p in prange(x.shape[0]):
-        for a in range(3):
-            out[p, a] = x[p, a] + dt * vel[p, a]
-
-
-@njit_parallel
 def reflect_into_box(x, vel, lower, upper):
     """Keep particles inside [lower, upper] (m) by mirroring them at the bounds.
 

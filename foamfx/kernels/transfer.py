@@ -186,18 +186,6 @@ def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affi
 
 
 @njit_parallel
-def sample_velocity(x, u, v, w, origin, dx, out):
-    """Trilinear MAC velocity at points. x (n, 3) float64 m; out (n, 3) float64 m/s."""
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    for p in prange(x.shape[0]):
-        px, py, pz = x[p, 0], x[p, 1], x[p, 2]
-        for a in range(3):
-            grid = u if a == 0 else (v if a == 1 else w)
-            val, _, _, _, _ = _gather_component(grid, grid, a, px, py, pz, ox, oy, oz, dx, False, False)
-            out[p, a] = val
-
-
-@njit_parallel
 def advect_particles(x, u, v, w, origin, dx, dt, midpoint, planar):
     """Move particles through the MAC velocity field, in place.
 

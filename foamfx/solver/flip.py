@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from foamfx.errors import NumericalError
-from foamfx.grid import FLUID, SOLID, MacGrid
+from foamfx.grid import SOLID, MacGrid
 from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
 from foamfx.kernels import transfer
@@ -39,9 +39,6 @@ from foamfx.solver.geometry import build_colliders
 from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
 from foamfx.solver.timestep import substep_count
-
-STAGES = ("emit", "sort", "p2g", "classify", "forces", "pressure", "extrapolate", "g2p",
-          "angular", "advect")
 
 
 def make_grid(domain):
@@ -327,6 +324,3 @@ class FlipSolver:
         p = self.particles
         return {"id": p.id, "position": p.x, "velocity": p.v, "omega": self.omega(),
                 "angular_momentum": p.L, "acceleration": p.d}
-
-    def fluid_cell_count(self):
-        return int((self.cell_type == FLUID).sum())
