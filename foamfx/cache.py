@@ -24,7 +24,6 @@ This module imports nothing from the solver: foam, exporters and the renderer
 depend on it, never on :mod:`foamfx.solver`.
 """
 
-import builtins
 import json
 import re
 import zipfile
@@ -305,7 +304,3 @@ def exists(path, kind="water"):
     """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
     path = Path(path)
     return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()
-
-
-# keep the builtin reachable for code in this module that needs it
-_builtin_open = builtins.open
