@@ -94,8 +94,11 @@ def run(args):
                 raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         if not args.no_angular:
-            with_am = rows[-1]
-            with_am["angular_share"] = with_am["angular_s"] / (with_am["substep_s"] - with_am["angular_s"])
+            # issue #3's measure: the stage's cost per substep over the substep without it;
+            # added_share also counts what the stage costs the other stages (cache, memory)
+            without, with_am = rows[-2], rows[-1]
+            with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
+            with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
     return rows
 
 

@@ -8,12 +8,13 @@ import pytest
 
 from foamfx.errors import NumericalError, SceneError
 from foamfx.kernels import angular as ak
+from foamfx.kernels import angular_grid as ag
 from foamfx.solver.angular import AngularMomentumStage
 
 DX = 0.02
 H = 2.0 * DX
 MASS = 8e-6  # kg
-TORQUES = {"exact": ak.torque_exact, "grid": ak.torque_grid}
+TORQUES = {"exact": ak.torque_exact, "grid": ag.torque_grid}
 
 
 def skew_matrix(w):
@@ -31,9 +32,13 @@ def lattice(half_steps, spacing, centre=(0.0, 0.0, 0.0)):
     return pts + np.asarray(centre)
 
 
-def product_kernel_torque(x, f, h):
-    """Brute-force Eq. (11) with W(p, n) = sum_i N_i(x_p) N_i(x_n) / normalisation."""
+def product_kernel_torque(x, f, h, origin=(0.0, 0.0, 0.0)):
+    """Brute-force Eq. (11) with W(p, n) = sum_i N_i(x_p) N_i(x_n) / normalisation.
+
+    The tent lattice has spacing h/2 and a node at ``origin``.
+    """
     s = 0.5 * h
+    x = x - np.asarray(origin)  # lever arms and tents only see differences
     lo = np.floor(x.min(0) / s) - 1
     hi = np.floor(x.max(0) / s) + 2
     axes = [np.arange(lo[a], hi[a] + 1) * s for a in range(3)]
@@ -164,8 +169,66 @@ def test_grid_method_equals_brute_force_product_kernel(offset):
     x = rng.random((300, 3)) * [0.16, 0.1, 0.12] + offset
     force = rng.normal(size=(300, 3))
     expected = product_kernel_torque(x, force, H)
-    tau = ak.torque_grid(x, force, H)
+    tau = ag.torque_grid(x, force, H)
     np.testing.assert_allclose(tau, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+
+
+def sorted_by_grid(x, origin, dx, dims):
+    """x in the FLIP solver's cell order, and that order as a CellSort."""
+    from foamfx.kernels.hashgrid import counting_sort
+    from foamfx.kernels.particles import cell_index
+
+    keys = np.empty(len(x), dtype=np.int64)
+    cell_index(x, np.asarray(origin, dtype=np.float64), dx, *dims, keys)
+    start = np.empty(int(np.prod(dims)) + 1, dtype=np.int64)
+    order = np.empty(len(x), dtype=np.int64)
+    counting_sort(keys, int(np.prod(dims)), start, order)
+    return x[order], ag.CellSort(start, origin, dx, dims)
+
+
+def test_grid_method_reuses_the_solver_cell_sort_bit_identically():
+    # a grid whose origin is not a node of the world-anchored lattice, particles
+    # in part of it: the box the kernels walk is a sub-box of the grid
+    origin, dims = (0.013, -0.2, 0.3), (12, 9, 10)
+    rng = np.random.default_rng(14)
+    x = origin + rng.random((800, 3)) * [4 * DX, 3 * DX, 5 * DX] + [2 * DX, 3 * DX, DX]
+    x, cells = sorted_by_grid(x, origin, DX, dims)
+    force = rng.normal(size=x.shape)
+    via_sort = ag.torque_grid(x, force, H, cells=cells)
+    assert np.array_equal(via_sort, ag.torque_grid(x, force, H, origin=origin))
+    expected = product_kernel_torque(x, force, H, origin)
+    np.testing.assert_allclose(via_sort, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+    # another support is another lattice: the cell sort is not used
+    assert np.array_equal(ag.torque_grid(x, force, 1.5 * H, cells=cells),
+                          ag.torque_grid(x, force, 1.5 * H))
+
+
+@pytest.mark.parametrize("cells_x", [1, 2, 3, 4, 5, 6, 7])
+def test_grid_method_covers_every_cell_for_any_box_width(cells_x):
+    # the node pass works in two-cell slabs of two colours: odd and even widths,
+    # one slab or several, must each cover every cell once and sum from zero
+    rng = np.random.default_rng(20 + cells_x)
+    x = (rng.random((120, 3)) * [cells_x, 2, 2] + 0.01) * 0.5 * H
+    force = rng.normal(size=x.shape)
+    work = {"nodes": np.full(10_000, np.nan)}  # stale scratch must not leak into the sums
+    expected = product_kernel_torque(x, force, H)
+    tau = ag.torque_grid(x, force, H, work=work)
+    np.testing.assert_allclose(tau, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+
+
+def test_cell_sort_path_keeps_uniform_force_torque_free_for_clamped_particles():
+    # particles a little outside the grid are counted in its edge cells, so their
+    # positions in the cell leave [0, 1]; the factorisation must still be exact
+    origin, dims = (0.0, 0.0, 0.0), (6, 6, 6)
+    rng = np.random.default_rng(15)
+    x = rng.random((2000, 3)) * 6 * DX
+    x[:50, 1] = -0.3 * DX * rng.random(50)
+    x[50:100, 0] = 6 * DX * (1.0 + 0.2 * rng.random(50))
+    x, cells = sorted_by_grid(x, origin, DX, dims)
+    force = np.tile([[1.0, -3.0, 0.5]], (len(x), 1))
+    tau = ag.torque_grid(x, force, H, cells=cells)
+    assert np.isfinite(tau).all()
+    assert np.abs(tau).max() < 1e-12 * 3.0 * H
 
 
 def test_grid_method_is_deterministic_across_thread_counts():
@@ -175,10 +238,10 @@ def test_grid_method_is_deterministic_across_thread_counts():
     threads = numba.get_num_threads()
     try:
         numba.set_num_threads(1)
-        serial = ak.torque_grid(x, force, H)
+        serial = ag.torque_grid(x, force, H)
     finally:
         numba.set_num_threads(threads)
-    parallel = ak.torque_grid(x, force, H, work={})
+    parallel = ag.torque_grid(x, force, H, work={})
     assert np.array_equal(serial, parallel)
 
 

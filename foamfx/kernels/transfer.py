@@ -145,15 +145,16 @@ def _gather_component(grid, grid_old, a, px, py, pz, ox, oy, oz, dx, want_grad, 
 
 @njit_parallel
 def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affine, planar,
-        vel, C, accel):
-    """Grid to particles: ``vel <- r (vel + du) + (1 - r) v_pic``, and ``C <- grad v``.
+        vel, vel_out, C, accel):
+    """Grid to particles: ``vel_out <- r (vel + du) + (1 - r) v_pic``, and ``C <- grad v``.
 
     x : (n, 3) float64, m
     u, v, w : face velocities after projection (float64, m/s); ``*_old`` before forces
     flip_ratio : r in [0, 1]; 0 is pure (A)PIC
     update_affine : write C (n, 3, 3) float32 (APIC rows c_a = grad v_a, 1/s)
     planar : 2D slab run: z velocity and every z derivative are zeroed
-    vel : (n, 3) float64 in/out, m/s
+    vel : (n, 3) float64, m/s, the particles' velocity before the update
+    vel_out : (n, 3) float64 out, m/s; may be ``vel`` itself (in place)
     accel : (n,) float32 out, d = |v(n+1) - v(n)| / dt, m/s^2 (paper §3.1.1)
     """
     ox, oy, oz = origin[0], origin[1], origin[2]
@@ -168,20 +169,21 @@ def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affi
             val, gx, gy, gz, delta = _gather_component(grid, old, a, px, py, pz, ox, oy, oz, dx,
                                                        update_affine, want_delta)
             if planar and a == 2:
-                vel[p, 2] = 0.0
+                after = 0.0
                 val = 0.0
                 gx = 0.0
                 gy = 0.0
                 gz = 0.0
             else:
-                vel[p, a] = flip_ratio * (vel[p, a] + delta) + (1.0 - flip_ratio) * val
+                after = flip_ratio * (before + delta) + (1.0 - flip_ratio) * val
+            vel_out[p, a] = after
             if planar:
                 gz = 0.0
             if update_affine:
                 C[p, a, 0] = gx
                 C[p, a, 1] = gy
                 C[p, a, 2] = gz
-            change += (vel[p, a] - before) ** 2
+            change += (after - before) ** 2
         accel[p] = math.sqrt(change) / dt
 
 

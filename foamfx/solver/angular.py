@@ -15,7 +15,7 @@ Where it sits in a substep::
     dv = stage.feedback_velocity(x, v, L, dt)   # None unless feedback is on
     if dv is not None:
         v += dv                         # omega acts on the water (paper Fig. 5a)
-    stage.step(x, v_before, v, dv_ext, dt, L, C)
+    stage.step(x, v_before, v, dv_ext, dt, L, C, cells)  # cells: the solver's cell sort
     omega = stage.omega(L, C)           # when writing a cache frame
 
 With feedback off (the default) the stage never changes x, v or C.
@@ -29,6 +29,7 @@ import numpy as np
 
 from foamfx.errors import NumericalError, SceneError
 from foamfx.kernels import angular as kernels
+from foamfx.kernels import angular_grid
 
 SOURCES = ("torque", "apic")
 METHODS = ("grid", "exact")
@@ -118,7 +119,7 @@ class AngularMomentumStage:
         """Scalar moment of inertia I = k m of one particle, kg m^2 (Eq. 13)."""
         return self.inertia_factor * self.particle_mass
 
-    def step(self, x, v_before, v_after, dv_ext, dt, L, C=None):
+    def step(self, x, v_before, v_after, dv_ext, dt, L, C=None, cells=None):
         """Advance L over one substep of ``dt`` seconds, in place.
 
         x : (n, 3) float64, m, positions the forces act at (end of substep);
@@ -127,7 +128,10 @@ class AngularMomentumStage:
         change due to body forces (gravity dt, force fields), excluded from f;
         dt : s; L : (n, 3) float64, kg m^2/s, updated in place;
         C : (n, 3, 3) float32 or float64, 1/s, APIC affine matrices (read by source
-        "apic" only).
+        "apic" only);
+        cells : optional :class:`foamfx.kernels.angular_grid.CellSort` the particles
+        are sorted by (the solver's grid); the grid method then skips its own
+        sort when the lattice is that grid (support 2), which is most of its cost.
         """
         t0 = time.perf_counter()
         dt = float(dt)
@@ -146,7 +150,7 @@ class AngularMomentumStage:
             bad = n - int(np.isfinite(L).all(axis=1).sum())
             self.timings["apic"] = time.perf_counter() - t0
         else:
-            bad = self._torque_step(x, v_before, v_after, dv_ext, dt, L, n)
+            bad = self._torque_step(x, v_before, v_after, dv_ext, dt, L, n, cells)
         self.timings["total"] = time.perf_counter() - t0
         if bad:
             raise NumericalError(
@@ -154,7 +158,7 @@ class AngularMomentumStage:
                 f"substep (dt={dt:g} s, source {self.source}); a velocity, force or C "
                 "upstream is NaN or Inf")
 
-    def _torque_step(self, x, v_before, v_after, dv_ext, dt, L, n):
+    def _torque_step(self, x, v_before, v_after, dv_ext, dt, L, n, cells):
         x = _vectors("x", x, n)
         v_before = _vectors("v_before", v_before, n)
         v_after = _vectors("v_after", v_after, n)
@@ -166,12 +170,20 @@ class AngularMomentumStage:
                              f"got {dv_ext.shape}")
         timings = self.timings
         t0 = time.perf_counter()
+        if self.method == "grid":
+            # particles in the solver's cell order: force and L updates fused into the two passes
+            bad = angular_grid.integrate_presorted(x, v_before, v_after, dv_ext, self.particle_mass,
+                                                   dt, self.h, self.damping, cells, L,
+                                                   work=self._work, timings=timings)
+            if bad is not None:
+                timings["torque"] = time.perf_counter() - t0
+                return bad
         force = kernels.scratch(self._work, "force", (n, 3))
         kernels.substep_force(v_before, v_after, dv_ext, self.particle_mass, dt, force)
         t1 = time.perf_counter()
         tau = kernels.scratch(self._work, "tau", (n, 3))
         if self.method == "grid":
-            kernels.torque_grid(x, force, self.h, out=tau, work=self._work, timings=timings)
+            angular_grid.torque_grid(x, force, self.h, out=tau, work=self._work, timings=timings)
         else:
             kernels.torque_exact(x, force, self.h, out=tau)
         t2 = time.perf_counter()

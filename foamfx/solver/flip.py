@@ -30,6 +30,7 @@ from foamfx.grid import SOLID, MacGrid
 from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
 from foamfx.kernels import transfer
+from foamfx.kernels.angular_grid import CellSort
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
 from foamfx.kernels.hashgrid import counting_sort
 from foamfx.kernels.levelset import classify_cells, particle_levelset_sorted
@@ -120,6 +121,7 @@ class FlipSolver:
         self.cell_type = np.zeros(g.shape, dtype=np.int8)
         self.cell_start = np.zeros(g.nx * g.ny * g.nz + 1, dtype=np.int64)
         self._unused_affine = np.zeros((1, 3, 3), dtype=np.float32)
+        self._spare = None  # velocity rows g2p writes into when the angular stage keeps the old ones
 
     def initialize(self):
         """Seed the scene's fluid blocks at t = 0."""
@@ -198,11 +200,13 @@ class FlipSolver:
                 extrapolate_velocity(face, self.valid[axis], layers)
             self._enforce_solids(t + dt)
         with self._stage("g2p", sec):
-            v_before = p.v.copy() if self.angular is not None else None
             # a dropped C is a read-only view; g2p then writes nothing to its stand-in
             affine_out = self._unused_affine if p.affine_dropped else p.C
+            v_before = p.v
+            if self.angular is not None:  # the stage needs both: write the new v elsewhere
+                p.v = self._spare_velocity(len(p))
             transfer.g2p(p.x, *self.faces, *self.faces_old, g.origin_array, g.dx, dt, self.flip_ratio,
-                         self.track_affine, self.planar, p.v, affine_out, p.d)
+                         self.track_affine, self.planar, v_before, p.v, affine_out, p.d)
             self._check_finite("g2p", "velocity", p.v)
         with self._stage("angular", sec):
             if self.angular is not None:
@@ -217,8 +221,12 @@ class FlipSolver:
                                                              self.planar, dv_ext)
                 else:  # gravity alone is one vector
                     dv_ext = self.forces.gravity * dt
-                self.angular.step(p.x, v_before, p.v, dv_ext, dt, p.L, p.C)
-                del v_before, dv_ext
+                # p.x is still in this substep's cell order: the grid method reuses it
+                cells = CellSort(self.cell_start, g.origin_array, g.dx, g.shape)
+                self.angular.step(p.x, v_before, p.v, dv_ext, dt, p.L, p.C, cells)
+                self._spare = v_before  # next substep's g2p output: no fresh pages to fault in
+                del dv_ext
+            del v_before
         with self._stage("advect", sec):
             self._advect(dt, t + dt)
             self._check_finite("advect", "position", p.x)
@@ -268,6 +276,14 @@ class FlipSolver:
             extrapolate_velocity(num, valid, 2)
         if self.planar:
             self.faces[2][...] = 0.0
+
+    def _spare_velocity(self, n):
+        """An (n, 3) float64 array g2p can write the new velocities into."""
+        spare = self._spare
+        if spare is None or spare.shape[0] != n:
+            spare = np.empty((n, 3))
+        self._spare = None
+        return spare
 
     def _enforce_solids(self, t):
         self.colliders.face_velocities(t, self.solid_phi, *self.solid_faces)
