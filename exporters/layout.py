@@ -64,29 +64,6 @@ def list_frames(folder, pattern):
     return dict(sorted(found.items()))
 
 
-def parse_frames(text):
-    """``"A:B"`` (inclusive), ``"A:"``, ``":B"`` or ``"A"`` -> (first, last), None = open."""
-    if text is None:
-        return None
-    m = re.fullmatch(r"\s*(-?\d+)?\s*(:)?\s*(-?\d+)?\s*", str(text))
-    if not m or (m.group(1) is None and m.group(3) is None):
-        raise FoamfxError(f"--frames: {text!r} is not A:B, A:, :B or A (whole frame numbers)")
-    first = int(m.group(1)) if m.group(1) is not None else None
-    last = int(m.group(3)) if m.group(3) is not None else None
-    if m.group(2) is None:
-        last = first
-    if first is not None and last is not None and first > last:
-        raise FoamfxError(f"--frames: {text!r}: first frame {first} is after last frame {last}")
-    return first, last
-
-
-def select_frames(frames, span):
-    if span is None:
-        return list(frames)
-    first, last = span
-    return [f for f in frames if (first is None or f >= first) and (last is None or f <= last)]
-
-
 def open_caches(out_dir):
     """``{kind: Cache}`` for the water and foam caches found in ``out_dir``."""
     out_dir = Path(out_dir)
@@ -163,7 +140,7 @@ def empty_set(cache, frame):
 
 def load_set(cache, frame):
     """Read one frame of ``cache`` as a :class:`ParticleSet` (CacheError on bad data)."""
-    if frame not in set(cache.frames):
+    if not cache.has_frame(frame):
         return empty_set(cache, frame)
     fr = cache[frame]
     arrays = {}

@@ -13,6 +13,7 @@ from pathlib import Path
 from foamfx.atomic import remove_stale_temporaries
 from foamfx.errors import FoamfxError
 from foamfx.exporters import layout
+from foamfx.frames import parse_frames, select_frames
 
 
 @dataclass
@@ -63,7 +64,7 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
     """
     out_dir = Path(out_dir)
     caches = layout.open_caches(out_dir)
-    span = frames if isinstance(frames, tuple) or frames is None else layout.parse_frames(frames)
+    span = frames if isinstance(frames, tuple) else parse_frames(frames)
     if vdb:
         from foamfx.exporters.vdb import GridSettings, require_pyopenvdb, write_vdb_frame
 
@@ -79,7 +80,7 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
     settings = layout.stage_settings(caches)
 
     available = sorted(set().union(*(c.frames for c in caches.values())))
-    selected = layout.select_frames(available, span)
+    selected = select_frames(available, span)
     if not selected:
         have = f"{available[0]}..{available[-1]}" if available else "none"
         raise FoamfxError(f"{out_dir}: no cache frames in --frames {frames} (frames: {have})")

@@ -25,15 +25,16 @@ import numpy as np
 
 from foamfx.errors import FoamfxError
 from foamfx.exporters.layout import ROOT_NAME, STEM, USD_FRAME_PATTERN, VDB_FRAME_PATTERN, list_frames
+from foamfx.exporters.usd_root import FIELD_CLASS, FIELD_TYPE
 
 #: Per-particle schema arrays (all must have one entry per point when authored).
 INSTANCER_ARRAYS = ("positions", "velocities", "accelerations", "ids", "scales", "orientations",
                     "orientationsf", "angularVelocities", "protoIndices")
 POINTS_ARRAYS = ("points", "velocities", "accelerations", "ids", "normals")
 #: UsdVol fieldClass -> pyopenvdb gridClass; fieldDataType -> valueTypeName
-GRID_CLASS = {"fogVolume": "fog volume", "levelSet": "level set", "staggered": "staggered", "unknown": "unknown"}
-GRID_TYPE = {"float": "float", "float3": "vec3s", "double": "double", "double3": "vec3d", "int": "int32",
-             "int64": "int64", "int3": "vec3i", "bool": "bool"}
+#: (the inverses of usd_root's tables)
+GRID_CLASS = {token: name for name, token in FIELD_CLASS.items() if name}
+GRID_TYPE = {token: name for name, token in FIELD_TYPE.items()}
 
 
 def _validator_findings(stage, label):

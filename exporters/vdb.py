@@ -138,9 +138,9 @@ def water_grids(pset, settings, frame, timings=None):
         order, starts = _slabs(positions, settings, lo, shape[0], reach)
     ijk = tuple(int(x) for x in lo)
     with timed(timings, "splat"):
-        zero = np.zeros((n, 3), dtype=np.float32)
-        velocity = np.ascontiguousarray(pset.arrays.get("velocity", zero), dtype=np.float32)
-        omega_p = np.ascontiguousarray(pset.arrays.get("omega", zero), dtype=np.float32)
+        vectors = [pset.arrays.get(name) for name in ("velocity", "omega")]
+        velocity, omega_p = (np.zeros((n, 3), dtype=np.float32) if a is None
+                             else np.ascontiguousarray(a, dtype=np.float32) for a in vectors)
         weight = np.zeros(shape, dtype=np.float32)
         vel_a = np.zeros(shape + (3,), dtype=np.float32)
         omega_a = np.zeros(shape + (3,), dtype=np.float32)

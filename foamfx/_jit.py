@@ -39,5 +39,5 @@ njit_inline = _decorator({**_OPTIONS, "inline": "always"})
 
 prange = numba.prange
 
-#: Block size of the deterministic blocked reductions (see ``blocked_dot``).
+#: Block size of the deterministic blocked reductions (partial sums per block, added in order).
 REDUCTION_BLOCK = 4096

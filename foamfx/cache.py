@@ -262,6 +262,10 @@ class Cache:
     def path(self, frame):
         return self.folder / frame_filename(frame)
 
+    def has_frame(self, frame):
+        """Whether frame ``frame`` is in the cache (one file check, no folder listing)."""
+        return self.path(frame).exists()
+
     def __getitem__(self, frame):
         path = self.path(frame)
         if not path.exists():
@@ -298,6 +302,18 @@ def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: 
     if not path.exists():
         raise CacheError(f"{path}: no such file or directory")
     raise CacheError(f"{path}: not a foamfx cache (no {MANIFEST} here or in {kind}/)")
+
+
+def open_shot(path):
+    """The caches of one shot: ``OUT`` (its water and foam caches) or one cache folder.
+
+    Returns a list of :class:`Cache`, water first; CacheError when there is none.
+    """
+    path = Path(path)
+    if (path / MANIFEST).exists():
+        return [Cache(path)]
+    caches = [Cache(path / kind) for kind in ("water", "foam") if (path / kind / MANIFEST).exists()]
+    return caches or [open(path)]  # open raises the "not a foamfx cache" error
 
 
 def exists(path, kind="water"):

@@ -25,7 +25,3 @@ class NumericalError(FoamfxError):
 
     exit_status = 3
 
-
-def where(path, field=None):
-    """Prefix for messages: ``'file'`` or ``'file: field'``."""
-    return f"{path}: {field}" if field else f"{path}"

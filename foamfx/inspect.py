@@ -73,14 +73,7 @@ def attribute_stats(array):
 
 def _open_caches(path):
     """[(kind, Cache)] for OUT (water and foam), or one cache folder."""
-    path = Path(path)
-    if not path.exists():
-        raise FoamfxError(f"{path}: no such file or directory")
-    if (path / cache_io.MANIFEST).exists():
-        c = cache_io.open(path)
-        return [(c.kind, c)]
-    found = [(kind, cache_io.open(path, kind)) for kind in ("water", "foam") if cache_io.exists(path, kind)]
-    return found or [("water", cache_io.open(path))]
+    return [(c.kind, c) for c in cache_io.open_shot(path)]
 
 
 def _counts_by_type(c, frame):

@@ -4,7 +4,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numba
 import numpy as np
+import pytest
 
 from foamfx.scene import LoadedScene, Scene, deep_merge, load
 
@@ -40,3 +42,8 @@ def foamfx_cli(*args, timeout=600, **kwargs):
 def angular_momentum_about(x, v, mass, center):
     """Total orbital angular momentum (3,) of point masses about ``center``."""
     return mass * np.cross(x - np.asarray(center), v).sum(axis=0)
+
+
+#: Thread-count comparisons mean nothing where numba has a single thread: skip them there.
+needs_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2,
+                                   reason="compares thread counts: needs >= 2 numba threads")

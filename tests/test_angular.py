@@ -6,6 +6,8 @@ import numba
 import numpy as np
 import pytest
 
+from helpers import needs_threads
+
 from foamfx.errors import NumericalError, SceneError
 from foamfx.kernels import angular as ak
 from foamfx.kernels import angular_grid as ag
@@ -231,6 +233,7 @@ def test_cell_sort_path_keeps_uniform_force_torque_free_for_clamped_particles():
     assert np.abs(tau).max() < 1e-12 * 3.0 * H
 
 
+@needs_threads
 def test_grid_method_is_deterministic_across_thread_counts():
     rng = np.random.default_rng(10)
     x = rng.random((20000, 3)) * 0.3

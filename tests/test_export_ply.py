@@ -1,13 +1,11 @@
 """PLY and VTU point clouds read back with meshio hold every cache attribute."""
 
+import meshio
 import numpy as np
-import pytest
 
 from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
 from foamfx.exporters.pipeline import export
 from foamfx.exporters.layout import points_frame_path
-
-meshio = pytest.importorskip("meshio")
 
 
 def _ply_value(data, name, components):

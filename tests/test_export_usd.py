@@ -13,7 +13,7 @@ from foamfx.cache import Attribute, CacheWriter, FOAM_ATTRIBUTES, WATER_ATTRIBUT
 from foamfx.exporters.pipeline import export
 from foamfx.exporters.layout import usd_frame_path, vdb_frame_path
 
-pxr = pytest.importorskip("pxr")
+import pxr  # noqa: E402 - a hard dependency: missing is a failure, not a skip
 from pxr import Usd, UsdGeom  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent

@@ -12,7 +12,7 @@ from foamfx.exporters import raster
 from foamfx.exporters.pipeline import export
 from foamfx.exporters.layout import vdb_frame_path
 
-vdb = pytest.importorskip("pyopenvdb")
+import pyopenvdb as vdb  # noqa: E402 - installed by bootstrap.sh: missing is a failure
 from pxr import Usd, UsdVol  # noqa: E402
 
 DX = 0.05
@@ -112,7 +112,8 @@ def test_density_integral_is_count_times_particle_volume(foam_cache, voxel):
             values, _ = _dense(grids[name])
             integral = float(values.astype(np.float64).sum()) * size ** 3
             expected = len(counts[frame]["id"]) * particle_volume
-            assert integral == pytest.approx(expected, rel=0.05), name
+            # the trilinear splat conserves mass; half floats round each voxel to ~5e-4
+            assert integral == pytest.approx(expected, rel=1e-4), name
 
 
 def _nearest_distance(points, particles, chunk=256):

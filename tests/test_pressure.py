@@ -4,6 +4,8 @@ import numba
 import numpy as np
 import pytest
 
+from helpers import needs_threads
+
 from foamfx.errors import NumericalError
 from foamfx.grid import AIR, FLUID, SOLID, MacGrid
 from foamfx.solver.pressure import PressureSolver
@@ -116,7 +118,8 @@ def test_still_pool_is_hydrostatic(preconditioner):
     fluid = cell_type == FLUID
     y = grid.cell_centers()[..., 1]
     expected = DENSITY * GRAVITY * (depth - y)
-    assert np.allclose(stats.pressure[fluid], expected[fluid], rtol=0.02)
+    # ghost-fluid pressure is exact for a flat surface: only the solver tolerance remains
+    np.testing.assert_allclose(stats.pressure[fluid], expected[fluid], rtol=1e-6)
     # faces touching water are at rest again (to 0.1 % of one gravity step)
     water_v = np.zeros(grid.v_shape, dtype=bool)
     water_v[:, :-1] |= fluid
@@ -172,6 +175,7 @@ def test_iteration_cap_reports_not_converged():
     assert not stats.converged and stats.iterations == 3 and stats.residual > 1e-12
 
 
+@needs_threads
 def test_result_does_not_depend_on_thread_count():
     grid = MacGrid((20, 20, 20), 1.0 / 20)
     phi, cell_type = pool(grid, depth_x=0.6, depth_y=0.55)

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from conftest import make_manifest, write_synthetic_cache
-from foamfx.cache import WATER_ATTRIBUTES, CacheWriter
+from foamfx.cache import WATER_ATTRIBUTES, CacheWriter, open_shot
 from foamfx.cli import main as foamfx_main
 from foamfx.render import colormap, output, render
 from foamfx.render.camera import Camera, auto_camera, select_camera
@@ -206,7 +206,7 @@ def test_color_map_end_points_and_middle():
 @pytest.mark.parametrize("color_by", ["omega", "speed", "lifespan", "type"])
 def test_color_by_maps_the_frame_range_of_the_attribute_to_the_map_ends(foam_cache, color_by):
     out, water, foam = foam_cache
-    shots = [render.open_shot(out)]
+    shots = [open_shot(out)]
     render.check_color_by(shots, color_by)
     sides, (lo, hi) = render.shot_layers(shots, 3, RenderOptions(color_by=color_by))
     water_layer, foam_layer = sides[0]
@@ -231,7 +231,7 @@ def test_color_by_maps_the_frame_range_of_the_attribute_to_the_map_ends(foam_cac
 def test_fixed_range_maps_lo_to_blue_and_hi_to_red(water_cache):
     out, written = water_cache
     options = RenderOptions(color_by="acceleration", value_range=colormap.parse_range("1:3"))
-    (layers,), lo_hi = render.shot_layers([render.open_shot(out)], 2, options)
+    (layers,), lo_hi = render.shot_layers([open_shot(out)], 2, options)
     a = written[2]["acceleration"]
     assert lo_hi == (1.0, 3.0)
     np.testing.assert_array_equal(layers[0].colors[a <= 1.0], np.tile([0, 0, 1], (int((a <= 1.0).sum()), 1)))
@@ -248,7 +248,7 @@ def test_overlay_comparison_draws_each_cache_in_its_own_colour(tmp_path):
                                "acceleration": np.zeros(n)})
     single_particle_cache(tmp_path / "with", 0.3)
     single_particle_cache(tmp_path / "without", 0.7)
-    shots = [render.open_shot(tmp_path / "with"), render.open_shot(tmp_path / "without")]
+    shots = [open_shot(tmp_path / "with"), open_shot(tmp_path / "without")]
     options = RenderOptions(width=64, height=36)
     camera = render.shot_camera(shots, None, options, 1)
     (image,) = render.render_frame(shots, 1, camera, options, overlay=True)
@@ -266,7 +266,7 @@ def test_render_cli_writes_pngs_contact_sheet_and_mp4(water_cache, tmp_path):
     r = subprocess.run([sys.executable, "-m", "foamfx", "render", str(out), "--out", str(dest), "--size", "64x48",
                         "--quiet"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    shots = [render.open_shot(out)]
+    shots = [open_shot(out)]
     options = RenderOptions(width=64, height=48)
     camera = render.shot_camera(shots, None, options, 1)
     for f in (1, 2, 3):

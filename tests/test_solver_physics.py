@@ -69,10 +69,12 @@ def fall_error(min_substeps):
 def test_free_fall_follows_the_analytic_parabola():
     err_fine, spread = fall_error(6)
     err_coarse, _ = fall_error(3)
-    assert abs(err_fine) < 0.01, f"centroid off the parabola by {err_fine:.2%} of the fall"
+    # velocity first, then position: x_N = x_0 - g dt^2 N (N + 1) / 2, so the centroid
+    # sits g t dt / 2 below the parabola, -dt / t of the fall (24 frames of min_substeps)
+    assert err_fine == pytest.approx(-1.0 / (24 * 6), rel=1e-3), f"{err_fine:.4%} of the fall"
     assert spread < 1e-6 * G  # every particle falls together
     # first-order splitting of gravity and advection: half the step, half the error
-    assert err_coarse / err_fine == pytest.approx(2.0, rel=0.1)
+    assert err_coarse / err_fine == pytest.approx(2.0, rel=1e-3)
 
 
 @pytest.mark.slow
@@ -103,7 +105,7 @@ def test_rotating_box_spins_the_water_its_way():
     r2 = (p.x[:, 0] - 0.5) ** 2 + (p.x[:, 2] - 0.5) ** 2
     rigid = solver.particle_mass * r2.sum() * 4.0
     assert L[1] > 0.05 * rigid, f"L_y = {L[1]:.3f}, rigid {rigid:.3f}"
-    assert abs(L[0]) < 0.05 * L[1] and abs(L[2]) < 0.05 * L[1]
+    assert abs(L[0]) < 0.01 * L[1] and abs(L[2]) < 0.01 * L[1]
     # nothing inside the spinning box
     assert (solver.colliders.phi(p.x, solver.time) > 0.0).all()
 

@@ -64,7 +64,7 @@ def test_tornado_spins_the_water_about_its_axis_after_its_ramp():
         p = solver.particles
         spins.append(angular_momentum_about(p.x, p.v, solver.particle_mass, [0.5, 0.0, 0.5])[1])
     before = spins[4]  # t < 0.25 s: the field is off
-    assert abs(before) < 0.02 * spins[-1]
+    assert abs(before) < 1e-4 * spins[-1]
     assert spins[-1] > 0  # counter-clockwise seen from +y, as tangential > 0 means
     assert spins[-1] > spins[12] > spins[8]
 
@@ -83,6 +83,6 @@ def test_mesh_collider_keeps_water_out_of_the_u_corridor_walls():
     phi = solver.colliders.phi(solver.particles.x, solver.time)
     # walls under two cells thick are resolved only approximately (docs/solids.md):
     # a few particles sliding into the floor/wall corner may sit just inside
-    assert (phi > 0.0).mean() > 0.995
+    assert (phi > 0.0).mean() > 0.999
     assert phi.min() > -0.5 * solver.grid.dx
     assert len(solver.particles) == n0

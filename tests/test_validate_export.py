@@ -14,7 +14,6 @@ from foamfx.exporters.pipeline import export
 from foamfx.exporters.layout import usd_frame_path, vdb_frame_path
 from foamfx.exporters.validate import validate_export
 
-pytest.importorskip("pyopenvdb")
 from pxr import Sdf, Usd, UsdValidation, Vt  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent

@@ -33,6 +33,7 @@ from foamfx._jit import njit_parallel, prange
 from foamfx.errors import NumericalError
 from foamfx.kernels import hashgrid
 from foamfx.kernels.angular import _TINY, scratch
+from foamfx.kernels.particles import gather_rows
 
 #: The grid method refuses a lattice larger than max(64 n, 2**27) cells
 #: (memory: 64 bytes per cell).
@@ -472,8 +473,8 @@ def torque_grid(x, f, h, out=None, work=None, timings=None, origin=(0.0, 0.0, 0.
         box, order = _sorted_box(x, s, np.asarray(origin, dtype=np.float64), work)
         xs = scratch(work, "x_sorted", (n, 3))
         fs = scratch(work, "f_sorted", (n, 3))
-        hashgrid.gather_rows(x, order, xs)
-        hashgrid.gather_rows(f, order, fs)
+        gather_rows(x, order, xs)
+        gather_rows(f, order, fs)
         tau = scratch(work, "tau_sorted", (n, 3))
     t1 = time.perf_counter()
     nodes = scratch(work, "nodes", (box.node_count(), NODE_VALUES))

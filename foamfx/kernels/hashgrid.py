@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from foamfx._jit import njit, njit_inline, njit_parallel, prange
+from foamfx.kernels.particles import gather_rows
 
 #: A dense layout is used while the bounding box has at most max(n, this) cells.
 DENSE_MIN_CELLS = 1 << 20
@@ -145,16 +146,6 @@ def counting_sort(keys, nkeys, start_out, order_out):
         c = keys[p]
         order_out[cursor[c]] = p
         cursor[c] += 1
-
-
-@njit_parallel
-def gather_rows(values, order, out):
-    """``out[j] = values[order[j]]`` for (n, 3) float64 arrays."""
-    for j in prange(order.shape[0]):
-        p = order[j]
-        out[j, 0] = values[p, 0]
-        out[j, 1] = values[p, 1]
-        out[j, 2] = values[p, 2]
 
 
 def build(points, radius, mode="auto"):

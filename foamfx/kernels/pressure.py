@@ -29,7 +29,6 @@ partial sums (block ``REDUCTION_BLOCK``) added in block order, so every number
 is independent of the thread count. The MIC(0) triangular sweeps are serial.
 """
 
-import math
 
 import numpy as np
 
@@ -46,17 +45,6 @@ def ghost_theta(phi_fluid, phi_air, theta_min):
     if theta < theta_min:
         theta = theta_min
     return theta
-
-
-@njit_parallel
-def count_nonfinite(a):
-    """Number of NaN/Inf entries of a C-contiguous float64 array (any shape)."""
-    flat = a.ravel()
-    bad = 0
-    for q in prange(flat.shape[0]):
-        if not math.isfinite(flat[q]):
-            bad += 1
-    return bad
 
 
 @njit_parallel

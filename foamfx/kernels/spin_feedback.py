@@ -17,6 +17,7 @@ so the kernel runs in parallel and deterministically.
 """
 
 from foamfx._jit import njit_parallel, prange
+from foamfx.kernels.angular import support_weight
 
 
 @njit_parallel
@@ -41,7 +42,7 @@ def relative_spin_correction(x, v, omega, offsets, neighbours, h, gain, dv_out):
             r2 = rx * rx + ry * ry + rz * rz
             if q == p or r2 <= 1e-24 or r2 >= h2:
                 continue
-            w = (1.0 - r2 / h2) ** 3
+            w = support_weight(r2, h2)
             ux = v[p, 0] - v[q, 0]
             uy = v[p, 1] - v[q, 1]
             uz = v[p, 2] - v[q, 2]

@@ -8,7 +8,9 @@ import re
 import sys
 from pathlib import Path
 
+from foamfx.cache import open_shot
 from foamfx.errors import FoamfxError
+from foamfx.frames import parse_frames, select_frames
 
 PNG_PATTERN = "frame_{:06d}.png"
 VIDEO_NAME = "preview.mp4"
@@ -59,18 +61,11 @@ def parse_size(text):
     return int(m.group(1)), int(m.group(2))
 
 
-def parse_frames(text, available, where):
-    """Frames of ``available`` inside the inclusive range ``text``."""
+def frames_to_render(text, available, where):
+    """Frames of ``available`` inside the ``--frames`` range ``text`` (all when empty)."""
     if not available:
         raise FoamfxError(f"{where}: the cache has no frames")
-    if not text:
-        return list(available)
-    m = re.fullmatch(r"\s*(-?\d*)\s*(?::\s*(-?\d*)\s*)?", text)
-    if not m or (m.group(1) == "" and m.group(2) in (None, "")):
-        raise FoamfxError(f"--frames: {text!r} is not A:B, A:, :B or N")
-    lo = int(m.group(1)) if m.group(1) else available[0]
-    hi = lo if m.group(2) is None else (int(m.group(2)) if m.group(2) else available[-1])
-    frames = [f for f in available if lo <= f <= hi]
+    frames = select_frames(available, parse_frames(text or None))
     if not frames:
         raise FoamfxError(f"--frames: {text!r}: no frames there ({where} has {available[0]}..{available[-1]})")
     return frames
@@ -102,12 +97,12 @@ def run(args):
                                    radius=args.radius)
     if args.range:
         options.value_range = colormap.parse_range(args.range)
-    shots = [render.open_shot(args.dir)]
+    shots = [open_shot(args.dir)]
     if args.compare is not None:
-        shots.append(render.open_shot(args.compare))
+        shots.append(open_shot(args.compare))
     if args.color_by:
         render.check_color_by(shots, args.color_by)
-    frames = parse_frames(args.frames, render.shot_frames(shots[0]), shots[0][0].folder)
+    frames = frames_to_render(args.frames, render.shot_frames(shots[0]), shots[0][0].folder)
     camera = render.shot_camera(shots, args.camera, options, frames[0])
     labels = [_label(args.dir), _label(args.compare)] if args.compare is not None else []
     if args.labels:

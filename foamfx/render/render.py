@@ -9,7 +9,6 @@ comparison colours). Reads caches only, through :func:`foamfx.cache.open`.
 
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -169,19 +168,6 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
 
 # --- caches -> layers ---------------------------------------------------------------------------
 
-def open_shot(path):
-    """The caches of one shot folder: ``OUT`` (water and foam when present) or one cache folder."""
-    path = Path(path)
-    if not path.exists():
-        raise FoamfxError(f"{path}: no such file or directory")
-    if (path / cache_io.MANIFEST).exists():
-        return [cache_io.open(path)]
-    caches = [cache_io.open(path, kind) for kind in ("water", "foam") if cache_io.exists(path, kind)]
-    if not caches:
-        cache_io.open(path)  # raises the "not a foamfx cache" error
-    return caches
-
-
 def shot_frames(caches):
     """Sorted frame numbers present in any of ``caches``."""
     return sorted(set().union(*(c.frames for c in caches)))
@@ -234,7 +220,7 @@ def shot_layers(shots, frame_number, options, overlay=False):
     loaded = []
     for shot in shots:
         loaded.append([(c, read_particles(c, frame_number, options.color_by)) for c in shot
-                       if frame_number in c.frames])
+                       if c.has_frame(frame_number)])
     lo_hi = options.value_range
     if options.color_by and lo_hi is None:
         lo_hi = colormap.value_range([v for side in loaded for _, (_, _, v) in side if v is not None])
@@ -261,7 +247,7 @@ def shot_camera(shots, name, options, first_frame):
     c = with_cameras[0] if with_cameras else caches[0]
     bounds = None
     if not with_cameras and "domain" not in c.manifest:
-        positions = read_particles(c, first_frame if first_frame in c.frames else c.frames[0])[0]
+        positions = read_particles(c, first_frame if c.has_frame(first_frame) else c.frames[0])[0]
         finite = positions[np.isfinite(positions).all(axis=1)]
         bounds = (finite.min(axis=0), finite.max(axis=0)) if len(finite) else (np.zeros(3), np.ones(3))
     return select_camera(c.manifest, name, aspect, c.folder / cache_io.MANIFEST, bounds)

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_parallel, prange
+from foamfx._jit import njit, njit_inline, njit_parallel, prange
 
 #: Depth written for particles that cannot touch the image.
 CULLED = np.float32(-1.0)
@@ -93,6 +93,13 @@ def project_points(positions, view_proj, width, height, radius_focal, max_half_w
         depth[i] = np.float32(cw)
 
 
+@njit_inline
+def footprint_tiles(px, py, h, width, height, tile):
+    """First and last tile column and row (tx0, tx1, ty0, ty1) a footprint of half-width h touches."""
+    return (max(px - h, 0) // tile, min(px + h, width - 1) // tile,
+            max(py - h, 0) // tile, min(py + h, height - 1) // tile)
+
+
 @njit_parallel
 def count_tile_entries(pixel_x, pixel_y, half_width, depth, width, height, tile, nchunks, counts):
     """Count, per chunk of the particles (input order), the footprints touching each screen tile.
@@ -110,10 +117,7 @@ def count_tile_entries(pixel_x, pixel_y, half_width, depth, width, height, tile,
             if depth[i] < 0.0:
                 continue
             h = half_width[i]
-            tx0 = max(pixel_x[i] - h, 0) // tile
-            tx1 = min(pixel_x[i] + h, width - 1) // tile
-            ty0 = max(pixel_y[i] - h, 0) // tile
-            ty1 = min(pixel_y[i] + h, height - 1) // tile
+            tx0, tx1, ty0, ty1 = footprint_tiles(pixel_x[i], pixel_y[i], h, width, height, tile)
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     counts[c, ty * tiles_x + tx] += 1
@@ -155,10 +159,7 @@ def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_
             if depth_bits[i] >= np.uint32(0x80000000):
                 continue
             h = half_width[i]
-            tx0 = max(pixel_x[i] - h, 0) // tile
-            tx1 = min(pixel_x[i] + h, width - 1) // tile
-            ty0 = max(pixel_y[i] - h, 0) // tile
-            ty1 = min(pixel_y[i] + h, height - 1) // tile
+            tx0, tx1, ty0, ty1 = footprint_tiles(pixel_x[i], pixel_y[i], h, width, height, tile)
             word = (np.uint64(np.uint32(0xFFFFFFFF) - depth_bits[i]) << np.uint64(32)) | np.uint64(i)
             packed = pack_pixel(pixel_x[i], pixel_y[i], h, layer[i])
             uniform = layer_uniform[layer[i]]

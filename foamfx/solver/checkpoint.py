@@ -44,7 +44,9 @@ def write(cache_dir, frame, solver):
     """Checkpoint ``solver`` as the state of ``frame``; prune older checkpoints."""
     path = path_for(cache_dir, frame)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {f"particles_{k}": v for k, v in solver.particles.arrays().items()}
+    p = solver.particles
+    # a dropped C is a zero view: storing it would write 36 zero bytes per particle
+    arrays = {f"particles_{k}": v for k, v in p.arrays().items() if not (k == "C" and p.affine_dropped)}
     meta = {"frame": int(frame), "time": solver.time, "next_id": int(solver.next_id),
             "rng": solver.rng.bit_generator.state}
     arrays["meta"] = np.array(json.dumps(meta))

@@ -417,10 +417,6 @@ class ColliderSet:
     def is_empty(self):
         return not self.colliders
 
-    @property
-    def has_moving(self):
-        return bool(self._moving_ids)
-
     def _frames(self, ids, t):
         if not ids:
             return np.zeros((0, 12))
@@ -495,15 +491,3 @@ class ColliderSet:
             return np.full(pts.shape[0], self.far_value)
         phi, _ = self._all.phi_points(pts, self._rows(t)[0])
         return phi
-
-    def velocity(self, points, t):
-        """Velocity (n, 3) m/s of the nearest collider (smallest SDF) at world points (n, 3) m."""
-        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        out = np.zeros_like(pts)
-        if self.is_empty:
-            return out
-        _, index = self._all.phi_points(pts, self._rows(t)[0])
-        for c in np.unique(index):
-            sel = index == c
-            out[sel] = self.colliders[c].velocity(pts[sel], t)
-        return out

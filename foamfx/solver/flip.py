@@ -71,7 +71,7 @@ class FlipSolver:
         self.grid = grid = make_grid(m.domain)
         self.planar = grid.is_2d
         self.fps = m.scene.fps
-        self.particle_volume = grid.dx ** 3 / 8.0
+        self.particle_volume = grid.cell_volume / 8.0  # 2 x 2 x 2 seeds per cell
         self.particle_mass = m.solver.density * self.particle_volume
         self.particle_radius = 0.25 * grid.dx  # half the spacing of 2x2x2 seeding
         # Union-of-spheres radius: half a cell diagonal, so every cell holding a
@@ -198,7 +198,8 @@ class FlipSolver:
             for axis, face in enumerate(self.faces):
                 valid_faces(self.cell_type, axis, self.valid[axis])
                 extrapolate_velocity(face, self.valid[axis], layers)
-            self._enforce_solids(t + dt)
+            # the solid face velocities of the forces stage still hold: re-impose them only
+            self._enforce_solids(t + dt, refresh=False)
         with self._stage("g2p", sec):
             # a dropped C is a read-only view; g2p then writes nothing to its stand-in
             affine_out = self._unused_affine if p.affine_dropped else p.C
@@ -285,8 +286,10 @@ class FlipSolver:
         self._spare = None
         return spare
 
-    def _enforce_solids(self, t):
-        self.colliders.face_velocities(t, self.solid_phi, *self.solid_faces)
+    def _enforce_solids(self, t, refresh=True):
+        """Set faces touching solid cells to the solids' velocity at ``t`` (computed when ``refresh``)."""
+        if refresh:
+            self.colliders.face_velocities(t, self.solid_phi, *self.solid_faces)
         for axis, face in enumerate(self.faces):
             force_kernels.enforce_solid_faces(face, axis, self.cell_type, self.solid_faces[axis], SOLID)
 

@@ -12,6 +12,7 @@ import numpy as np
 
 from foamfx.errors import NumericalError
 from foamfx.kernels import pressure as kp
+from foamfx.kernels.particles import count_nonfinite
 from foamfx.kernels import pressure_pcg as pcg
 
 PRECONDITIONERS = ("mic0", "jacobi")
@@ -121,7 +122,7 @@ class PressureSolver:
         g = self.grid
         self._check_inputs(u, v, w, cell_type, phi, dt, density)
         for name, a in (("u", u), ("v", v), ("w", w)):
-            bad = kp.count_nonfinite(a)
+            bad = count_nonfinite(a)
             if bad:
                 raise NumericalError(f"pressure: {name}: {bad} NaN/Inf in velocity before projection")
 
@@ -154,7 +155,7 @@ class PressureSolver:
         iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x)
         if n_singular:
             kp.remove_singular_mean(label, singular, x)
-        if kp.count_nonfinite(x):
+        if count_nonfinite(x):
             raise NumericalError("pressure: NaN/Inf in pressure after the solve")
         t2 = time.perf_counter()
 

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from foamfx import __version__
 from foamfx import cache as cache_io
+from foamfx.frames import parse_frames as parse_frame_range
 from foamfx.errors import CacheError, SceneError
 from foamfx.scene import deep_merge, load
 from foamfx.solver import checkpoint
@@ -25,14 +26,11 @@ from foamfx.solver.flip import FlipSolver
 
 
 def parse_frames(text):
-    """``"A:B"`` -> (A, B) inclusive; SceneError on anything else."""
-    try:
-        a, b = (int(v) for v in text.split(":"))
-    except ValueError:
-        raise SceneError(f"--frames: expected A:B with integers, got {text!r}") from None
-    if b < a:
-        raise SceneError(f"--frames: end {b} before start {a}")
-    return a, b
+    """``"A:B"`` -> (A, B) inclusive: the shared grammar, both ends required."""
+    span = parse_frame_range(text)
+    if span is None or None in span or ":" not in text:
+        raise SceneError(f"--frames: expected A:B with whole numbers, got {text!r}")
+    return span
 
 
 def load_scene(path, preset=None, frames=None):

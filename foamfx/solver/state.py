@@ -87,12 +87,14 @@ class Particles:
             return
         self._each(lambda name, a: np.concatenate([a, getattr(other, name)]))
 
-    def select(self, mask):
-        self._each(lambda name, a: np.ascontiguousarray(a[mask]))
-
     @classmethod
     def from_arrays(cls, arrays):
-        missing = [n for n in cls.DTYPES if n not in arrays]
+        """Particles from a dict of arrays; without "C" the affine matrices are dropped."""
+        missing = [n for n in cls.DTYPES if n not in arrays and n != "C"]
         if missing:
             raise KeyError(f"particle arrays missing {missing}")
-        return cls(**{n: np.ascontiguousarray(arrays[n], dtype=cls.DTYPES[n]) for n in cls.DTYPES})
+        out = {n: np.ascontiguousarray(arrays[n], dtype=cls.DTYPES[n]) for n in cls.DTYPES
+               if n in arrays}
+        if "C" not in out:
+            out["C"] = _zero_affine(out["x"].shape[0])
+        return cls(**out)
