@@ -42,7 +42,7 @@ def make_particles(n, seed=0):
 def run(args):
     import numba
 
-    from foamfx.render.camera import Camera
+    from foamfx.camera import Camera
     from foamfx.render.cli import parse_size
     from foamfx.render.colormap import ALPHA, WATER_COLOR, blue_green_red
     from foamfx.render.render import Layer, Workspace, splat_layers

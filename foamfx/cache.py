@@ -70,19 +70,31 @@ WATER_ATTRIBUTES = {
 }
 
 
+#: Foam particle types (paper §3.1.2 wave / surface foam; spray and bubbles as
+#: in Ihmsen et al. 2012). Stored in ``foam_type``.
+FOAM_TYPES = {"spray": 0, "surface": 1, "wave": 2, "bubble": 3}
+#: Why a foam particle was born, stored in ``birth_criterion``: in the
+#: acceleration region C only (Eq. 6), or in the wave region C* (Eq. 10).
+BIRTH_CRITERIA = {"acceleration": 0, "wave": 1}
+
 #: Attributes of every foam frame (written by the foam pass; exporters and the
 #: renderer treat any further attribute in a manifest generically).
-FOAM_TYPES = {"spray": 0, "foam": 1, "bubble": 2}
 FOAM_ATTRIBUTES = {
     a.name: a
     for a in [
-        Attribute("id", "int64", 1, "", "persistent foam particle id"),
+        Attribute("id", "int64", 1, "", "persistent foam particle id, unique within the foam cache"),
         Attribute("position", "float32", 3, "m", "world-space position"),
-        Attribute("velocity", "float32", 3, "m/s", "velocity"),
-        Attribute("omega", "float32", 3, "rad/s", "angular velocity picked up from the water, Eq. (14)"),
-        Attribute("angular_momentum", "float32", 3, "kg m^2/s", "angular momentum carried from the water"),
-        Attribute("lifespan", "float32", 1, "s", "remaining life; the particle dissolves at 0"),
-        Attribute("foam_type", "int32", 1, "", "0 spray, 1 foam, 2 bubble (FOAM_TYPES)"),
+        Attribute("velocity", "float32", 3, "m/s", "velocity, Eq. (15) included"),
+        Attribute("foam_type", "int32", 1, "", "0 spray, 1 surface foam, 2 wave foam, 3 bubble (FOAM_TYPES)"),
+        Attribute("lifespan", "float32", 1, "s", "remaining life; the particle dissolves at 0 (§3.2.3)"),
+        Attribute("age", "float32", 1, "s", "time since birth"),
+        Attribute("birth_frame", "int32", 1, "", "frame the particle was born in"),
+        Attribute("birth_criterion", "int32", 1, "", "0 acceleration region C, 1 wave region C* (BIRTH_CRITERIA)"),
+        Attribute("omega", "float32", 3, "rad/s", "the water's kernel-weighted angular velocity at the particle"),
+        Attribute("angular_momentum", "float32", 3, "kg m^2/s", "L = I_f omega of the foam particle"),
+        Attribute("omega_pf", "float32", 3, "rad/s",
+                  "weighted relative angular velocity about the water particles, Eq. (14)"),
+        Attribute("opacity", "float32", 1, "", "0..1: ramps in after birth and out before death"),
     ]
 }
 

@@ -2,7 +2,7 @@
 
 A scene is data, not code: sections ``[scene]``, ``[domain]``, ``[solver]``,
 ``[solver.pressure]``, ``[angular]``, ``[[fluids]]``, ``[[emitters]]``,
-``[[colliders]]``, ``[[forces]]``, ``[[cameras]]`` and ``[presets.NAME]`` (partial
+``[[colliders]]``, ``[[forces]]``, ``[[cameras]]``, ``[foam]`` and ``[presets.NAME]`` (partial
 overrides of any of the above, deep-merged; arrays of tables are replaced
 whole). docs/scene_format.md lists every key with its default and unit.
 
@@ -19,6 +19,7 @@ from typing import Annotated, Literal, Optional, Union
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from foamfx.errors import SceneError
+from foamfx.foam.params import FoamSection
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 FrameRange = Annotated[list[int], Field(min_length=2, max_length=2)]
@@ -225,6 +226,7 @@ class Scene(_Model):
     colliders: list[Collider] = []
     forces: list[Force] = []
     cameras: list[Camera] = []
+    foam: FoamSection = FoamSection()
 
 
 # -- loading --------------------------------------------------------------------------------------

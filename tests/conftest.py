@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from foamfx import __version__
-from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES, CacheWriter
+from foamfx.cache import FOAM_ATTRIBUTES, FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter
 
 
 def make_manifest(kind, frames, fps=24.0, dx=0.05, resolution=(20, 20, 20), dim=3):
@@ -52,8 +52,12 @@ def write_synthetic_cache(folder, kind="water", frames=(1, 2, 3), count=200, see
             elif name == "position":
                 arrays[name] = rng.uniform(0.1, 0.9, (n, 3))
             elif name == "foam_type":
-                arrays[name] = rng.integers(0, 3, n).astype(np.int32)
-            elif name in ("lifespan", "acceleration"):
+                arrays[name] = rng.integers(0, len(FOAM_TYPES), n).astype(np.int32)
+            elif name in ("birth_frame", "birth_criterion"):
+                arrays[name] = rng.integers(0, 2, n).astype(np.int32) + (f if name == "birth_frame" else 0)
+            elif name == "opacity":
+                arrays[name] = rng.uniform(0.0, 1.0, n)
+            elif name in ("lifespan", "age", "acceleration"):
                 arrays[name] = rng.uniform(0.0, 5.0, n)
             else:
                 arrays[name] = rng.normal(0.0, 1.0, spec.shape(n))

@@ -9,7 +9,7 @@ import pytest
 
 from foamfx.errors import SceneError
 from foamfx.grid import MacGrid
-from foamfx.solver.colliders import (Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere,
+from foamfx.solids.colliders import (Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere,
                                      euler_xyz_matrix)
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -143,7 +143,7 @@ def test_generic_attributes_become_blender_safe_primvars(tmp_path):
     n = 50
     arrays = {name: rng.normal(size=spec.shape(n)) for name, spec in attributes.items()}
     arrays["id"] = np.arange(n)
-    arrays["foam_type"] = rng.integers(0, 3, n)
+    arrays["foam_type"] = rng.integers(0, 4, n)
     arrays["cluster_id"] = rng.integers(0, 1000, n)
     arrays["cell"] = rng.integers(-5, 5, (n, 3))
     writer.write_frame(1, arrays)

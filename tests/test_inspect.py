@@ -71,7 +71,7 @@ def test_inspect_json_equals_numpy_on_a_known_cache(foam_cache):
         for name, array in written[3].items():
             assert_stats_equal(c["stats"][name], array)
     for p in report["caches"]["foam"]["per_frame"]:
-        expected = np.bincount(foam[p["frame"]]["foam_type"], minlength=3)
+        expected = np.bincount(foam[p["frame"]]["foam_type"], minlength=len(FOAM_TYPES))
         assert p["counts_by_type"] == {name: int(expected[v]) for name, v in FOAM_TYPES.items()}
     assert report["caches"]["water"]["per_frame"][0]["counts_by_type"] == {"water": len(water[1]["id"])}
 

@@ -3,7 +3,7 @@
 Shapes are evaluated in their *local* frame, where a box is centred on the
 origin and axis-aligned, a capped cylinder runs along local y, and a mesh is a
 sampled SDF grid. A collider set is handed to the kernels as packed arrays, one
-row per collider (built by ``foamfx.solver.colliders``):
+row per collider (built by ``foamfx.solids.colliders``):
 
 - ``kinds`` (m,) int64: :data:`BOX`, :data:`SPHERE`, :data:`CYLINDER`, :data:`MESH`.
 - ``params`` (m, 8) float64: box half sizes (3); sphere radius; cylinder

@@ -15,7 +15,7 @@ import numpy as np
 from foamfx import cache as cache_io
 from foamfx.errors import FoamfxError
 from foamfx.render import colormap, splat
-from foamfx.render.camera import select_camera
+from foamfx.camera import select_camera
 
 
 @dataclass

@@ -8,8 +8,8 @@ at its velocity. With a motion the volume moves and its velocity turns with it
 
 import numpy as np
 
-from foamfx.solver.colliders import Collider
-from foamfx.solver.geometry import make_motion, make_shape
+from foamfx.solids.colliders import Collider
+from foamfx.solids.geometry import make_motion, make_shape
 from foamfx.solver.seeding import cell_centers, cells_in_box, flat_index, samples_in_cells
 from foamfx.solver.state import Particles
 

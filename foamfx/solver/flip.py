@@ -35,8 +35,8 @@ from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
 from foamfx.kernels.hashgrid import counting_sort
 from foamfx.kernels.levelset import classify_cells, particle_levelset_sorted
 from foamfx.solver.emitters import EmitterSet, seed_fluid_blocks
-from foamfx.solver.forces import ForceField
-from foamfx.solver.geometry import build_colliders
+from foamfx.fields import ForceField
+from foamfx.solids.geometry import build_colliders
 from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
 from foamfx.solver.timestep import substep_count

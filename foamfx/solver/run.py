@@ -48,6 +48,7 @@ def fingerprint(scene):
     params = scene.model.model_dump(mode="json")
     params["scene"]["frames"] = params["scene"]["frames"][0]
     params["cameras"] = None  # cameras do not change the water
+    params["foam"] = None  # nor do foam settings: re-tuning foam never re-simulates
     text = json.dumps(params, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -1,9 +1,9 @@
-"""Scene shapes and motions -> solver geometry objects (:mod:`foamfx.solver.colliders`)."""
+"""Scene shapes and motions -> solver geometry objects (:mod:`foamfx.solids.colliders`)."""
 
 import math
 
 from foamfx.scene import BoxShape, CylinderShape, MeshShape, SphereShape
-from foamfx.solver.colliders import Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere
+from foamfx.solids.colliders import Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere
 
 
 def make_shape(model, scene, dx):

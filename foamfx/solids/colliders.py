@@ -16,7 +16,7 @@ import numpy as np
 
 from foamfx.errors import SceneError
 from foamfx.kernels import sdf as sdf_kernels
-from foamfx.solver import meshes
+from foamfx.solids import meshes
 
 
 def _vec3(value, field):
