@@ -1,0 +1,119 @@
+"""What the foam pass knows about a shot: built from the water cache alone.
+
+:class:`FoamContext` carries everything the stages of the foam pass share —
+the ``[foam]`` settings, the projective camera, the water's grid spacing,
+particle radius and mass, gravity, the domain box and the scene's solids.
+:func:`context_from_water` builds it from a water cache's manifest (whose
+``parameters`` are the validated scene the water was simulated with), so the
+foam pass never imports the solver.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from pydantic import ValidationError
+
+from foamfx.errors import CacheError
+from foamfx.fields import ForceField
+from foamfx.foam.params import FoamSection
+from foamfx.grid import MacGrid
+
+
+@dataclass
+class FoamContext:
+    """Shared, read-only inputs of every foam stage.
+
+    params : FoamSection            the scene's ``[foam]`` settings
+    camera : foamfx.camera.Camera   the camera whose image plane is the projective space
+    width, height : int             image size in pixels (= nodes * spacing)
+    fps : float                     frames per second of the water cache
+    dx : float, m                   water grid spacing
+    particle_radius : float, m      water particle radius
+    particle_mass : float, kg       water particle mass
+    gravity : (3,) float64, m/s^2   gravity plus uniform force fields
+    lower, upper : (3,) float64, m  the domain box (walls)
+    dim : int                       2 or 3
+    colliders : ColliderSet or None the scene's solids (foamfx.solids)
+    """
+
+    params: FoamSection
+    camera: object
+    width: int
+    height: int
+    fps: float
+    dx: float
+    particle_radius: float
+    particle_mass: float
+    gravity: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    dim: int = 3
+    colliders: Optional[object] = None
+
+    @property
+    def frame_dt(self):
+        """Seconds between two cached frames."""
+        return 1.0 / self.fps
+
+
+def water_grid(manifest, where):
+    """The water's MAC grid from a manifest's ``domain`` and ``dx``."""
+    try:
+        domain = manifest["domain"]
+        shape = tuple(int(n) for n in domain["resolution"])
+        origin = tuple(float(o) for o in domain["origin"])
+        dx = float(manifest["dx"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CacheError(f"{where}: domain/dx: missing or malformed ({e})") from None
+    if len(shape) != 3 or min(shape) < 1 or not dx > 0.0:
+        raise CacheError(f"{where}: domain.resolution / dx: not a valid grid")
+    return MacGrid(shape, dx, origin)
+
+
+def water_scene(manifest, where):
+    """The water's scene model (``foamfx.scene.Scene``) re-validated from its manifest."""
+    from foamfx.scene import LoadedScene, Scene
+
+    try:
+        model = Scene.model_validate(manifest["parameters"])
+    except (KeyError, TypeError) as e:
+        raise CacheError(f"{where}: parameters: missing ({e})") from None
+    except ValidationError as e:
+        err = e.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        raise CacheError(f"{where}: parameters.{loc}: {err['msg']}") from None
+    scene_path = Path(manifest.get("scene", {}).get("path", "scene.toml"))
+    return LoadedScene(model, scene_path, manifest.get("scene", {}).get("preset"), manifest["parameters"])
+
+
+def context_from_water(water, params, camera, with_colliders=True):
+    """A :class:`FoamContext` for ``water`` (a :class:`foamfx.cache.Cache`) and ``params``.
+
+    ``camera`` is a :class:`foamfx.camera.Camera`; the image is
+    ``params.nodes * params.spacing`` pixels.
+    """
+    where = str(water.folder / "manifest.json")
+    m = water.manifest
+    grid = water_grid(m, where)
+    scene = water_scene(m, where)
+    colliders = None
+    if with_colliders and scene.model.colliders:
+        from foamfx.solids.geometry import build_colliders
+
+        colliders = build_colliders(scene, grid)
+    planar = grid.is_2d
+    gravity = ForceField(scene.model.solver.gravity, scene.model.forces, planar).gravity
+    try:
+        radius = float(m["particle_radius"])
+        mass = float(m["particle_mass"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CacheError(f"{where}: particle_radius/particle_mass: missing or malformed ({e})") from None
+    width = int(round(params.nodes[0] * params.spacing))
+    height = int(round(params.nodes[1] * params.spacing))
+    return FoamContext(params=params, camera=camera, width=width, height=height, fps=water.fps,
+                       dx=grid.dx, particle_radius=radius, particle_mass=mass,
+                       gravity=np.asarray(gravity, dtype=np.float64), lower=grid.origin_array.copy(),
+                       upper=grid.origin_array + grid.size, dim=2 if planar else 3,
+                       colliders=colliders)

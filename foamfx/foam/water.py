@@ -1,0 +1,50 @@
+"""The water as the foam pass sees it: one cached frame, by persistent id.
+
+:class:`WaterFrame` holds float64 copies of the attributes the foam pass
+reads from a water cache frame (positions, velocities, angular velocities,
+accelerations, ids), checked for NaN/Inf at this stage boundary. It is all the
+foam pass ever learns about the water: nothing here reaches the solver.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from foamfx.errors import NumericalError
+
+
+@dataclass
+class WaterFrame:
+    """One water frame.
+
+    frame : int; time : float, s
+    id : (n,) int64                 persistent ids (unique within the frame)
+    x : (n, 3) float64, m           positions
+    v : (n, 3) float64, m/s         velocities
+    omega : (n, 3) float64, rad/s   angular velocities (Eq. 13)
+    acceleration : (n,) float64, m/s^2   the frame acceleration d (paper §3.1.1)
+    """
+
+    frame: int
+    time: float
+    id: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    acceleration: np.ndarray
+
+    def __len__(self):
+        return self.id.shape[0]
+
+    @classmethod
+    def from_cache_frame(cls, frame):
+        """From a :class:`foamfx.cache.Frame`; NaN/Inf raise :class:`NumericalError` naming the file."""
+        arrays = {}
+        for name, key in (("x", "position"), ("v", "velocity"), ("omega", "omega"),
+                          ("acceleration", "acceleration")):
+            a = np.ascontiguousarray(frame[key], dtype=np.float64)
+            if not np.isfinite(a).all():
+                raise NumericalError(f"{frame.path}: {key}: NaN/Inf in the water cache")
+            arrays[name] = a
+        ids = np.ascontiguousarray(frame["id"], dtype=np.int64)
+        return cls(frame=frame.frame, time=frame.time, id=ids, **arrays)
