@@ -103,6 +103,17 @@ def particle_volume(manifest):
     return (0.5 * float(manifest["dx"])) ** 3
 
 
+def foam_particle_volume(manifest):
+    """Volume one foam particle stands for in ``foam_density``, m^3.
+
+    ``particle_volume`` if the foam manifest has it, else the sphere of the
+    foam splat radius, 4/3 pi r^3 (a foam manifest has no particle mass).
+    """
+    if "particle_volume" in manifest:
+        return float(manifest["particle_volume"])
+    return 4.0 / 3.0 * np.pi * particle_radius(manifest) ** 3
+
+
 def domain_origin(manifest):
     origin = (manifest.get("domain") or {}).get("origin", (0.0, 0.0, 0.0))
     return np.asarray(origin, dtype=np.float64)

@@ -59,19 +59,22 @@ def slab_sort(positions, translation, inv_voxel, lo_x, width, nslabs, order, sta
 
 
 @njit_parallel
-def splat_trilinear(positions, velocity, omega, translation, inv_voxel, lo, order, starts,
+def splat_trilinear(positions, particle_weight, velocity, omega, translation, inv_voxel, lo, order, starts,
                     weight, velocity_sum, omega_sum):
-    """Trilinear splat of particle counts and of two weighted vectors.
+    """Trilinear splat of particle counts (or weights) and of two weighted vectors.
 
     Parameters
     ----------
     positions : (n, 3) float32, m.
+    particle_weight : (n,) float32, each particle's weight (foam opacity), or
+        (0,) for a weight of 1 each.
     velocity, omega : (n, 3) float32 (m/s, rad/s), or (0, 3) to splat counts only.
     translation : (3,) float64, m. World centre of voxel (0, 0, 0).
     inv_voxel : float64, 1/m.
     lo : (3,) int64. Voxel index of array element [0, 0, 0].
     order, starts : from :func:`slab_sort` with ``slab_width(0)`` or wider.
-    weight : (nx, ny, nz) float32, out (accumulated): particles per voxel.
+    weight : (nx, ny, nz) float32, out (accumulated): particles (sum of
+        particle weights) per voxel.
     velocity_sum, omega_sum : (nx, ny, nz, 3) float32, out (accumulated):
         sums of weight * value (unused when velocity has no rows).
 
@@ -80,6 +83,7 @@ def splat_trilinear(positions, velocity, omega, translation, inv_voxel, lo, orde
     """
     nx, ny, nz = weight.shape
     vectors = velocity.shape[0] > 0
+    weighted = particle_weight.shape[0] > 0
     nslabs = starts.shape[0] - 1
     for phase in range(2):
         for t in prange((nslabs - phase + 1) // 2):
@@ -95,11 +99,12 @@ def splat_trilinear(positions, velocity, omega, translation, inv_voxel, lo, orde
                 fx = ux - i0
                 fy = uy - j0
                 fz = uz - k0
+                wp = particle_weight[p] if weighted else 1.0
                 for a in range(2):
                     i = i0 + a
                     if i < 0 or i >= nx:
                         continue
-                    wx = fx if a else 1.0 - fx
+                    wx = wp * (fx if a else 1.0 - fx)
                     for b in range(2):
                         j = j0 + b
                         if j < 0 or j >= ny:

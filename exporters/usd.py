@@ -26,6 +26,10 @@ from foamfx.exporters.layout import STEM, timed
 
 #: Cache attributes with a dedicated schema property (everything else is a primvar).
 SCHEMA_ATTRIBUTES = ("position", "velocity", "id")
+#: Cache attributes whose primvar takes a name DCCs already know instead of the
+#: camelCase of the cache name: ``displayOpacity`` is the Gprim opacity primvar
+#: that Hydra (usdview, Omniverse) draws with and Houdini maps to ``Alpha``.
+PRIMVAR_NAMES = {"opacity": "displayOpacity"}
 FLT_MAX = float(np.finfo(np.float32).max)
 ROOT_PATH = f"/{STEM}"
 
@@ -36,6 +40,11 @@ def camel_case(name):
     return head + "".join(p[:1].upper() + p[1:] for p in rest)
 
 
+def primvar_name(name):
+    """The primvar a cache attribute becomes: :data:`PRIMVAR_NAMES`, else its camelCase."""
+    return PRIMVAR_NAMES.get(name, camel_case(name))
+
+
 def primvar_plan(attributes):
     """How each non-schema attribute becomes primvars.
 
@@ -44,6 +53,7 @@ def primvar_plan(attributes):
     ``"vector3f"`` (all on Blender's importer whitelist: never int64, half or
     double, pitfall P6) and ``component`` is None or the column written for
     attributes with more than three components (``name_0``, ``name_1``...).
+    The primvar name is :func:`primvar_name` of the cache name.
     """
     plan = []
     for name, spec in attributes.items():
@@ -54,7 +64,7 @@ def primvar_plan(attributes):
             warnings.warn(f"attribute {name!r} ({spec.dtype}) has no USD primvar type; not exported",
                           stacklevel=2)
             continue
-        pv = camel_case(name)
+        pv = primvar_name(name)
         if spec.components == 1:
             plan.append((name, pv, "float" if kind == "f" else "int", None))
         elif spec.components == 2:
@@ -66,7 +76,8 @@ def primvar_plan(attributes):
     return plan
 
 
-def _sdf_type(key):
+def sdf_type(key):
+    """Sdf value type of a :func:`primvar_plan` type key."""
     from pxr import Sdf
 
     return {"float": Sdf.ValueTypeNames.FloatArray, "int": Sdf.ValueTypeNames.IntArray,
@@ -118,7 +129,7 @@ class VtArrays:
 
         api = UsdGeom.PrimvarsAPI(prim)
         for pv, key, value in self.primvars:
-            api.CreatePrimvar(pv, _sdf_type(key), UsdGeom.Tokens.vertex).Set(value, time)
+            api.CreatePrimvar(pv, sdf_type(key), UsdGeom.Tokens.vertex).Set(value, time)
 
 
 def _scales(pset):

@@ -9,8 +9,14 @@
    (``ComputeExtentFromPlugins`` / ``ComputeExtentAtTime``); every volume
    field's ``filePath`` resolves to a file holding a grid of that name, type
    and class; the volume extent matches the grids' active voxels.
-3. Every ``.vdb`` file: header readable, file metadata ``frame`` equal to the
-   number in its name, and ``vdb_print -l`` exits 0 (when it is on PATH).
+3. The particle prims against the caches next to the export
+   (:mod:`.validate_cache`): primvar names, types, interpolation and element
+   sizes, point counts and ids equal to the cache at every frame, foam
+   values in range (opacity, types, birth criteria, lifespan, age).
+4. Every ``.vdb`` file: header readable, file metadata ``frame`` equal to the
+   number in its name, the grids of the caches present (``foam_density``
+   with a foam cache) with their type and class, and ``vdb_print -l`` exits
+   0 (when it is on PATH).
 
 :func:`validate_export` returns the findings, one line each; an empty list
 means the export is valid.
@@ -26,6 +32,7 @@ import numpy as np
 from foamfx.errors import FoamfxError
 from foamfx.exporters.layout import ROOT_NAME, STEM, USD_FRAME_PATTERN, VDB_FRAME_PATTERN, list_frames
 from foamfx.exporters.usd_root import FIELD_CLASS, FIELD_TYPE
+from foamfx.exporters.validate_cache import open_export_caches, particle_cache_findings, required_grids
 
 #: Per-particle schema arrays (all must have one entry per point when authored).
 INSTANCER_ARRAYS = ("positions", "velocities", "accelerations", "ids", "scales", "orientations",
@@ -275,13 +282,21 @@ def _frame_layer_findings(stage, label, frame):
     return out
 
 
-def _vdb_file_findings(path, frame, cache):
+def _vdb_file_findings(path, frame, cache, required):
+    """One .vdb file; ``required`` is ``{grid: (valueTypeName, class)}`` it must hold."""
     import pyopenvdb as vdb
 
     out = []
     grids = _grid_metadata(str(path), cache)
     if isinstance(grids, str):
         return [f"{path}: unreadable VDB ({grids})"]
+    for name, (type_name, grid_class) in required.items():
+        g = grids.get(name)
+        if g is None:
+            out.append(f"{path}: grid {name!r} missing (has {sorted(grids)})")
+        elif (g.valueTypeName, str(g.metadata.get("class", "unknown"))) != (type_name, grid_class):
+            out.append(f"{path}: grid {name!r} is {g.valueTypeName} {str(g.metadata.get('class', 'unknown'))!r}, "
+                       f"expected {type_name} {grid_class!r}")
     try:
         meta = vdb.readMetadata(str(path))
     except Exception as e:  # noqa: BLE001
@@ -316,7 +331,7 @@ def validate_export(out_dir):
         from foamfx.exporters.vdb import require_pyopenvdb
 
         require_pyopenvdb()
-    findings = []
+    caches, findings = open_export_caches(out_dir)
     cache = {}
     if not root.exists():
         findings.append(f"{root}: root stage missing (re-run foamfx export)")
@@ -336,6 +351,7 @@ def validate_export(out_dir):
                     findings += _geometry_findings(prim, root)
                 elif prim.IsA(UsdVol.Volume):
                     findings += _volume_findings(prim, root, cache)
+            findings += particle_cache_findings(stage, root, caches)
     for frame, path in frame_files.items():
         try:
             stage = Usd.Stage.Open(str(path))
@@ -345,6 +361,9 @@ def validate_export(out_dir):
         findings += _validator_findings(stage, path)
         findings += _metadata_findings(stage.GetRootLayer(), path)
         findings += _frame_layer_findings(stage, path, frame)
+        if not root.exists():  # the root composes every frame layer; without it, check each one
+            findings += particle_cache_findings(stage, path, caches)
+    required = required_grids(caches)
     for frame, path in vdb_files.items():
-        findings += _vdb_file_findings(path, frame, cache)
+        findings += _vdb_file_findings(path, frame, cache, required)
     return findings

@@ -6,7 +6,7 @@ Grids (docs/exporting.md has the table)::
     surface       FloatGrid  level set   signed distance to the water surface, m, narrow band
     vel           Vec3SGrid  unknown     particle-weighted mean velocity, m/s (contravariant relative)
     omega         Vec3SGrid  unknown     particle-weighted mean angular velocity, rad/s
-    foam_density  FloatGrid  fog volume  foam volume fraction (only when a foam cache exists)
+    foam_density  FloatGrid  fog volume  foam volume fraction, opacity-weighted (when a foam cache exists)
 
 Transform: voxel ``(i, j, k)`` has its centre at ``origin + (ijk + 0.5) * voxel``
 where ``origin`` is the simulation domain's origin, so with the default voxel
@@ -27,12 +27,14 @@ from foamfx import __version__
 from foamfx.atomic import atomic_path
 from foamfx.errors import FoamfxError
 from foamfx.exporters import raster
-from foamfx.exporters.layout import domain_origin, particle_volume, timed
+from foamfx.exporters.layout import domain_origin, foam_particle_volume, particle_volume, timed
 
 #: Level-set narrow band, voxels on each side of the surface.
 BAND_VOXELS = 3
 #: Refuse dense rasterisation boxes larger than this many voxels (~40 bytes each).
 MAX_DENSE_VOXELS = 400_000_000
+#: splat_trilinear's "no per-particle weights": every particle counts 1.
+_NO_WEIGHTS = np.zeros(0, dtype=np.float32)
 _INSTALL_HINT = ("pyopenvdb is not importable: install the distribution package python3-openvdb "
                  "(apt-get install python3-openvdb) and create the venv with --system-site-packages")
 
@@ -144,8 +146,8 @@ def water_grids(pset, settings, frame, timings=None):
         weight = np.zeros(shape, dtype=np.float32)
         vel_a = np.zeros(shape + (3,), dtype=np.float32)
         omega_a = np.zeros(shape + (3,), dtype=np.float32)
-        raster.splat_trilinear(positions, velocity, omega_p, settings.translation, 1.0 / voxel, lo, order, starts,
-                               weight, vel_a, omega_a)
+        raster.splat_trilinear(positions, _NO_WEIGHTS, velocity, omega_p, settings.translation, 1.0 / voxel, lo,
+                               order, starts, weight, vel_a, omega_a)
         density_a = np.empty(shape, dtype=np.float32)
         raster.finish_fields(weight, particle_volume(pset.manifest) / voxel ** 3, vel_a, omega_a, density_a)
     with timed(timings, "copy"):
@@ -171,20 +173,30 @@ def water_grids(pset, settings, frame, timings=None):
 
 
 def foam_grids(pset, settings, frame):
-    """foam_density: trilinear splat of the foam particles (fog volume)."""
+    """foam_density: trilinear splat of the foam particles, each weighted by its opacity (fog volume).
+
+    The value is a volume fraction, ``sum(opacity * w) * V_f / voxel^3`` with
+    ``w`` the trilinear weights and ``V_f`` :func:`layout.foam_particle_volume`,
+    so its integral is ``sum(opacity) * V_f``. Weighting by opacity makes foam
+    fade in and out of the volume as it does on the points (no popping at
+    birth and death); a cache without ``opacity`` counts every particle fully.
+    """
     vdb = require_pyopenvdb()
     g = _grid(vdb, vdb.FloatGrid, "foam_density", 0.0, settings, frame, "", vdb.GridClass.FOG_VOLUME)
     if pset.count == 0:
         return [g]
     positions = np.ascontiguousarray(pset.arrays["position"], dtype=np.float32)
+    opacity = _NO_WEIGHTS
+    if "opacity" in pset.arrays and pset.attributes["opacity"].components == 1:
+        opacity = np.ascontiguousarray(pset.arrays["opacity"], dtype=np.float32)
     lo, shape = index_box(positions, settings.translation, settings.voxel, 1)
     order, starts = _slabs(positions, settings, lo, shape[0], 0)
     weight = np.zeros(shape, dtype=np.float32)
     none = np.zeros((0, 3), dtype=np.float32)
     unused = np.zeros((1, 1, 1, 3), dtype=np.float32)
-    raster.splat_trilinear(positions, none, none, settings.translation, 1.0 / settings.voxel, lo, order, starts,
-                           weight, unused, unused)
-    weight *= np.float32(particle_volume(pset.manifest) / settings.voxel ** 3)
+    raster.splat_trilinear(positions, opacity, none, none, settings.translation, 1.0 / settings.voxel, lo, order,
+                           starts, weight, unused, unused)
+    weight *= np.float32(foam_particle_volume(pset.manifest) / settings.voxel ** 3)
     g.copyFromArray(weight, ijk=tuple(int(x) for x in lo), tolerance=1e-7)
     return [g]
 

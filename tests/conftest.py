@@ -4,13 +4,24 @@ import numpy as np
 import pytest
 
 from foamfx import __version__
-from foamfx.cache import FOAM_ATTRIBUTES, FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter
+from foamfx.cache import BIRTH_CRITERIA, FOAM_ATTRIBUTES, FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter
+
+#: Synthetic foam: splat radius as a fraction of dx, opacity ramps (s), inertia factor of L = I omega.
+FOAM_RADIUS_FRACTION = 0.2
+FOAM_RAMP_IN = 0.1
+FOAM_RAMP_OUT = 0.2
+FOAM_INERTIA = 2e-9
 
 
 def make_manifest(kind, frames, fps=24.0, dx=0.05, resolution=(20, 20, 20), dim=3):
-    """A manifest with every field the solver writes (see docs/cache_format.md)."""
+    """A manifest with every field the solver (water) or the foam pass (foam) writes.
+
+    See docs/cache_format.md. A foam manifest has no particle mass: its
+    ``particle_radius`` is the foam splat radius, and ``water`` names the
+    water cache it was computed from.
+    """
     res = list(resolution)
-    return {
+    manifest = {
         "kind": kind,
         "foamfx_version": __version__,
         "scene": {"name": "synthetic", "path": "synthetic.toml", "preset": None},
@@ -29,39 +40,100 @@ def make_manifest(kind, frames, fps=24.0, dx=0.05, resolution=(20, 20, 20), dim=
                      "up": [0.0, 1.0, 0.0], "fov_deg": 45.0}],
         "seed": 0,
     }
+    if kind == "foam":
+        del manifest["particle_mass"]
+        manifest["particle_radius"] = FOAM_RADIUS_FRACTION * dx
+        manifest["water"] = {"path": "../water", "fingerprint": "synthetic-water-0"}
+    return manifest
+
+
+def foam_opacity(age, lifespan):
+    """The synthetic opacity ramp: 0 at birth, 1 after FOAM_RAMP_IN s, down to 0 as lifespan runs out."""
+    return np.clip(age / FOAM_RAMP_IN, 0.0, 1.0) * np.clip(lifespan / FOAM_RAMP_OUT, 0.0, 1.0)
+
+
+def _foam_births(rng, n, frame, first_id, fps, initial):
+    """``n`` new foam particles born in ``frame`` (``initial``: already alive, of random age)."""
+    age = rng.uniform(0.0, 0.5, n) if initial else np.zeros(n)
+    omega = rng.normal(0.0, 5.0, (n, 3))
+    return {
+        "id": np.arange(first_id, first_id + n, dtype=np.int64) * 3 + 2**33,
+        "position": rng.uniform(0.1, 0.9, (n, 3)),
+        "velocity": rng.normal(0.0, 1.0, (n, 3)),
+        "foam_type": rng.integers(0, len(FOAM_TYPES), n),
+        # a few particles live less than two frames, so every sequence has deaths
+        "lifespan": np.where(rng.uniform(size=n) < 0.1, rng.uniform(0.01, 1.5 / fps, n), rng.uniform(0.2, 3.0, n)),
+        "age": age,
+        "birth_frame": frame - np.floor(age * fps).astype(np.int64),
+        "birth_criterion": rng.integers(0, len(BIRTH_CRITERIA), n),
+        "omega": omega,
+        "angular_momentum": FOAM_INERTIA * omega,
+        "omega_pf": rng.normal(0.0, 2.0, (n, 3)),
+    }
+
+
+def _foam_frames(rng, frames, count, fps):
+    """Foam that lives: ids persist, survivors age and move, the dead are replaced by births.
+
+    Frame ``f`` holds ``count + 10 (f - first)`` particles. Yields ``(frame, arrays)``.
+    """
+    alive = None
+    next_id = 0
+    for f in frames:
+        n = count + 10 * (f - frames[0])
+        if alive is None:
+            alive = _foam_births(rng, n, f, next_id, fps, initial=True)
+            next_id += n
+        else:
+            dt = 1.0 / fps
+            keep = alive["lifespan"] > dt
+            alive = {k: v[keep][:n] for k, v in alive.items()}
+            alive["lifespan"] = alive["lifespan"] - dt
+            alive["age"] = alive["age"] + dt
+            alive["position"] = np.clip(alive["position"] + dt * alive["velocity"], 0.05, 0.95)
+            born = _foam_births(rng, n - len(alive["id"]), f, next_id, fps, initial=False)
+            next_id += len(born["id"])
+            alive = {k: np.concatenate([alive[k], born[k]]) for k in alive}
+        arrays = dict(alive, opacity=foam_opacity(alive["age"], alive["lifespan"]))
+        yield f, arrays
+
+
+def _water_frames(rng, frames, count):
+    """Random water particles; ids shift by 5 per frame, so some persist."""
+    next_id = 0
+    for f in frames:
+        n = count + 10 * (f - frames[0])
+        arrays = {}
+        for name, spec in WATER_ATTRIBUTES.items():
+            if name == "id":
+                arrays[name] = np.arange(next_id, next_id + n, dtype=np.int64) * 3 + 2**33
+            elif name == "position":
+                arrays[name] = rng.uniform(0.1, 0.9, (n, 3))
+            elif name == "acceleration":
+                arrays[name] = rng.uniform(0.0, 5.0, n)
+            else:
+                arrays[name] = rng.normal(0.0, 1.0, spec.shape(n))
+        next_id += 5
+        yield f, arrays
 
 
 def write_synthetic_cache(folder, kind="water", frames=(1, 2, 3), count=200, seed=0, fps=24.0, dx=0.05):
-    """Random but reproducible particles; the count changes per frame like a real sim.
+    """Reproducible particles; the count changes per frame like a real sim.
 
-    Returns ``{frame: {attribute: array}}`` exactly as written (after the
-    writer's dtype casts), for round-trip comparisons.
+    Water is random per frame. Foam follows its particles: persistent ids,
+    age and lifespan advancing by 1/fps, deaths when the lifespan runs out,
+    births with age 0 and ``birth_frame`` = the frame, opacity ramping in
+    and out (so exactly 0 and exactly 1 both occur), every type and birth
+    criterion present. Returns ``{frame: {attribute: array}}`` exactly as
+    written (after the writer's dtype casts), for round-trip comparisons.
     """
     rng = np.random.default_rng(seed)
     attributes = WATER_ATTRIBUTES if kind == "water" else FOAM_ATTRIBUTES
     writer = CacheWriter(folder, attributes)
     writer.write_manifest(make_manifest(kind, list(frames), fps=fps, dx=dx))
+    generated = _water_frames(rng, frames, count) if kind == "water" else _foam_frames(rng, frames, count, fps)
     written = {}
-    next_id = 0
-    for f in frames:
-        n = count + 10 * (f - frames[0])
-        arrays = {}
-        for name, spec in attributes.items():
-            if name == "id":
-                arrays[name] = np.arange(next_id, next_id + n, dtype=np.int64) * 3 + 2**33
-            elif name == "position":
-                arrays[name] = rng.uniform(0.1, 0.9, (n, 3))
-            elif name == "foam_type":
-                arrays[name] = rng.integers(0, len(FOAM_TYPES), n).astype(np.int32)
-            elif name in ("birth_frame", "birth_criterion"):
-                arrays[name] = rng.integers(0, 2, n).astype(np.int32) + (f if name == "birth_frame" else 0)
-            elif name == "opacity":
-                arrays[name] = rng.uniform(0.0, 1.0, n)
-            elif name in ("lifespan", "age", "acceleration"):
-                arrays[name] = rng.uniform(0.0, 5.0, n)
-            else:
-                arrays[name] = rng.normal(0.0, 1.0, spec.shape(n))
-        next_id += 5
+    for f, arrays in generated:
         writer.write_frame(f, arrays, {"time": (f - frames[0]) / fps})
         written[f] = {k: np.asarray(v, dtype=attributes[k].dtype) for k, v in arrays.items()}
     return written

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import make_manifest
 
-from foamfx.cache import Attribute, CacheWriter, FOAM_ATTRIBUTES, WATER_ATTRIBUTES
+from foamfx.cache import Attribute, CacheWriter, FOAM_ATTRIBUTES
 from foamfx.exporters.pipeline import export
 from foamfx.exporters.layout import usd_frame_path, vdb_frame_path
 
@@ -34,27 +34,42 @@ def _array(attr, t):
     return np.asarray(value)
 
 
-def _check_primvars(prim, written, t, attributes):
+#: The primvars each cache becomes, written out by hand (cache name -> primvar, USD type): camelCase,
+#: except opacity, which is the displayOpacity that Hydra and Houdini (Alpha) read.
+PRIMVARS = {
+    "water": {"omega": ("omega", "vector3f[]"), "angular_momentum": ("angularMomentum", "vector3f[]"),
+              "acceleration": ("acceleration", "float[]")},
+    "foam": {"foam_type": ("foamType", "int[]"), "lifespan": ("lifespan", "float[]"), "age": ("age", "float[]"),
+             "birth_frame": ("birthFrame", "int[]"), "birth_criterion": ("birthCriterion", "int[]"),
+             "omega": ("omega", "vector3f[]"), "angular_momentum": ("angularMomentum", "vector3f[]"),
+             "omega_pf": ("omegaPf", "vector3f[]"), "opacity": ("displayOpacity", "float[]")},
+}
+RADIUS = {"water": 0.5 * 0.05, "foam": 0.2 * 0.05}  # conftest: foam splat radius 0.2 dx
+
+
+def _check_primvars(prim, written, t, kind):
+    """Every primvar of ``prim`` at ``t`` equals the cache array exactly (float32 / int32), and no others exist."""
     api = UsdGeom.PrimvarsAPI(prim)
-    for name in attributes:
-        if name in ("position", "velocity", "id"):
-            continue
-        camel = name.split("_")[0] + "".join(p.title() for p in name.split("_")[1:])
-        pv = api.GetPrimvar(camel)
-        assert pv, f"{prim.GetPath()}: primvars:{camel} missing"
-        assert pv.GetInterpolation() == UsdGeom.Tokens.vertex
+    expected = PRIMVARS[kind]
+    assert set(expected) | {"position", "velocity", "id"} == set(written), "test table out of date with the cache"
+    authored = {str(pv.GetPrimvarName()) for pv in api.GetPrimvarsWithAuthoredValues()}
+    assert authored == {pv for pv, _ in expected.values()}, authored
+    for name, (primvar, type_name) in expected.items():
+        pv = api.GetPrimvar(primvar)
+        assert str(pv.GetTypeName()) == type_name, (primvar, pv.GetTypeName())
+        assert pv.GetInterpolation() == UsdGeom.Tokens.vertex and pv.GetElementSize() == 1
         got = _array(pv, t)
         assert got.dtype == written[name].dtype, name
-        np.testing.assert_array_equal(got, written[name], err_msg=f"{prim.GetPath()} {camel} at t={t}")
+        np.testing.assert_array_equal(got, written[name], err_msg=f"{prim.GetPath()} {primvar} at t={t}")
 
 
 def test_clip_root_reads_back_every_frame_exactly(foam_cache):
     out, water, foam = foam_cache
     export(out, usd=True, vdb=False, points=True)
     stage = _open_root(out)
-    radius = 0.5 * 0.05
     counts = set()
-    for kind, written_frames, attributes in (("water", water, WATER_ATTRIBUTES), ("foam", foam, FOAM_ATTRIBUTES)):
+    for kind, written_frames in (("water", water), ("foam", foam)):
+        radius = RADIUS[kind]
         inst = UsdGeom.PointInstancer(stage.GetPrimAtPath(f"/foamfx/{kind}"))
         pts = UsdGeom.Points(stage.GetPrimAtPath(f"/foamfx/{kind}Points"))
         assert inst and pts
@@ -75,17 +90,34 @@ def test_clip_root_reads_back_every_frame_exactly(foam_cache):
             np.testing.assert_array_equal(_array(inst.GetScalesAttr(), frame), np.ones((n, 3)))
             q = [inst.GetOrientationsAttr().Get(frame)[i] for i in (0, n - 1)]
             assert all(x.GetReal() == 1.0 and x.GetImaginary() == pxr.Gf.Vec3h(0, 0, 0) for x in q)  # P3
-            _check_primvars(inst.GetPrim(), w, frame, attributes)
+            _check_primvars(inst.GetPrim(), w, frame, kind)
 
             np.testing.assert_array_equal(_array(pts.GetPointsAttr(), frame), w["position"])
             np.testing.assert_array_equal(_array(pts.GetIdsAttr(), frame), w["id"])
             np.testing.assert_array_equal(_array(pts.GetVelocitiesAttr(), frame), w["velocity"])
             np.testing.assert_allclose(_array(pts.GetWidthsAttr(), frame), np.full(n, 2 * radius))  # P9
             assert pts.GetWidthsInterpolation() == UsdGeom.Tokens.vertex
-            _check_primvars(pts.GetPrim(), w, frame, attributes)
+            _check_primvars(pts.GetPrim(), w, frame, kind)
         # between frames a changing count is held, never interpolated
         assert len(inst.GetPositionsAttr().Get(2.5)) == len(written_frames[2]["id"])
     assert len(counts) == 6
+    # the foam read back is alive: ids persist, ages grow by one frame, fading foam is there
+    a, b = foam[1], foam[2]
+    common, ia, ib = np.intersect1d(a["id"], b["id"], return_indices=True)
+    assert 0 < len(common) < len(a["id"])  # some survive, some die
+    np.testing.assert_allclose(b["age"][ib] - a["age"][ia], 1 / 24, rtol=1e-4)
+    opacity = np.concatenate([f["opacity"] for f in foam.values()])
+    assert (opacity == 0).any() and (opacity == 1).any() and ((opacity > 0) & (opacity < 1)).any()
+
+
+def test_points_display_opacity_is_the_gprim_opacity_primvar(foam_cache):
+    out, _, foam = foam_cache
+    export(out, usd=True, vdb=False, points=True, frames="2")
+    stage = _open_root(out)
+    pts = UsdGeom.Points(stage.GetPrimAtPath("/foamfx/foamPoints"))
+    opacity = pts.GetDisplayOpacityPrimvar()  # the schema's own accessor finds it
+    assert opacity.HasAuthoredValue() and opacity.GetInterpolation() == UsdGeom.Tokens.vertex
+    np.testing.assert_array_equal(_array(opacity, 2), foam[2]["opacity"])
 
 
 def test_root_and_frame_layer_metadata(water_cache):
@@ -119,7 +151,7 @@ def test_extents_equal_usd_computation_at_every_sample(foam_cache):
         inst = UsdGeom.PointInstancer(stage.GetPrimAtPath(f"/foamfx/{kind}"))
         pts = UsdGeom.Points(stage.GetPrimAtPath(f"/foamfx/{kind}Points"))
         for frame, w in frames.items():
-            r = 0.025
+            r = RADIUS[kind]
             expected = np.array([w["position"].min(0) - r, w["position"].max(0) + r])
             np.testing.assert_allclose(_array(inst.GetExtentAttr(), frame), expected, rtol=1e-6)
             np.testing.assert_allclose(_array(inst.GetExtentAttr(), frame),

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import make_manifest
 
-from foamfx.cache import WATER_ATTRIBUTES, CacheWriter
+from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES, CacheWriter
 from foamfx.exporters import raster
 from foamfx.exporters.pipeline import export
 from foamfx.exporters.layout import vdb_frame_path
@@ -103,17 +103,52 @@ def test_single_particle_lands_in_the_voxel_that_contains_it(tmp_path, x):
 def test_density_integral_is_count_times_particle_volume(foam_cache, voxel):
     out, water, foam = foam_cache
     export(out, usd=False, vdb=True, voxel_size=voxel)
-    particle_volume = (0.5 * DX) ** 3  # manifest: particle_mass = 1000 dx^3 / 8, water 1000 kg/m^3
+    water_volume = (0.5 * DX) ** 3  # manifest: particle_mass = 1000 dx^3 / 8, water 1000 kg/m^3
+    foam_volume = 4.0 / 3.0 * np.pi * (0.2 * DX) ** 3  # a sphere of the foam splat radius (conftest: 0.2 dx)
     for frame in water:
         grids = {g.name: g for g in vdb.readAll(str(vdb_frame_path(out, frame)))[0]}
         size = grids["density"].transform.voxelSize()[0]
         assert size == pytest.approx(voxel or DX)
-        for name, counts in (("density", water), ("foam_density", foam)):
+        # foam counts by opacity: newborn (0) and dying foam weigh less than a whole particle
+        visible = float(foam[frame]["opacity"].astype(np.float64).sum())
+        assert 0.5 * len(foam[frame]["id"]) < visible < len(foam[frame]["id"])
+        for name, expected in (("density", len(water[frame]["id"]) * water_volume),
+                               ("foam_density", visible * foam_volume)):
             values, _ = _dense(grids[name])
             integral = float(values.astype(np.float64).sum()) * size ** 3
-            expected = len(counts[frame]["id"]) * particle_volume
             # the trilinear splat conserves mass; half floats round each voxel to ~5e-4
             assert integral == pytest.approx(expected, rel=1e-4), name
+
+
+def _foam(tmp_path, positions, opacity):
+    """A one-frame foam cache (next to an empty water cache) holding exactly these particles."""
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    n = len(positions)
+    out, _ = _water(tmp_path, np.zeros((0, 3)))
+    writer = CacheWriter(out / "foam", FOAM_ATTRIBUTES)
+    writer.write_manifest(make_manifest("foam", [1]))
+    arrays = {name: np.zeros(spec.shape(n)) for name, spec in FOAM_ATTRIBUTES.items()}
+    arrays.update(id=np.arange(n), position=positions, opacity=opacity, lifespan=np.ones(n))
+    writer.write_frame(1, arrays)
+    return out
+
+
+def test_foam_density_is_the_opacity_weighted_trilinear_splat(tmp_path):
+    # voxel centres at (i + 0.5) dx: the first particle sits a quarter voxel past the centre of (6, 9, 4)
+    # in x, the second (invisible) 6 voxels further, the third (opaque) on the centre of (6, 15, 4)
+    positions = np.array([[6.75, 9.5, 4.5], [12.75, 9.5, 4.5], [6.5, 15.5, 4.5]]) * DX
+    out = _foam(tmp_path, positions, opacity=[0.5, 0.0, 1.0])
+    export(out, usd=False, vdb=True, half=False)
+    grid = {g.name: g for g in vdb.readAll(str(vdb_frame_path(out, 1)))[0]}["foam_density"]
+    acc = grid.getConstAccessor()
+    unit = 4.0 / 3.0 * np.pi * (0.2 * DX) ** 3 / DX ** 3  # one fully opaque particle, as a volume fraction
+    assert acc.getValue((6, 9, 4)) == pytest.approx(0.5 * 0.75 * unit, rel=1e-6)
+    assert acc.getValue((7, 9, 4)) == pytest.approx(0.5 * 0.25 * unit, rel=1e-6)
+    assert acc.getValue((6, 15, 4)) == pytest.approx(unit, rel=1e-6)
+    assert not acc.isValueOn((12, 9, 4))                                # the invisible one adds nothing
+    assert grid.activeVoxelCount() == 3
+    values, _ = _dense(grid)
+    assert values.sum() == pytest.approx(1.5 * unit, rel=1e-6)
 
 
 def _nearest_distance(points, particles, chunk=256):
@@ -171,12 +206,20 @@ def test_splat_keeps_mass_and_centre_of_mass():
     assert sorted(order) == list(range(500))
     weight = np.zeros(shape, dtype=np.float32)
     none = np.zeros((0, 3), dtype=np.float32)
-    raster.splat_trilinear(positions, none, none, translation, 10.0, lo, order, starts, weight,
-                           np.zeros((1, 1, 1, 3), np.float32), np.zeros((1, 1, 1, 3), np.float32))
+    unused = np.zeros((1, 1, 1, 3), np.float32)
+    raster.splat_trilinear(positions, np.zeros(0, np.float32), none, none, translation, 10.0, lo, order, starts,
+                           weight, unused, unused)
     assert weight.sum() == pytest.approx(500, rel=1e-5)
     idx = np.stack(np.meshgrid(*[np.arange(s) for s in shape], indexing="ij"), -1) + lo
     centre = (weight[..., None] * (translation + idx * 0.1)).sum((0, 1, 2)) / weight.sum()
     np.testing.assert_allclose(centre, positions.mean(0), atol=1e-5)  # trilinear keeps the first moment
+    # per-particle weights: the grid holds the weighted total and the weighted centre
+    w = rng.uniform(0.0, 1.0, 500).astype(np.float32)
+    weighted = np.zeros(shape, dtype=np.float32)
+    raster.splat_trilinear(positions, w, none, none, translation, 10.0, lo, order, starts, weighted, unused, unused)
+    assert weighted.sum() == pytest.approx(w.sum(), rel=1e-5)
+    centre = (weighted[..., None] * (translation + idx * 0.1)).sum((0, 1, 2)) / weighted.sum()
+    np.testing.assert_allclose(centre, (w[:, None] * positions).sum(0) / w.sum(), atol=1e-5)
 
 
 def test_vdb_print_reads_every_file_and_volume_fields_resolve(foam_cache):

@@ -129,3 +129,94 @@ def test_nothing_exported_is_a_one_line_error(tmp_path):
     run = _cli("validate-export", tmp_path / "missing")
     assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1
     assert "missing" in run.stderr
+
+
+def _edit_root_topology(out, edit):
+    """Edit the topology layer: primvar metadata (type, interpolation) lives there, not in the clips."""
+    _edit_frame_layer(out / "usd" / "foamfx.topology.usda", edit)
+
+
+def test_foam_values_out_of_range_are_caught(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "foam_values")
+
+    def damage(layer):
+        for prim in ("/foamfx/foam", "/foamfx/foamPoints"):
+            for name, value in (("displayOpacity", [1.5, -0.1]), ("lifespan", [-1.0])):
+                path = Sdf.Path(f"{prim}.primvars:{name}")
+                a = np.asarray(layer.QueryTimeSample(path, 2.0), dtype=np.float32).copy()
+                a[:len(value)] = value
+                layer.SetTimeSample(path, 2.0, Vt.FloatArray.FromNumpy(a))
+            for name, value in (("foamType", [4, -1, 7]), ("birthCriterion", [2]), ("birthFrame", [3])):
+                path = Sdf.Path(f"{prim}.primvars:{name}")
+                a = np.asarray(layer.QueryTimeSample(path, 2.0), dtype=np.int32).copy()
+                a[:len(value)] = value
+                layer.SetTimeSample(path, 2.0, Vt.IntArray.FromNumpy(a))
+
+    _edit_frame_layer(usd_frame_path(bad, 2), damage)
+    findings = validate_export(bad)
+    for prim in ("/foamfx/foam", "/foamfx/foamPoints"):
+        for expected in (f"{prim}.primvars:displayOpacity @t=2: 2 of 310 values not in [0, 1] (min -0.1, max 1.5)",
+                         f"{prim}.primvars:foamType @t=2: 3 of 310 values not a foam type 0..3",
+                         f"{prim}.primvars:birthCriterion @t=2: 1 of 310 values not a birth criterion 0..1",
+                         f"{prim}.primvars:lifespan @t=2: 1 of 310 values not >= 0 s",
+                         f"{prim}.primvars:birthFrame @t=2: 1 of 310 particles born after frame 2"):
+            assert any(expected in f for f in findings), (expected, findings)
+    assert not any("t=1" in f or "t=3" in f for f in findings), findings
+    assert validate_export(exported) == []  # the original is untouched
+
+
+def test_foam_primvar_names_interpolation_and_element_size_are_checked(exported, tmp_path):
+    bad = _broken_copy(exported, tmp_path, "foam_schema")
+
+    def damage(layer):
+        foam = layer.GetPrimAtPath("/foamfx/foam")
+        foam.RemoveProperty(layer.GetPropertyAtPath("/foamfx/foam.primvars:age"))
+        layer.GetAttributeAtPath("/foamfx/foam.primvars:omegaPf").SetInfo("interpolation", "uniform")
+        layer.GetAttributeAtPath("/foamfx/foamPoints.primvars:lifespan").SetInfo("elementSize", 2)
+        extra = Sdf.AttributeSpec(foam, "primvars:opacity", Sdf.ValueTypeNames.FloatArray)
+        extra.SetInfo("interpolation", "vertex")
+        extra.default = Vt.FloatArray(3)
+
+    _edit_root_topology(bad, damage)
+    findings = validate_export(bad)
+    for expected in ("/foamfx/foam: primvars:age missing (the cache has it)",
+                     "/foamfx/foam.primvars:omegaPf: interpolation 'uniform', expected 'vertex'",
+                     "/foamfx/foamPoints.primvars:lifespan: elementSize 2, expected 1",
+                     "/foamfx/foam: primvars:opacity is not an attribute of the cache"):
+        assert any(expected in f for f in findings), (expected, findings)
+    assert not any("/foamfx/foamPoints: primvars:age" in f for f in findings)
+
+
+def test_export_that_no_longer_matches_the_foam_cache_is_caught(exported, tmp_path):
+    from conftest import write_synthetic_cache
+
+    bad = _broken_copy(exported, tmp_path, "stale")
+    # the foam was re-tuned after the export: a new foam cache with other particles
+    write_synthetic_cache(bad / "foam", "foam", count=290, seed=7)
+
+    def reorder(layer):
+        path = Sdf.Path("/foamfx/water.ids")
+        ids = np.asarray(layer.QueryTimeSample(path, 2.0))
+        layer.SetTimeSample(path, 2.0, Vt.Int64Array.FromNumpy(ids[::-1].copy()))
+
+    _edit_frame_layer(usd_frame_path(bad, 2), reorder)
+    findings = validate_export(bad)
+    for f in (1, 2, 3):
+        held = 290 + 10 * (f - 1)
+        expected = f"/foamfx/foam @t={f}: {300 + 10 * (f - 1)} points but {bad / 'foam' / f'frame_{f:06d}.npz'} " \
+                   f"holds {held}"
+        assert any(expected in x for x in findings), (expected, findings)
+    assert any("/foamfx/water.ids @t=2: differ from the ids in" in x for x in findings), findings
+    assert not any("/foamfx/water.ids @t=1" in x or "/foamfx/water.ids @t=3" in x for x in findings)
+
+
+def test_vdb_without_foam_density_is_caught(exported, tmp_path):
+    import pyopenvdb as vdb
+
+    bad = _broken_copy(exported, tmp_path, "no_foam_grid")
+    path = vdb_frame_path(bad, 1)
+    grids, meta = vdb.readAll(str(path))
+    vdb.write(str(path), grids=[g for g in grids if g.name != "foam_density"], metadata=meta)
+    findings = validate_export(bad)
+    assert any(f"{path}: grid 'foam_density' missing" in f for f in findings), findings
+    assert any("grid 'foam_density' missing in" in f and "t=1" in f for f in findings), findings  # the volume field
