@@ -112,6 +112,10 @@ def _cache_report(c, frame=None):
     if chosen:
         fr = c[chosen[-1]]
         report["stats"] = {name: attribute_stats(fr[name]) for name in fr}
+    if c.kind == "foam" or "foam_type" in c.attributes:
+        from foamfx.inspect_foam import foam_report
+
+        report["foam"] = foam_report(c, chosen, report["stats_frame"])
     return report
 
 
@@ -205,6 +209,11 @@ def inspect_usd(path, frame=None):
         report["prims"][str(prim.GetPath())] = {
             "type": str(prim.GetTypeName()), "counts": counts,
             "stats_time": None if time.IsDefault() else time.GetValue(), "stats": stats}
+        from foamfx.inspect_foam import usd_type_counts
+
+        by_type = usd_type_counts(arrays)
+        if by_type is not None:
+            report["prims"][str(prim.GetPath())]["counts_by_type"] = by_type
     return report
 
 
@@ -362,6 +371,10 @@ def format_report(report):
             if c["stats"]:
                 lines.append(f"  attributes at frame {c['stats_frame']}:")
                 lines += _stats_lines(c["stats"])
+            if "foam" in c:
+                from foamfx.inspect_foam import foam_lines
+
+                lines += foam_lines(c["foam"])
     elif report["type"] == "usd":
         lines.append(f"{report['path']}: USD, time {_fmt(report['start'])}..{_fmt(report['end'])}, "
                      f"{_fmt(report['fps'])} fps, upAxis {report['up_axis']}, "
@@ -372,6 +385,8 @@ def format_report(report):
             lines.append(f"  {path} ({prim['type']}): points per time sample {counts}{more}")
             lines.append(f"  at time {_fmt(prim['stats_time'])}:")
             lines += _stats_lines(prim["stats"])
+            if "counts_by_type" in prim:
+                lines.append("    by foamType: " + ", ".join(f"{k} {v}" for k, v in prim["counts_by_type"].items()))
     else:
         lines.append(f"{report['path']}: VDB, {len(report['grids'])} grids")
         for name, g in report["grids"].items():

@@ -76,6 +76,49 @@ def test_inspect_json_equals_numpy_on_a_known_cache(foam_cache):
     assert report["caches"]["water"]["per_frame"][0]["counts_by_type"] == {"water": len(water[1]["id"])}
 
 
+def test_foam_report_equals_numpy_per_type_opacity_and_births(foam_cache):
+    out, _, foam = foam_cache
+    report = json.loads(run_cli("inspect", out, "--json").stdout)["caches"]["foam"]["foam"]
+    assert report["frame"] == 3 and report["water"] == {"path": "../water", "fingerprint": "synthetic-water-0"}
+    f = foam[3]
+    for name, value in FOAM_TYPES.items():
+        mask = f["foam_type"] == value
+        t = report["types"][name]
+        assert t["count"] == mask.sum() > 0
+        for attr in ("lifespan", "age", "opacity"):
+            values = f[attr][mask].astype(np.float64)
+            got = t[attr]
+            np.testing.assert_allclose([got["min"], got["mean"], got["p50"], got["max"]],
+                                       [values.min(), values.mean(), np.median(values), values.max()], rtol=1e-12)
+    assert sum(t["count"] for t in report["types"].values()) == len(f["id"]) and report["other_types"] == 0
+    o = f["opacity"]
+    assert report["opacity"] == {"invisible": int((o == 0).sum()), "fading": int(((o > 0) & (o < 1)).sum()),
+                                 "opaque": int((o == 1).sum()), "outside_0_1": 0}
+    assert report["opacity"]["invisible"] > 0 and report["opacity"]["fading"] > 0
+    b = report["birth"]
+    assert (b["first"], b["last"], b["after_frame"]) == (f["birth_frame"].min(), 3, 0)
+    assert b["this_frame"] == (f["birth_frame"] == 3).sum() > 0
+    assert b["by_criterion"] == {"acceleration": int((f["birth_criterion"] == 0).sum()),
+                                 "wave": int((f["birth_criterion"] == 1).sum()), "other": 0}
+    assert b["per_frame"] == [{"frame": k, "born": int((foam[k]["birth_frame"] == k).sum())} for k in (1, 2, 3)]
+    text = run_cli("inspect", out / "foam").stdout
+    assert f"opacity: {report['opacity']['invisible']} invisible (0)" in text
+    assert "births per frame: 1: " in text and "computed from water cache ../water" in text
+
+
+def test_inspect_usd_foam_prim_counts_by_type(foam_cache):
+    from foamfx.exporters import export
+
+    out, _, foam = foam_cache
+    export(out, usd=True, vdb=False, frames="2")
+    report = inspect_usd(out / "usd" / "foamfx.usda", frame=2)
+    prim = report["prims"]["/foamfx/foam"]
+    expected = np.bincount(foam[2]["foam_type"], minlength=len(FOAM_TYPES))
+    assert prim["counts_by_type"] == dict({n: int(expected[v]) for n, v in FOAM_TYPES.items()}, other=0)
+    assert_stats_equal(prim["stats"]["displayOpacity"], foam[2]["opacity"])
+    assert "counts_by_type" not in report["prims"]["/foamfx/water"]
+
+
 def test_inspect_one_frame_and_importable_functions(water_cache):
     out, water = water_cache
     report = inspect_cache(out / "water", frame=2)

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from conftest import make_manifest, write_synthetic_cache
-from foamfx.cache import WATER_ATTRIBUTES, CacheWriter, open_shot
+from foamfx.cache import FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter, open_shot
 from foamfx.cli import main as foamfx_main
 from foamfx.render import colormap, output, render
 from foamfx.camera import Camera, auto_camera, select_camera
@@ -28,10 +28,11 @@ def point_at_pixel(col, row, depth, width=W, height=H):
     return (ndc_x * depth * width / height, ndc_y * depth, -depth)
 
 
-def one_layer(points, colors, ids=None, alpha=0.07, radius=None):
+def one_layer(points, colors, ids=None, alpha=0.07, radius=None, opacity=None):
     points = np.asarray(points, np.float32).reshape(-1, 3)
     ids = np.arange(len(points), dtype=np.int64) if ids is None else np.asarray(ids, np.int64)
-    return Layer(points, ids, np.asarray(colors, np.float32), alpha, radius)
+    opacity = None if opacity is None else np.asarray(opacity, np.float32)
+    return Layer(points, ids, np.asarray(colors, np.float32), alpha, radius, opacity)
 
 
 def composite_by_hand(background, colors, alpha):
@@ -108,8 +109,11 @@ def reference_render(layers, camera, width, height):
         px, py, hw = (np.empty(n, np.int32) for _ in range(3))
         depth = np.empty(n, np.float32)
         splat.project_points(layer.positions, view_proj, width, height, 0.0, 1, px, py, hw, depth)
+        opacity = np.ones(n, np.float32) if layer.opacity is None else layer.opacity
+        colors = np.broadcast_to(layer.colors, (n, 3))
         for i in np.flatnonzero(depth >= 0):
-            rows.append((-float(depth[i]), k, int(layer.ids[i]), px[i], py[i], layer.colors[i], layer.alpha))
+            rows.append((-float(depth[i]), k, int(layer.ids[i]), px[i], py[i], colors[i],
+                         layer.alpha * float(opacity[i])))
     image = np.zeros((height, width, 3))
     for _, _, _, x, y, color, alpha in sorted(rows, key=lambda r: r[:3]):
         sub = image[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2]
@@ -122,11 +126,14 @@ def test_many_particles_over_many_tiles_equal_a_serial_back_to_front_pass():
     width, height = 97, 70          # several 32-pixel tiles, ragged edges
     camera = Camera("c", (0.5, 0.5, 2.0), (0.5, 0.5, 0.0), (0, 1, 0), 50.0)
     layers = []
-    for k in range(2):
+    for k in range(3):
         n = 1500
         pos = rng.uniform(-0.2, 1.2, (n, 3)).astype(np.float32)
         pos[:400, 2] = 0.25         # a flat sheet facing the camera: long runs of equal depths
-        layers.append(one_layer(pos, rng.uniform(0, 1, (n, 3)), rng.permutation(n) + 10 * k, 0.3))
+        # layer 0: colour per particle; 1: colour per particle, fading; 2: one colour, fading (as foam)
+        colors = rng.uniform(0, 1, (n, 3)) if k < 2 else (1.0, 1.0, 1.0)
+        opacity = None if k == 0 else np.where(rng.uniform(size=n) < 0.2, 0.0, rng.uniform(0, 1, n))
+        layers.append(one_layer(pos, colors, rng.permutation(n) + 10 * k, 0.3, opacity=opacity))
     image = splat_layers(layers, camera, width, height)
     np.testing.assert_allclose(image, reference_render(layers, camera, width, height), rtol=0, atol=2e-6)
     threads = numba.get_num_threads()
@@ -203,14 +210,14 @@ def test_color_map_end_points_and_middle():
     np.testing.assert_allclose(colormap.blue_green_red([3.0], 2.0, 6.0), [[0, 0.5, 0.5]])
 
 
-@pytest.mark.parametrize("color_by", ["omega", "speed", "lifespan", "type"])
+@pytest.mark.parametrize("color_by", ["omega", "speed", "lifespan", "age"])
 def test_color_by_maps_the_frame_range_of_the_attribute_to_the_map_ends(foam_cache, color_by):
     out, water, foam = foam_cache
     shots = [open_shot(out)]
     render.check_color_by(shots, color_by)
     sides, (lo, hi) = render.shot_layers(shots, 3, RenderOptions(color_by=color_by))
     water_layer, foam_layer = sides[0]
-    attr = colormap.COLOR_BY[color_by]
+    attr = colormap.attribute_name(color_by)
     values, colors = [], []
     for written, layer in ((water[3], water_layer), (foam[3], foam_layer)):
         if attr not in written:          # water has no lifespan / foam_type: paper colour
@@ -226,6 +233,98 @@ def test_color_by_maps_the_frame_range_of_the_attribute_to_the_map_ends(foam_cac
     middle = np.argmin(np.abs(values - 0.5 * (lo + hi)))
     t = (values[middle] - lo) / (hi - lo)
     np.testing.assert_allclose(colors[middle], [0, 1, 0], atol=2 * abs(t - 0.5) + 1e-6)
+
+
+def test_opacity_multiplies_the_splat_alpha_and_zero_draws_nothing():
+    background, c, alpha = (0.1, 0.2, 0.3), (1.0, 1.0, 1.0), 0.5
+    for opacity in (1.0, 0.4, 0.0):
+        image = splat_layers([one_layer(point_at_pixel(10, 7, 2.0), c, alpha=alpha, opacity=[opacity])],
+                             CAM, W, H, background)
+        expected = composite_by_hand(background, [c], alpha * np.float32(opacity))
+        np.testing.assert_allclose(image[6:9, 9:12].reshape(-1, 3), np.tile(expected, (9, 1)), rtol=1e-6)
+        assert np.all(image[:6] == np.float32(background))
+    # the same particle in a layer without opacity is drawn at full c_a
+    full = splat_layers([one_layer(point_at_pixel(10, 7, 2.0), c, alpha=alpha)], CAM, W, H, background)
+    np.testing.assert_allclose(full[7, 10], composite_by_hand(background, [c], alpha), rtol=1e-6)
+
+
+def test_fading_foam_fades_in_the_render(foam_cache):
+    out, _, foam = foam_cache
+    shots = [open_shot(out)]
+    (water_layer, foam_layer), = render.shot_layers(shots, 2, RenderOptions())[0]
+    assert water_layer.opacity is None
+    np.testing.assert_array_equal(foam_layer.opacity, foam[2]["opacity"])
+    np.testing.assert_allclose(foam_layer.colors, colormap.FOAM_COLOR)
+    # newborn foam (opacity 0) leaves the image exactly as it is without it
+    options = RenderOptions(width=96, height=64)
+    camera = render.shot_camera(shots, None, options, 2)
+    invisible = foam[2]["opacity"] == 0
+    assert invisible.any()
+    kept = Layer(foam_layer.positions[~invisible], foam_layer.ids[~invisible], foam_layer.colors,
+                 foam_layer.alpha, None, foam_layer.opacity[~invisible])
+    assert np.array_equal(splat_layers([water_layer, foam_layer], camera, 96, 64),
+                          splat_layers([water_layer, kept], camera, 96, 64))
+
+
+def test_color_by_type_gives_each_foam_type_its_colour(foam_cache):
+    out, _, foam = foam_cache
+    shots = [open_shot(out)]
+    options = RenderOptions(color_by="type")
+    sides, lo_hi = render.shot_layers(shots, 3, options)
+    water_layer, foam_layer = sides[0]
+    assert lo_hi is None
+    np.testing.assert_allclose(water_layer.colors, colormap.WATER_COLOR)     # water has no type
+    names = {v: k for k, v in FOAM_TYPES.items()}
+    expected = np.array([colormap.TYPE_COLORS[names[t]] for t in foam[3]["foam_type"]], np.float32)
+    np.testing.assert_array_equal(foam_layer.colors, expected)
+    assert len(set(map(tuple, colormap.TYPE_COLORS.values())) | {colormap.WATER_COLOR, colormap.FOAM_COLOR}) == 6
+    key = render.color_key(shots, options, lo_hi)
+    assert [label for label, _ in key.entries] == ["water", "spray", "surface", "wave", "bubble"]
+    np.testing.assert_array_equal(colormap.category_colors("foam_type", [0, 3, 4, -1, 1.5]),
+                                  np.array([colormap.TYPE_COLORS["spray"], colormap.TYPE_COLORS["bubble"]]
+                                           + [colormap.OTHER_COLOR] * 3, np.float32))
+
+
+def test_render_cli_draws_the_type_key_and_no_key_leaves_the_render(foam_cache, tmp_path):
+    out, _, _ = foam_cache
+    args = ["render", str(out), "--size", "320x240", "--color-by", "type", "--frames", "2", "--no-video", "--quiet"]
+    assert foamfx_main(args + ["--out", str(tmp_path / "key")]) == 0
+    assert foamfx_main(args + ["--out", str(tmp_path / "plain"), "--no-key"]) == 0
+    with_key = np.asarray(Image.open(tmp_path / "key" / "frame_000002.png"))
+    plain = np.asarray(Image.open(tmp_path / "plain" / "frame_000002.png"))
+    shots = [open_shot(out)]
+    options = RenderOptions(width=320, height=240, color_by="type")
+    (image,) = render.render_frame(shots, 2, render.shot_camera(shots, None, options, 2), options)
+    assert np.array_equal(plain, output.to_uint8(image))
+    changed = np.argwhere((with_key != plain).any(axis=2))
+    assert changed[:, 0].min() > 240 // 2 and changed[:, 1].max() < 320 // 2     # bottom-left corner only
+    corner = with_key[120:, :160].reshape(-1, 3)
+    for color in list(colormap.TYPE_COLORS.values()) + [colormap.WATER_COLOR]:
+        swatch = np.round(255 * np.asarray(color)).astype(np.uint8)
+        assert (corner == swatch).all(axis=1).sum() >= 25, color             # a solid swatch of each colour
+
+
+def test_continuous_key_shows_the_map_and_the_frame_range(foam_cache, tmp_path):
+    out, _, foam = foam_cache
+    shots = [open_shot(out)]
+    options = RenderOptions(width=320, height=240, color_by="lifespan")
+    _, key = render.render_frame_with_key(shots, 2, render.shot_camera(shots, None, options, 2), options)
+    assert key.title == "lifespan [s]" and key.entries is None
+    assert key.value_range == (foam[2]["lifespan"].min(), foam[2]["lifespan"].max())
+    assert render.color_key(shots, RenderOptions(color_by="omega"), (0.0, 1.0)).title == "|omega| [rad/s]"
+    assert foamfx_main(["render", str(out), "--size", "320x240", "--color-by", "lifespan", "--frames", "2",
+                        "--no-video", "--quiet", "--out", str(tmp_path / "k")]) == 0
+    corner = np.asarray(Image.open(tmp_path / "k" / "frame_000002.png"))[120:, :160].reshape(-1, 3)
+    for end in ((0, 0, 255), (255, 0, 0)):                   # both ends of the bar are drawn
+        assert (corner == end).all(axis=1).sum() >= 4, end
+
+
+def test_range_with_type_is_a_one_line_error(foam_cache, tmp_path, capsys):
+    out, _, _ = foam_cache
+    code = foamfx_main(["render", str(out), "--out", str(tmp_path / "r"), "--color-by", "type", "--range", "0:3",
+                        "--quiet", "--no-video"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--range: '0:3'" in err and len(err.strip().splitlines()) == 1
 
 
 def test_fixed_range_maps_lo_to_blue_and_hi_to_red(water_cache):

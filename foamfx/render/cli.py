@@ -29,8 +29,9 @@ def register(sub):
     p.add_argument("--camera", metavar="NAME", help="camera from the manifest (default: the first; "
                                                     "automatic framing of the domain if there is none)")
     p.add_argument("--color-by", metavar="ATTR",
-                   help="colour by omega, angular_momentum, lifespan, speed, type or acceleration "
-                        "(blue = low, green = middle, red = high)")
+                   help="colour by type (one colour per foam type), lifespan, age, omega, angular_momentum, "
+                        "speed, acceleration or any cache attribute (blue = low, green = middle, red = high)")
+    p.add_argument("--no-key", action="store_true", help="no colour key (legend) on --color-by images")
     p.add_argument("--range", metavar="LO:HI", help="fixed value range for --color-by (default: the "
                                                     "frame's min..max)")
     p.add_argument("--compare", type=Path, metavar="DIR2", help="second cache of the same shot to compare")
@@ -97,6 +98,9 @@ def run(args):
                                    radius=args.radius)
     if args.range:
         options.value_range = colormap.parse_range(args.range)
+        if args.color_by and colormap.attribute_name(args.color_by) in colormap.CATEGORIES:
+            raise FoamfxError(f"--range: {args.range!r}: --color-by {args.color_by} has one colour per "
+                              f"category, no range")
     shots = [open_shot(args.dir)]
     if args.compare is not None:
         shots.append(open_shot(args.compare))
@@ -124,9 +128,11 @@ def run(args):
         video.__enter__()
     try:
         for f in progress:
-            images = render.render_frame(shots, f, camera, options, overlay)
+            images, key = render.render_frame_with_key(shots, f, camera, options, overlay)
             pixels = [output.to_uint8(img, args.srgb) for img in images]
             pixels = output.side_by_side(pixels, labels) if len(pixels) > 1 else pixels[0]
+            if key is not None and not args.no_key:
+                pixels = output.draw_key(pixels, key)
             output.write_png(out / PNG_PATTERN.format(f), pixels)
             if video is not None:
                 video.append(pixels)

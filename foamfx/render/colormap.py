@@ -3,11 +3,13 @@
 ``--color-by`` maps a per-particle scalar through the map of the paper's
 Figure 14: the low end of the range is blue (0, 0, 1), the middle green
 (0, 1, 0), the high end red (1, 0, 0), linear in between. Vector attributes
-are mapped by their magnitude.
+are mapped by their magnitude. ``--color-by type`` is categorical instead:
+one fixed colour per foam type (:data:`TYPE_COLORS`).
 """
 
 import numpy as np
 
+from foamfx.cache import FOAM_TYPES
 from foamfx.errors import FoamfxError
 
 #: Paper §4 colours (used as given, see docs/rendering.md) and alpha c_a.
@@ -17,11 +19,29 @@ ALPHA = 0.07
 #: Figure 15 comparison colours: the cache given first white, --compare red.
 COMPARE_COLORS = ((1.0, 1.0, 1.0), (1.0, 0.0, 0.0))
 
+#: The per-particle attribute multiplied into c_a (foam fading in after birth and out before death).
+OPACITY = "opacity"
+
+#: ``--color-by type``: one colour per foam type (cache.FOAM_TYPES), from the
+#: Okabe-Ito palette, which stays distinct for colour-blind viewers and
+#: differs from the orange water and white foam of the paper colours.
+TYPE_COLORS = {
+    "spray": (0.35, 0.70, 0.90),     # sky blue: airborne droplets
+    "surface": (0.95, 0.90, 0.25),   # yellow: foam riding the surface
+    "wave": (0.80, 0.40, 0.70),      # reddish purple: foam born on wave crests (C*)
+    "bubble": (0.0, 0.60, 0.50),     # bluish green: under the surface
+}
+#: A foam_type value that FOAM_TYPES does not name.
+OTHER_COLOR = (0.5, 0.5, 0.5)
+#: Attributes coloured by category rather than by the map: name -> {label: colour}, in value order.
+CATEGORIES = {"foam_type": {name: TYPE_COLORS[name] for name in sorted(FOAM_TYPES, key=FOAM_TYPES.get)}}
+
 #: --color-by names -> cache attribute (vectors are shown by magnitude).
 COLOR_BY = {
     "omega": "omega",
     "angular_momentum": "angular_momentum",
     "lifespan": "lifespan",
+    "age": "age",
     "speed": "velocity",
     "type": "foam_type",
     "acceleration": "acceleration",
@@ -73,6 +93,17 @@ def blue_green_red(values, lo, hi):
     blue = np.clip(1.0 - 2.0 * t, 0.0, 1.0)
     colors[:, 0], colors[:, 1], colors[:, 2] = red, 1.0 - red - blue, blue
     return colors
+
+
+def category_colors(attr, values):
+    """(n, 3) float32 colours of a categorical attribute: category v gets the v-th colour of
+    ``CATEGORIES[attr]``; values it does not name get OTHER_COLOR."""
+    table = np.array(list(CATEGORIES[attr].values()) + [OTHER_COLOR], np.float32)
+    v = np.asarray(values, dtype=np.float64)
+    index = np.full(v.shape, len(table) - 1, dtype=np.int64)
+    known = np.isfinite(v) & (v >= 0) & (v < len(table) - 1) & (v == np.round(v))
+    index[known] = v[known].astype(np.int64)
+    return table[index]
 
 
 def parse_range(text):

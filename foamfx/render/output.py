@@ -61,6 +61,61 @@ def draw_label(pixels, text, size=None):
     return np.asarray(img)
 
 
+def _rgb8(color):
+    return tuple(int(round(255 * min(max(float(c), 0.0), 1.0))) for c in color)
+
+
+def _map_color(t):
+    """The blue -> green -> red map (colormap.blue_green_red) at t in [0, 1], as 8-bit RGB."""
+    return _rgb8((max(2 * t - 1, 0.0), 1.0 - abs(2 * t - 1), max(1 - 2 * t, 0.0)))
+
+
+def draw_key(pixels, key, size=None):
+    """Return a copy of uint8 ``pixels`` with the colour key drawn at the bottom left.
+
+    ``key`` is a :class:`foamfx.render.render.ColorKey`: under its title, a
+    swatch and a label per category, or the blue-green-red bar with the
+    range's ends. Left out when it would cover more than half the image
+    (thumbnail-sized renders).
+    """
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(np.ascontiguousarray(pixels), "RGB")
+    draw = ImageDraw.Draw(img)
+    size = size or max(10, img.height // 40)
+    font = _font(size)
+    line = size + 4
+    texts = [key.title] + ([label for label, _ in key.entries] if key.entries is not None else [])
+    width = max(draw.textlength(t, font=font) for t in texts) + (size + 4 if key.entries is not None else 0)
+    if key.entries is not None:
+        height = line * len(texts)
+    else:
+        lo, hi = key.value_range
+        ends = (f"{lo:.3g}", f"{hi:.3g}")
+        bar = int(max(8 * size, sum(draw.textlength(t, font=font) for t in ends) + size))
+        width = max(width, bar)
+        height = 3 * line
+    if width + 16 > img.width / 2 or height + 16 > img.height / 2:
+        return np.asarray(pixels)
+    white = (255, 255, 255)
+    x, y = 8, img.height - 8 - height
+    draw.rectangle((x - 4, y - 4, x + width + 4, y + height + 4), fill=(0, 0, 0))
+    draw.text((x, y), key.title, fill=white, font=font)
+    y += line
+    if key.entries is not None:
+        for label, color in key.entries:
+            draw.rectangle((x, y + 1, x + size - 2, y + size - 1), fill=_rgb8(color))
+            draw.text((x + size + 4, y), label, fill=white, font=font)
+            y += line
+    else:
+        for i in range(bar):
+            draw.line((x + i, y + 1, x + i, y + size - 1), fill=_map_color(i / max(bar - 1, 1)))
+        y += line
+        draw.text((x, y), ends[0], fill=white, font=font)
+        draw.text((x + bar - draw.textlength(ends[1], font=font), y), ends[1], fill=white, font=font)
+    return np.asarray(img)
+
+
 def side_by_side(images, labels):
     """Concatenate uint8 images left to right, each with its label; a 2-pixel grey divider between."""
     parts = []

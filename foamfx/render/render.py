@@ -25,6 +25,8 @@ class Layer:
     positions : (n, 3) float32, m;  ids : (n,) int64 (ties in depth are broken by id)
     colors : (n, 3) float32 per particle, or one (3,) colour for all
     alpha : c_a in (0, 1];  radius : particle radius in m for the radius footprint, or None
+    opacity : (n,) float32 in [0, 1] multiplied into c_a per particle (foam
+        fading in and out), or None for c_a everywhere
     """
 
     positions: np.ndarray
@@ -32,6 +34,7 @@ class Layer:
     colors: np.ndarray
     alpha: float = colormap.ALPHA
     radius: float = None
+    opacity: np.ndarray = None
 
 
 @dataclass
@@ -110,6 +113,8 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
     uniform = np.array([np.ndim(layer.colors) == 1 for layer in layers] or [True])
     layer_color = np.zeros((max(1, len(layers)), 3), np.float32)
     particle_color = work.array("color", (0 if uniform.all() else n, 3), np.float32)
+    fading = np.array([layer.opacity is not None for layer in layers] or [False])
+    particle_opacity = work.array("opacity", n if fading.any() else 0, np.float32)
     if len(layers) == 1:
         ids = np.ascontiguousarray(layers[0].ids, dtype=np.int64).reshape(-1)
     else:
@@ -135,6 +140,11 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
             layer_color[k] = layer.colors
         else:
             particle_color[start:end] = layer.colors
+        if fading[k]:
+            opacity = particle_opacity[start:end]
+            opacity[:] = np.reshape(layer.opacity, -1)
+            np.clip(opacity, 0.0, 1.0, out=opacity)
+            depth[start:end][~(opacity > 0.0)] = splat.CULLED  # alpha 0 (and NaN) leaves every pixel as it is
         start = end
     clock.stage("project")
 
@@ -150,8 +160,10 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
     total = int(starts[-1])
     entry_word, entry_pixel = work.array("entry_word", total, np.uint64), work.array("entry_pixel", total, np.int64)
     entry_color = work.array("entry_color", (0 if uniform.all() else total, 3), np.float32)
+    entry_opacity = work.array("entry_opacity", total if fading.any() else 0, np.float32)
     splat.fill_tile_entries(pixel_x, pixel_y, half_width, depth.view(np.uint32), layer_index, particle_color,
-                            uniform, width, height, tile, chunks, offsets, entry_word, entry_pixel, entry_color)
+                            uniform, particle_opacity, fading, width, height, tile, chunks, offsets, entry_word,
+                            entry_pixel, entry_color, entry_opacity)
     clock.stage("bin")
 
     entry_order = work.array("entry_order", total, np.int64)
@@ -161,7 +173,8 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
     image = np.empty((height, width, 3), np.float32)
     layer_alpha = np.array([float(layer.alpha) for layer in layers] or [0.0], dtype=np.float64)
     splat.composite_tiles(tile_start, entry_order, entry_pixel, entry_color, layer_color, uniform, layer_alpha,
-                          footprint == "radius", np.asarray(background, dtype=np.float64), tile, image)
+                          entry_opacity, fading, footprint == "radius", np.asarray(background, dtype=np.float64),
+                          tile, image)
     clock.stage("splat")
     return image
 
@@ -189,54 +202,106 @@ def _is_foam(c):
     return c.kind == "foam" or "foam_type" in c.attributes
 
 
+@dataclass
+class Particles:
+    """One cache frame as the renderer needs it; ``values`` and ``opacity`` may be None."""
+
+    positions: np.ndarray
+    ids: np.ndarray
+    values: np.ndarray = None
+    opacity: np.ndarray = None
+
+
 def read_particles(c, frame_number, value_name=None):
-    """(positions, ids, values or None) of one frame, shapes checked; errors name the file."""
+    """:class:`Particles` of one frame: positions, ids, the ``value_name`` scalar and the
+    ``opacity`` attribute when the cache has them; shapes checked, errors name the file."""
     frame = c[frame_number]
     positions, ids = np.asarray(frame["position"]), np.asarray(frame["id"])
     n = len(ids)
     if positions.shape != (n, 3):
         raise FoamfxError(f"{frame.path}: position: shape {positions.shape}, expected ({n}, 3)")
-    values = None
+    values = opacity = None
     if value_name is not None and colormap.attribute_name(value_name) in c.attributes:
         values = colormap.scalar_values(frame, value_name)
         if values.shape != (n,):
             raise FoamfxError(f"{frame.path}: {colormap.attribute_name(value_name)}: {len(values)} values "
                               f"for {n} particles")
-    return positions, ids, values
+    if colormap.OPACITY in c.attributes:
+        opacity = np.asarray(frame[colormap.OPACITY], dtype=np.float32)
+        if opacity.shape != (n,):
+            raise FoamfxError(f"{frame.path}: {colormap.OPACITY}: shape {opacity.shape}, expected ({n},)")
+    return Particles(positions, ids, values, opacity)
 
 
 def _radius(c, options):
     return options.radius if options.radius is not None else c.manifest.get("particle_radius")
 
 
+def _categorical(options):
+    return options.color_by is not None and colormap.attribute_name(options.color_by) in colormap.CATEGORIES
+
+
 def shot_layers(shots, frame_number, options, overlay=False):
-    """Layers of ``frame_number``, one list per shot (sides of a comparison).
+    """Layers of ``frame_number``, one list per shot (sides of a comparison), and the colour range.
 
     Colours: the paper's water/foam colours; with ``options.color_by`` the
     blue-green-red map over the range shared by all shots (caches without the
-    attribute keep the paper colours); with ``overlay`` the Figure 15 colours,
-    one per shot. Caches that lack the frame contribute nothing.
+    attribute keep the paper colours), or for ``type`` one colour per foam
+    type (range None); with ``overlay`` the Figure 15 colours, one per shot.
+    A cache's ``opacity`` multiplies the alpha of its particles. Caches that
+    lack the frame contribute nothing.
     """
     loaded = []
     for shot in shots:
         loaded.append([(c, read_particles(c, frame_number, options.color_by)) for c in shot
                        if c.has_frame(frame_number)])
+    categorical = _categorical(options)
     lo_hi = options.value_range
-    if options.color_by and lo_hi is None:
-        lo_hi = colormap.value_range([v for side in loaded for _, (_, _, v) in side if v is not None])
+    if options.color_by and lo_hi is None and not categorical:
+        lo_hi = colormap.value_range([p.values for side in loaded for _, p in side if p.values is not None])
     sides = []
     for s, side in enumerate(loaded):
         layers = []
-        for c, (positions, ids, values) in side:
+        for c, p in side:
             if overlay:
                 color = np.asarray(colormap.COMPARE_COLORS[s % 2], np.float32)
-            elif values is not None:
-                color = colormap.blue_green_red(values, *lo_hi)
+            elif p.values is not None and categorical:
+                color = colormap.category_colors(colormap.attribute_name(options.color_by), p.values)
+            elif p.values is not None:
+                color = colormap.blue_green_red(p.values, *lo_hi)
             else:
                 color = np.asarray(colormap.FOAM_COLOR if _is_foam(c) else colormap.WATER_COLOR, np.float32)
-            layers.append(Layer(positions, ids, color, options.alpha, _radius(c, options)))
+            layers.append(Layer(p.positions, p.ids, color, options.alpha, _radius(c, options), p.opacity))
         sides.append(layers)
-    return sides, lo_hi
+    return sides, (None if categorical else lo_hi)
+
+
+@dataclass
+class ColorKey:
+    """What the colours of an image mean, for the legend drawn on it.
+
+    ``entries`` [(label, (r, g, b))] for categories (``--color-by type``), or
+    ``value_range`` (lo, hi) of the blue-green-red map, with a ``title``.
+    """
+
+    title: str
+    entries: list = None
+    value_range: tuple = None
+
+
+def color_key(shots, options, lo_hi):
+    """The :class:`ColorKey` of a render with ``options.color_by`` (None for the paper colours)."""
+    if not options.color_by:
+        return None
+    attr = colormap.attribute_name(options.color_by)
+    caches = [c for shot in shots for c in shot]
+    if attr in colormap.CATEGORIES:
+        entries = [("water", colormap.WATER_COLOR)] if any(attr not in c.attributes for c in caches) else []
+        return ColorKey(options.color_by, entries + list(colormap.CATEGORIES[attr].items()))
+    spec = next(c.attributes[attr] for c in caches if attr in c.attributes)
+    title = (f"|{options.color_by}|" if spec.components > 1 else options.color_by) + (
+        f" [{spec.units}]" if spec.units else "")
+    return ColorKey(title, value_range=lo_hi)
 
 
 def shot_camera(shots, name, options, first_frame):
@@ -247,16 +312,22 @@ def shot_camera(shots, name, options, first_frame):
     c = with_cameras[0] if with_cameras else caches[0]
     bounds = None
     if not with_cameras and "domain" not in c.manifest:
-        positions = read_particles(c, first_frame if c.has_frame(first_frame) else c.frames[0])[0]
+        positions = read_particles(c, first_frame if c.has_frame(first_frame) else c.frames[0]).positions
         finite = positions[np.isfinite(positions).all(axis=1)]
         bounds = (finite.min(axis=0), finite.max(axis=0)) if len(finite) else (np.zeros(3), np.ones(3))
     return select_camera(c.manifest, name, aspect, c.folder / cache_io.MANIFEST, bounds)
 
 
-def render_frame(shots, frame_number, camera, options, overlay=False):
-    """One float image per side for ``frame_number`` (one image when ``overlay``)."""
-    sides, _ = shot_layers(shots, frame_number, options, overlay)
+def render_frame_with_key(shots, frame_number, camera, options, overlay=False):
+    """(images, :class:`ColorKey` or None) for ``frame_number``: one image per side (one when ``overlay``)."""
+    sides, lo_hi = shot_layers(shots, frame_number, options, overlay)
     if overlay:
         sides = [[layer for side in sides for layer in side]]
-    return [splat_layers(layers, camera, options.width, options.height, options.background,
-                         options.footprint, options.timings, options.workspace) for layers in sides]
+    images = [splat_layers(layers, camera, options.width, options.height, options.background,
+                           options.footprint, options.timings, options.workspace) for layers in sides]
+    return images, (None if overlay else color_key(shots, options, lo_hi))
+
+
+def render_frame(shots, frame_number, camera, options, overlay=False):
+    """One float image per side for ``frame_number`` (one image when ``overlay``)."""
+    return render_frame_with_key(shots, frame_number, camera, options, overlay)[0]

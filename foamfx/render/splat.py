@@ -5,6 +5,9 @@ updates the pixels of a small footprint around the projection with Eq. (16)::
 
     p <- c_a c + (1 - c_a) p        (per channel; c the particle colour, c_a its alpha)
 
+A layer may carry a per-particle opacity in [0, 1] (foam fading in after
+birth and out before death); its particles then use c_a * opacity.
+
 Eq. (16) is an "over" operator, so the order matters: particles are composited
 back to front (farthest first). The order is a total one -- depth descending,
 then layer, then particle id -- so an image never depends on the order of the
@@ -137,18 +140,22 @@ def unpack_pixel(word):
 
 @njit_parallel
 def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_color, layer_uniform,
-                      width, height, tile, nchunks, offsets, entry_word, entry_pixel, entry_color):
+                      particle_opacity, layer_fading, width, height, tile, nchunks, offsets,
+                      entry_word, entry_pixel, entry_color, entry_opacity):
     """Copy every visible particle into the list of each tile its footprint touches.
 
     depth_bits : (n,) uint32, the float32 depths viewed as integers (positive
         floats order like their bit patterns; ``CULLED`` has the sign bit set)
     layer : (n,) int32;  particle_color : (n, 3) float32, read only for
         particles of layers whose ``layer_uniform`` (layers,) bool is false
+    particle_opacity : (n,) float32 in [0, 1], read only for particles of
+        layers whose ``layer_fading`` (layers,) bool is true
     offsets : (nchunks, tiles) int64, first slot of each (chunk, tile) run, consumed
     entry_word : (total,) uint64 out, ``key << 32 | particle index`` with the
         back-to-front key ``0xFFFFFFFF - depth_bits`` (ascending = farthest first)
     entry_pixel : (total,) int64 out, :func:`pack_pixel` of the footprint
     entry_color : (total, 3) float32 out, written for non-uniform layers only
+    entry_opacity : (total,) float32 out, written for fading layers only
     Inside a tile the entries keep the input order (chunks are consecutive).
     """
     n = pixel_x.shape[0]
@@ -163,6 +170,7 @@ def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_
             word = (np.uint64(np.uint32(0xFFFFFFFF) - depth_bits[i]) << np.uint64(32)) | np.uint64(i)
             packed = pack_pixel(pixel_x[i], pixel_y[i], h, layer[i])
             uniform = layer_uniform[layer[i]]
+            fading = layer_fading[layer[i]]
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     t = ty * tiles_x + tx
@@ -174,6 +182,8 @@ def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_
                         entry_color[e, 0] = particle_color[i, 0]
                         entry_color[e, 1] = particle_color[i, 1]
                         entry_color[e, 2] = particle_color[i, 2]
+                    if fading:
+                        entry_opacity[e] = particle_opacity[i]
 
 
 @njit
@@ -270,13 +280,15 @@ def sort_tiles(tile_start, entry_word, layer, ids, entry_order):
 
 @njit_parallel
 def composite_tiles(tile_start, entry_order, entry_pixel, entry_color, layer_color, layer_uniform, layer_alpha,
-                    round_footprint, background, tile, image):
+                    entry_opacity, layer_fading, round_footprint, background, tile, image):
     """Eq. (16) over every tile's sorted entries, back to front.
 
     entry_order : (total,) int64 from ``sort_tiles``;  entry_pixel : (total,) int64 packed footprints
     entry_color : (total, 3) float32 colours of non-uniform layers; layer_color
         (layers, 3) float32 the colour of uniform layers (``layer_uniform`` (layers,) bool)
     layer_alpha : (layers,) float64, alpha c_a of each layer
+    entry_opacity : (total,) float32, per-particle opacity of fading layers
+        (``layer_fading`` (layers,) bool): their alpha is c_a * opacity
     round_footprint : if true, drop the corners of footprints wider than 3 x 3
         (keep offsets with dx^2 + dy^2 <= h (h + 1)); a 3 x 3 footprint is always full
     background : (3,) float64, the colour the image starts from
@@ -300,6 +312,8 @@ def composite_tiles(tile_start, entry_order, entry_pixel, entry_color, layer_col
             e = entry_order[j]
             ix, iy, h, k = unpack_pixel(entry_pixel[e])
             a = layer_alpha[k]
+            if layer_fading[k]:
+                a *= entry_opacity[e]
             if layer_uniform[k]:
                 cr, cg, cb = layer_color[k, 0], layer_color[k, 1], layer_color[k, 2]
             else:
