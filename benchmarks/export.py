@@ -41,14 +41,24 @@ def foam_particles(n, size, seed=0):
     """Foam particles spread over the domain with every FOAM_ATTRIBUTES array."""
     import numpy as np
 
+    from foamfx.cache import BIRTH_CRITERIA, FOAM_TYPES
+
     rng = np.random.default_rng(seed)
+    age = rng.uniform(0.0, 2.0, n).astype(np.float32)
+    lifespan = rng.uniform(0.0, 5.0, n).astype(np.float32)
+    omega = rng.normal(0.0, 5.0, (n, 3)).astype(np.float32)
     return {"id": np.arange(n, dtype=np.int64) * 3 + 2**33,
             "position": rng.uniform(0.0, size, (n, 3)).astype(np.float32),
             "velocity": rng.normal(0.0, 1.0, (n, 3)).astype(np.float32),
-            "omega": rng.normal(0.0, 5.0, (n, 3)).astype(np.float32),
-            "angular_momentum": rng.normal(0.0, 1e-6, (n, 3)).astype(np.float32),
-            "lifespan": rng.uniform(0.0, 5.0, n).astype(np.float32),
-            "foam_type": rng.integers(0, 3, n).astype(np.int32)}
+            "foam_type": rng.integers(0, len(FOAM_TYPES), n).astype(np.int32),
+            "lifespan": lifespan,
+            "age": age,
+            "birth_frame": (100 - np.floor(age * 24.0)).astype(np.int32),
+            "birth_criterion": rng.integers(0, len(BIRTH_CRITERIA), n).astype(np.int32),
+            "omega": omega,
+            "angular_momentum": (2e-9 * omega).astype(np.float32),
+            "omega_pf": rng.normal(0.0, 2.0, (n, 3)).astype(np.float32),
+            "opacity": (np.clip(age / 0.1, 0, 1) * np.clip(lifespan / 0.2, 0, 1)).astype(np.float32)}
 
 
 def water_particles(n, resolution, dx, seed=0):

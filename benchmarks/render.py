@@ -27,6 +27,8 @@ def add_arguments(parser):
     parser.add_argument("--repeat", type=int, default=5, help="timed frames (default 5)")
     parser.add_argument("--footprint", choices=("fixed", "radius"), default="fixed")
     parser.add_argument("--color-by", action="store_true", help="per-particle colours (as --color-by)")
+    parser.add_argument("--opacity", action="store_true",
+                        help="per-particle opacity, as fading foam (uniform in 0..1, a tenth exactly 0)")
     parser.add_argument("--threads", type=int, default=0, help="numba threads (default: numba's default)")
 
 
@@ -55,7 +57,11 @@ def run(args):
     if args.color_by:
         colors = blue_green_red(positions[:, 1], 0.0, 0.6)
     camera = Camera("bench", (1.0, 1.4, 4.2), (1.0, 0.3, 1.0), (0.0, 1.0, 0.0), 40.0)
-    layer = Layer(positions, ids, colors, ALPHA, radius=0.005)
+    opacity = None
+    if args.opacity:
+        rng = np.random.default_rng(1)
+        opacity = np.where(rng.uniform(size=len(ids)) < 0.1, 0.0, rng.uniform(size=len(ids))).astype(np.float32)
+    layer = Layer(positions, ids, colors, ALPHA, radius=0.005, opacity=opacity)
     workspace = Workspace()  # reused across frames, as `foamfx render` does
     splat_layers([layer], camera, width, height, footprint=args.footprint, workspace=workspace)  # warm-up
     runs = []
@@ -67,7 +73,8 @@ def run(args):
         runs.append(timings)
     covered = float((image.max(axis=2) > 0).mean())
     base = {"particles": args.particles, "size": f"{width}x{height}", "footprint": args.footprint,
-            "colors": "per particle" if args.color_by else "per layer", "threads": numba.get_num_threads()}
+            "colors": "per particle" if args.color_by else "per layer", "opacity": bool(args.opacity),
+            "threads": numba.get_num_threads()}
     rows = []
     for k in STAGES:
         rows.append(dict(base, stage=k, median_s=statistics.median(t[k] for t in runs),

@@ -114,7 +114,7 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
     layer_color = np.zeros((max(1, len(layers)), 3), np.float32)
     particle_color = work.array("color", (0 if uniform.all() else n, 3), np.float32)
     fading = np.array([layer.opacity is not None for layer in layers] or [False])
-    particle_opacity = work.array("opacity", n if fading.any() else 0, np.float32)
+    particle_opacity = work.array("opacity", n, np.float32) if fading.any() else None
     if len(layers) == 1:
         ids = np.ascontiguousarray(layers[0].ids, dtype=np.int64).reshape(-1)
     else:
@@ -160,7 +160,7 @@ def splat_layers(layers, camera, width, height, background=(0.0, 0.0, 0.0), foot
     total = int(starts[-1])
     entry_word, entry_pixel = work.array("entry_word", total, np.uint64), work.array("entry_pixel", total, np.int64)
     entry_color = work.array("entry_color", (0 if uniform.all() else total, 3), np.float32)
-    entry_opacity = work.array("entry_opacity", total if fading.any() else 0, np.float32)
+    entry_opacity = work.array("entry_opacity", total, np.float32) if fading.any() else None
     splat.fill_tile_entries(pixel_x, pixel_y, half_width, depth.view(np.uint32), layer_index, particle_color,
                             uniform, particle_opacity, fading, width, height, tile, chunks, offsets, entry_word,
                             entry_pixel, entry_color, entry_opacity)

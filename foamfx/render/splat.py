@@ -149,13 +149,14 @@ def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_
     layer : (n,) int32;  particle_color : (n, 3) float32, read only for
         particles of layers whose ``layer_uniform`` (layers,) bool is false
     particle_opacity : (n,) float32 in [0, 1], read only for particles of
-        layers whose ``layer_fading`` (layers,) bool is true
+        layers whose ``layer_fading`` (layers,) bool is true; None when no
+        layer fades (numba then compiles the opacity code away)
     offsets : (nchunks, tiles) int64, first slot of each (chunk, tile) run, consumed
     entry_word : (total,) uint64 out, ``key << 32 | particle index`` with the
         back-to-front key ``0xFFFFFFFF - depth_bits`` (ascending = farthest first)
     entry_pixel : (total,) int64 out, :func:`pack_pixel` of the footprint
     entry_color : (total, 3) float32 out, written for non-uniform layers only
-    entry_opacity : (total,) float32 out, written for fading layers only
+    entry_opacity : (total,) float32 out, written for fading layers only (None with particle_opacity)
     Inside a tile the entries keep the input order (chunks are consecutive).
     """
     n = pixel_x.shape[0]
@@ -170,7 +171,7 @@ def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_
             word = (np.uint64(np.uint32(0xFFFFFFFF) - depth_bits[i]) << np.uint64(32)) | np.uint64(i)
             packed = pack_pixel(pixel_x[i], pixel_y[i], h, layer[i])
             uniform = layer_uniform[layer[i]]
-            fading = layer_fading[layer[i]]
+            fading = False if entry_opacity is None else layer_fading[layer[i]]
             for ty in range(ty0, ty1 + 1):
                 for tx in range(tx0, tx1 + 1):
                     t = ty * tiles_x + tx
@@ -182,7 +183,7 @@ def fill_tile_entries(pixel_x, pixel_y, half_width, depth_bits, layer, particle_
                         entry_color[e, 0] = particle_color[i, 0]
                         entry_color[e, 1] = particle_color[i, 1]
                         entry_color[e, 2] = particle_color[i, 2]
-                    if fading:
+                    if entry_opacity is not None and fading:
                         entry_opacity[e] = particle_opacity[i]
 
 
@@ -288,7 +289,8 @@ def composite_tiles(tile_start, entry_order, entry_pixel, entry_color, layer_col
         (layers, 3) float32 the colour of uniform layers (``layer_uniform`` (layers,) bool)
     layer_alpha : (layers,) float64, alpha c_a of each layer
     entry_opacity : (total,) float32, per-particle opacity of fading layers
-        (``layer_fading`` (layers,) bool): their alpha is c_a * opacity
+        (``layer_fading`` (layers,) bool): their alpha is c_a * opacity; None
+        when no layer fades
     round_footprint : if true, drop the corners of footprints wider than 3 x 3
         (keep offsets with dx^2 + dy^2 <= h (h + 1)); a 3 x 3 footprint is always full
     background : (3,) float64, the colour the image starts from
@@ -312,7 +314,7 @@ def composite_tiles(tile_start, entry_order, entry_pixel, entry_color, layer_col
             e = entry_order[j]
             ix, iy, h, k = unpack_pixel(entry_pixel[e])
             a = layer_alpha[k]
-            if layer_fading[k]:
+            if entry_opacity is not None and layer_fading[k]:
                 a *= entry_opacity[e]
             if layer_uniform[k]:
                 cr, cg, cb = layer_color[k, 0], layer_color[k, 1], layer_color[k, 2]
