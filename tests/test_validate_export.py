@@ -220,3 +220,20 @@ def test_vdb_without_foam_density_is_caught(exported, tmp_path):
     findings = validate_export(bad)
     assert any(f"{path}: grid 'foam_density' missing" in f for f in findings), findings
     assert any("grid 'foam_density' missing in" in f and "t=1" in f for f in findings), findings  # the volume field
+
+
+def test_foam_that_starts_later_exports_empty_prims_and_validates(tmp_path):
+    from conftest import write_synthetic_cache
+    from pxr import UsdGeom
+
+    out = tmp_path / "out"
+    write_synthetic_cache(out / "water", "water", frames=(1, 2, 3))
+    foam = write_synthetic_cache(out / "foam", "foam", frames=(2, 3), count=120, seed=3)
+    export(out, usd=True, vdb=True, points=True)
+    assert validate_export(out) == []
+    stage = Usd.Stage.Open(str(out / "usd" / "foamfx.usda"))
+    for path in ("/foamfx/foam", "/foamfx/foamPoints"):
+        prim = stage.GetPrimAtPath(path)
+        positions = prim.GetAttribute("positions" if "Points" not in path else "points")
+        assert len(positions.Get(1)) == 0 and len(positions.Get(2)) == len(foam[2]["id"])
+        assert len(UsdGeom.PrimvarsAPI(prim).GetPrimvar("displayOpacity").Get(1)) == 0

@@ -34,7 +34,8 @@ TYPE_COLORS = {
 #: A foam_type value that FOAM_TYPES does not name.
 OTHER_COLOR = (0.5, 0.5, 0.5)
 #: Attributes coloured by category rather than by the map: name -> {label: colour}, in value order.
-CATEGORIES = {"foam_type": {name: TYPE_COLORS[name] for name in sorted(FOAM_TYPES, key=FOAM_TYPES.get)}}
+CATEGORIES = {"foam_type": {name: TYPE_COLORS.get(name, OTHER_COLOR)
+                            for name in sorted(FOAM_TYPES, key=FOAM_TYPES.get)}}
 
 #: --color-by names -> cache attribute (vectors are shown by magnitude).
 COLOR_BY = {
