@@ -18,6 +18,7 @@ from foamfx.errors import FoamfxError
 #: Modules that contribute commands, in the order ``--help`` lists them.
 COMMAND_MODULES = [
     "foamfx.solver.cli",        # sim
+    "foamfx.foam.cli",          # foam
     "foamfx.exporters.cli",     # export, validate-export
     "foamfx.render.cli",        # render
     "foamfx.inspect",           # inspect

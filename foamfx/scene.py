@@ -208,12 +208,44 @@ class TornadoForce(_Model):
 Force = Annotated[Union[GravityForce, TornadoForce], Field(discriminator="type")]
 
 
+class CameraKey(_Model):
+    """One camera keyframe: any pose value given here replaces the camera's at ``frame``."""
+
+    frame: float
+    position: Optional[Vec3] = None  # m
+    look_at: Optional[Vec3] = None  # m
+    rotation: Optional[Vec3] = None  # Euler XYZ degrees
+    up: Optional[Vec3] = None
+    fov_deg: Optional[float] = Field(None, gt=0, lt=180)
+    focal_length: Optional[float] = Field(None, gt=0)  # mm
+    aperture: Optional[float] = Field(None, gt=0)  # mm, vertical
+
+
 class Camera(_Model):
+    """A pinhole camera (foamfx.camera): look_at or rotation, fov_deg or focal_length + aperture."""
+
     name: str
     position: Vec3
-    look_at: Vec3
+    look_at: Optional[Vec3] = None  # m; required unless rotation is given
+    rotation: Optional[Vec3] = None  # Euler XYZ degrees of a camera looking down its -z
     up: Vec3 = [0.0, 1.0, 0.0]
-    fov_deg: float = Field(45.0, gt=0, lt=180)
+    fov_deg: float = Field(45.0, gt=0, lt=180)  # vertical
+    focal_length: Optional[float] = Field(None, gt=0)  # mm; with aperture, replaces fov_deg
+    aperture: Optional[float] = Field(None, gt=0)  # mm, vertical film aperture (default 24)
+    near: float = Field(0.01, gt=0)  # m
+    far: float = Field(1.0e4, gt=0)  # m
+    resolution: Optional[Annotated[list[int], Field(min_length=2, max_length=2)]] = None  # px
+    keyframes: list[CameraKey] = []
+
+    @model_validator(mode="after")
+    def _orientation(self):
+        if self.look_at is None and self.rotation is None:
+            raise ValueError("look_at: required (or give rotation)")
+        if self.far <= self.near:
+            raise ValueError("far: must be greater than near")
+        if self.resolution is not None and min(self.resolution) < 1:
+            raise ValueError("resolution: must be [width, height] > 0")
+        return self
 
 
 class Scene(_Model):

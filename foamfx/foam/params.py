@@ -9,7 +9,7 @@ settings never asks for a re-simulation.
 
 from typing import Optional
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class _Model(BaseModel):
@@ -19,10 +19,34 @@ class _Model(BaseModel):
 # -- birth (paper §3.1) ---------------------------------------------------------------------------
 
 class BirthSection(_Model):
-    """Where and how much foam is born (projection maps, regions, emission)."""
+    """Where and how much foam is born (projection maps, regions, emission; docs/foam.md)."""
 
-    gamma: float = Field(1.0, ge=0)  # m/s^2, threshold on the acceleration map D (Eq. 6)
-    beta: float = Field(0.1, ge=0)  # threshold on the curvature map F (Eq. 10)
+    # regions (Eqs. 6, 10)
+    gamma: float = Field(4.0, ge=0)  # m/s^2, acceleration threshold of C = {d > gamma}
+    beta: float = 4.0  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
+    auto: bool = False  # choose gamma and beta from the shot's own d and f (a query pass)
+    auto_gamma_quantile: float = Field(0.85, gt=0, lt=1)  # gamma = this quantile of d over water nodes
+    auto_beta_quantile: float = Field(0.75, gt=0, lt=1)  # beta = this quantile of f over C
+    auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
+    auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
+    # emission (Weber number, methods.md §1.2)
+    rate: float = Field(2.0e4, ge=0)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
+    weber_min: float = Field(12.0, ge=0)  # Phi = 0 below (droplet break-up onset)
+    weber_max: float = Field(600.0, gt=0)  # Phi = 1 above
+    weber_length: float = Field(0.01, gt=0)  # m, the length L of We = rho |v|^2 L / sigma
+    surface_tension: float = Field(0.0728, gt=0)  # N/m, sigma (water at 20 C)
+    mask: Optional[str] = None  # PNG scaling emission per pixel (white 1, black 0), scene-relative
+    # maps (Eqs. 3-5, 9)
+    splat_radius: float = Field(1.0, gt=0)  # r of Eq. (3), in water particle radii
+    curvature_iterations: int = Field(20, ge=0)  # steps of the curvature flow, Eq. (9)
+    curvature_step: float = Field(0.25, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
+    depth_jump: float = Field(5.0, gt=0)  # a depth step above this many water radii is an edge
+
+    @model_validator(mode="after")
+    def _weber_range(self):
+        if self.weber_max <= self.weber_min:
+            raise ValueError("weber_max: must be greater than weber_min")
+        return self
 
 
 # -- motion (paper §3.2.2) ------------------------------------------------------------------------
@@ -50,6 +74,7 @@ class FoamSection(_Model):
     nodes: list[int] = Field([400, 300], min_length=2, max_length=2)  # N_x x N_y projective nodes
     spacing: float = Field(2.0, gt=0)  # h, pixels between projective nodes (image = nodes * h)
     seed: int = Field(0, ge=0)
+    particle_radius: Optional[float] = Field(None, gt=0)  # m, foam splat radius; default half the water's
     birth: BirthSection = BirthSection()
     motion: MotionSection = MotionSection()
     dissolution: DissolutionSection = DissolutionSection()

@@ -1,0 +1,75 @@
+"""Foam-pass checkpoints: the full state after a frame, so a killed pass resumes exactly.
+
+``OUT/foam/checkpoints/state_NNNNNN.npz`` holds every :class:`FoamParticles`
+array at full precision (float64 positions, velocities, lifespans ...), the
+next free id, the RNG's bit-generator state and the pass fingerprint, written
+atomically after the frame file. Restoring the newest one and going on gives
+the frames an uninterrupted pass would have written. The newest two are kept.
+(The solver keeps its own, :mod:`foamfx.solver.checkpoint`; the foam pass may
+not import it.)
+"""
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from foamfx.atomic import atomic_open, remove_stale_temporaries
+from foamfx.errors import CacheError
+from foamfx.foam.state import FoamParticles
+
+FOLDER = "checkpoints"
+PATTERN = re.compile(r"^state_(\d{6})\.npz$")
+KEEP = 2
+
+
+def path_for(foam_dir, frame):
+    return Path(foam_dir) / FOLDER / f"state_{int(frame):06d}.npz"
+
+
+def available(foam_dir):
+    """Sorted frames that have a checkpoint."""
+    folder = Path(foam_dir) / FOLDER
+    if not folder.is_dir():
+        return []
+    return sorted(int(m.group(1)) for p in folder.iterdir() if (m := PATTERN.match(p.name)))
+
+
+def clean(foam_dir):
+    """Remove temporaries a killed pass left in the checkpoint folder."""
+    remove_stale_temporaries(Path(foam_dir) / FOLDER)
+
+
+def write(foam_dir, frame, foam, rng, next_id, fingerprint):
+    """Checkpoint the state after ``frame``; prune all but the newest :data:`KEEP`."""
+    path = path_for(foam_dir, frame)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {f"foam_{k}": v for k, v in foam.arrays().items()}
+    meta = {"frame": int(frame), "next_id": int(next_id), "rng": rng.bit_generator.state,
+            "fingerprint": fingerprint}
+    arrays["meta"] = np.array(json.dumps(meta))
+    with atomic_open(path) as f:
+        np.savez(f, **arrays)
+    for old in available(foam_dir)[:-KEEP]:
+        path_for(foam_dir, old).unlink(missing_ok=True)
+    return path
+
+
+def restore(foam_dir, frame, rng, fingerprint):
+    """(FoamParticles, next_id) of the checkpoint of ``frame``; sets ``rng``'s state."""
+    path = path_for(foam_dir, frame)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            foam = FoamParticles.from_arrays({k[len("foam_"):]: data[k] for k in data.files
+                                              if k.startswith("foam_")})
+    except FileNotFoundError:
+        raise CacheError(f"{path}: checkpoint missing") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+        raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
+    if meta.get("fingerprint") != fingerprint:
+        raise CacheError(f"{path}: fingerprint: the checkpoint is of other settings; rerun with --force")
+    rng.bit_generator.state = meta["rng"]
+    return foam, int(meta["next_id"])
