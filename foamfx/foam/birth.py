@@ -111,10 +111,9 @@ class Birth:
     def maps(self, water, ctx, seconds=None):
         """:class:`BirthMaps` of one water frame; ``seconds`` (dict) receives stage timings."""
         seconds = {} if seconds is None else seconds
-        t0 = time.perf_counter()
         space = self.space(ctx, water.frame)
         radius = self.params.splat_radius * ctx.particle_radius
-        depth = projection.depth_maps(space, water.x, water.acceleration, radius)
+        depth = projection.depth_maps(space, water.x, water.acceleration, radius, seconds)
         t1 = time.perf_counter()
         distance = space.distance(depth.Z)
         jump = self.params.depth_jump * ctx.particle_radius
@@ -122,7 +121,6 @@ class Birth:
                                                self.params.curvature_step, jump)
         t2 = time.perf_counter()
         labels = regions.region_labels(depth.D, F, self.gamma, self.beta)
-        seconds["projection"] = seconds.get("projection", 0.0) + t1 - t0
         seconds["curvature"] = seconds.get("curvature", 0.0) + t2 - t1
         return BirthMaps(space, depth.Z, distance, smoothed, F, depth.D, depth.nearest, labels, self.gamma,
                          self.beta)
@@ -132,11 +130,13 @@ class Birth:
         seconds = {}
         maps = self.maps(water, ctx, seconds)
         t0 = time.perf_counter()
-        centre = regions.centre_labels(maps.D, maps.F, self.gamma, self.beta)
+        joins = regions.saddle_centres(maps.labels, maps.D, maps.F, self.gamma, self.beta)
         parts, stats = [], {"water_nodes": int(maps.water.sum()), "C_nodes": int(maps.C.sum()),
                             "C_star_nodes": int(maps.C_star.sum()), "gamma": self.gamma, "beta": self.beta}
         for label, kind in ((regions.WAVE, "wave"), (regions.SURFACE, "surface")):
-            tri_xy, tri_node = regions.triangulate(maps.labels == label, centre == label)
+            t1 = time.perf_counter()
+            tri_xy, tri_node = regions.triangulate(maps.labels == label, joins[label])
+            seconds["triangulate"] = seconds.get("triangulate", 0.0) + time.perf_counter() - t1
             born = self._emit_triangles(maps, water, ctx, tri_xy, tri_node, kind, rng,
                                         next_id + sum(len(p) for p in parts), frame)
             stats[f"triangles_{kind}"] = int(len(tri_xy))
@@ -144,7 +144,7 @@ class Birth:
             parts.append(born)
         born = parts[0]
         born.append(parts[1])
-        seconds["regions_emission"] = time.perf_counter() - t0
+        seconds["emission"] = time.perf_counter() - t0 - seconds["triangulate"]
         stats["born"] = len(born)
         stats["seconds"] = seconds
         if self.keep_maps:

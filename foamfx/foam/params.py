@@ -23,14 +23,14 @@ class BirthSection(_Model):
 
     # regions (Eqs. 6, 10)
     gamma: float = Field(4.0, ge=0)  # m/s^2, acceleration threshold of C = {d > gamma}
-    beta: float = 4.0  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
+    beta: float = 10.0  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
     auto: bool = False  # choose gamma and beta from the shot's own d and f (a query pass)
     auto_gamma_quantile: float = Field(0.85, gt=0, lt=1)  # gamma = this quantile of d over water nodes
     auto_beta_quantile: float = Field(0.75, gt=0, lt=1)  # beta = this quantile of f over C
     auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
     auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
     # emission (Weber number, methods.md §1.2)
-    rate: float = Field(2.0e4, ge=0)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
+    rate: float = Field(1.0e5, ge=0)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
     weber_min: float = Field(12.0, ge=0)  # Phi = 0 below (droplet break-up onset)
     weber_max: float = Field(600.0, gt=0)  # Phi = 1 above
     weber_length: float = Field(0.01, gt=0)  # m, the length L of We = rho |v|^2 L / sigma
@@ -38,8 +38,8 @@ class BirthSection(_Model):
     mask: Optional[str] = None  # PNG scaling emission per pixel (white 1, black 0), scene-relative
     # maps (Eqs. 3-5, 9)
     splat_radius: float = Field(1.0, gt=0)  # r of Eq. (3), in water particle radii
-    curvature_iterations: int = Field(20, ge=0)  # steps of the curvature flow, Eq. (9)
-    curvature_step: float = Field(0.25, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
+    curvature_iterations: int = Field(40, ge=0)  # steps of the curvature flow, Eq. (9)
+    curvature_step: float = Field(0.4, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
     depth_jump: float = Field(5.0, gt=0)  # a depth step above this many water radii is an edge
 
     @model_validator(mode="after")

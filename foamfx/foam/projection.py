@@ -21,12 +21,12 @@ velocity, omega, ... of the water seen at the node) are read.
 """
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from foamfx._jit import njit, njit_parallel, prange
-from foamfx.kernels.hashgrid import counting_sort
+from foamfx._jit import njit, njit_inline, njit_parallel, prange
 
 #: Node rows per band of the parallel depth-buffer pass (each band is written by one thread).
 BAND_ROWS = 16
@@ -141,68 +141,87 @@ def project_particles(x, P, width, height, radius, out):
 
 
 @njit
-def band_keys(proj, spacing, band_rows, nbands, keys):
-    """Band of each particle's centre row (``nbands`` = off the picture); returns the largest r_p (px)."""
-    largest = 0.0
+def band_lists(proj, spacing, band_rows, nbands, start_out):
+    """Particles listed under every row band their footprint touches (so each band sees only its own).
+
+    proj : (n, 4) from :func:`project_particles`; start_out : (nbands + 1,)
+    int64, written: band b's entries are ``entries[start_out[b]:start_out[b + 1]]``.
+    Returns entries (m,) int64 particle indices, in particle order within a band.
+    Serial: two passes (count, fill), O(n + m).
+    """
+    start_out[:] = 0
     for p in range(proj.shape[0]):
-        if proj[p, 3] < 0.0:
-            keys[p] = nbands
-            continue
-        b = int(math.floor(proj[p, 1] / spacing / band_rows))
-        keys[p] = min(max(b, 0), nbands - 1)
-        largest = max(largest, proj[p, 3])
-    return largest
+        if proj[p, 3] >= 0.0:
+            lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
+            for b in range(lo, hi + 1):
+                start_out[b + 1] += 1
+    for b in range(nbands):
+        start_out[b + 1] += start_out[b]
+    entries = np.empty(start_out[nbands], dtype=np.int64)
+    cursor = start_out[:-1].copy()
+    for p in range(proj.shape[0]):
+        if proj[p, 3] >= 0.0:
+            lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
+            for b in range(lo, hi + 1):
+                entries[cursor[b]] = p
+                cursor[b] += 1
+    return entries
+
+
+@njit_inline
+def _band_span(yp, rp, spacing, band_rows, nbands):
+    """First and last row band of the node rows within ``rp`` of ``yp`` (clamped to the map)."""
+    lo = int(math.floor(((yp - rp) / spacing - 0.5) / band_rows))
+    hi = int(math.floor(((yp + rp) / spacing - 0.5) / band_rows))
+    return min(max(lo, 0), nbands - 1), min(max(hi, 0), nbands - 1)
 
 
 @njit_parallel
-def sort_by_band(proj, order, count, out):
-    """``out[q] = proj[order[q]]`` for the first ``count`` sorted particles (contiguous per band)."""
-    for q in prange(count):
-        p = order[q]
+def gather_entries(proj, entries, out):
+    """``out[q] = proj[entries[q]]``: each band's particles contiguous in memory."""
+    for q in prange(entries.shape[0]):
+        p = entries[q]
         for c in range(4):
             out[q, c] = proj[p, c]
 
 
 @njit_parallel
-def depth_buffer(proj_sorted, order, r_z, spacing, band_start, reach, band_rows, z_out, nearest_out):
+def depth_buffer(proj_listed, entries, r_z, spacing, band_start, band_rows, z_out, nearest_out):
     """Eqs. (4)-(5): the depth-buffer minimum over every particle's footprint.
 
-    proj_sorted : (m, 4) projected particles sorted by band (:func:`sort_by_band`),
-    order : (>= m,) their original indices; r_z : clip-z radius of Eq. (3);
-    band_start : (nbands + 2,) run starts of the bands; reach : bands a footprint
-    can span either side. z_out : (ny, nx) float64, filled with +inf by the
-    caller; nearest_out : (ny, nx) int64, filled with -1, receives original
-    indices. Each band of rows is written by one iteration only and ties go to
-    the smaller particle index, so the result does not depend on the thread count.
+    proj_listed : (m, 4) projected particles as listed per band
+    (:func:`band_lists`, :func:`gather_entries`); entries : (m,) their particle
+    indices; r_z : clip-z radius of Eq. (3); band_start : (nbands + 1,).
+    z_out : (ny, nx) float64, filled with +inf by the caller; nearest_out :
+    (ny, nx) int64, filled with -1. Each band of rows is written by one
+    iteration only and ties go to the smaller particle index, so the result does
+    not depend on the thread count.
     """
     ny, nx = z_out.shape
-    nbands = band_start.shape[0] - 2
+    nbands = band_start.shape[0] - 1
     for b in prange(nbands):
         row_lo = b * band_rows
         row_hi = min(row_lo + band_rows, ny)
-        for src in range(max(b - reach, 0), min(b + reach + 1, nbands)):
-            for q in range(band_start[src], band_start[src + 1]):
-                xp, yp, zp, rp = proj_sorted[q, 0], proj_sorted[q, 1], proj_sorted[q, 2], proj_sorted[q, 3]
-                j0 = max(int(math.ceil((yp - rp) / spacing - 0.5)), row_lo)
-                j1 = min(int(math.floor((yp + rp) / spacing - 0.5)), row_hi - 1)
-                if j0 > j1:
-                    continue
-                p = order[q]
-                i0 = max(int(math.ceil((xp - rp) / spacing - 0.5)), 0)
-                i1 = min(int(math.floor((xp + rp) / spacing - 0.5)), nx - 1)
-                inv_r2 = 1.0 / (rp * rp)
-                z_front = zp - r_z
-                for j in range(j0, j1 + 1):
-                    dy = (j + 0.5) * spacing - yp
-                    for i in range(i0, i1 + 1):
-                        dx = (i + 0.5) * spacing - xp
-                        s = 1.0 - (dx * dx + dy * dy) * inv_r2
-                        if s < 0.0 or z_front > z_out[j, i]:
-                            continue  # outside the footprint, or even its front is behind the node's depth
-                        z = zp - r_z * math.sqrt(s)
-                        if z < z_out[j, i] or (z == z_out[j, i] and p < nearest_out[j, i]):
-                            z_out[j, i] = z
-                            nearest_out[j, i] = p
+        for q in range(band_start[b], band_start[b + 1]):
+            xp, yp, zp, rp = proj_listed[q, 0], proj_listed[q, 1], proj_listed[q, 2], proj_listed[q, 3]
+            j0 = max(int(math.ceil((yp - rp) / spacing - 0.5)), row_lo)
+            j1 = min(int(math.floor((yp + rp) / spacing - 0.5)), row_hi - 1)
+            i0 = max(int(math.ceil((xp - rp) / spacing - 0.5)), 0)
+            i1 = min(int(math.floor((xp + rp) / spacing - 0.5)), nx - 1)
+            p = entries[q]
+            inv_r2 = 1.0 / (rp * rp)
+            z_front = zp - r_z
+            for j in range(j0, j1 + 1):
+                dy = (j + 0.5) * spacing - yp
+                for i in range(i0, i1 + 1):
+                    dx = (i + 0.5) * spacing - xp
+                    s = 1.0 - (dx * dx + dy * dy) * inv_r2
+                    if s < 0.0 or z_front > z_out[j, i]:
+                        continue  # outside the footprint, or even its front is behind the node's depth
+                    z = zp - r_z * math.sqrt(s)
+                    if z < z_out[j, i] or (z == z_out[j, i] and p < nearest_out[j, i]):
+                        z_out[j, i] = z
+                        nearest_out[j, i] = p
 
 
 @njit_parallel
@@ -223,23 +242,33 @@ def project(space, x, radius):
     return proj
 
 
-def depth_maps(space, x, acceleration, radius):
-    """:class:`DepthMaps` of particles ``x`` (n, 3) m with accelerations (n,) m/s^2, radius r (m)."""
+def depth_maps(space, x, acceleration, radius, seconds=None):
+    """:class:`DepthMaps` of particles ``x`` (n, 3) m with accelerations (n,) m/s^2, radius r (m).
+
+    ``seconds`` (dict), when given, receives the time of each step: project,
+    sort (particles into row bands), depth (Eqs. 4-5), gather (D).
+    """
+    clock = [time.perf_counter()]
+
+    def lap(name):
+        clock.append(time.perf_counter())
+        if seconds is not None:
+            seconds[name] = seconds.get(name, 0.0) + clock[-1] - clock[-2]
+
     proj = project(space, x, radius)
+    lap("project")
     nbands = max(1, -(-space.ny // BAND_ROWS))
-    keys = np.empty(len(proj), dtype=np.int64)
-    largest = band_keys(proj, space.spacing, BAND_ROWS, nbands, keys)
-    start = np.empty(nbands + 2, dtype=np.int64)
-    order = np.empty(len(proj), dtype=np.int64)
-    counting_sort(keys, nbands + 1, start, order)
-    reach = int(math.ceil(largest / space.spacing / BAND_ROWS))
+    start = np.empty(nbands + 1, dtype=np.int64)
+    entries = band_lists(proj, space.spacing, BAND_ROWS, nbands, start)
+    proj_listed = np.empty((entries.shape[0], 4))
+    gather_entries(proj, entries, proj_listed)
+    lap("sort")
     r_z = float(radius) * float(np.linalg.norm(space.P[2, :3]))
-    visible = int(start[nbands])
-    proj_sorted = np.empty((visible, 4))
-    sort_by_band(proj, order, visible, proj_sorted)
     Z = np.full((space.ny, space.nx), np.inf)
     nearest = np.full((space.ny, space.nx), -1, dtype=np.int64)
-    depth_buffer(proj_sorted, order, r_z, space.spacing, start, reach, BAND_ROWS, Z, nearest)
+    depth_buffer(proj_listed, entries, r_z, space.spacing, start, BAND_ROWS, Z, nearest)
+    lap("depth")
     D = np.empty_like(Z)
     gather_scalar(np.ascontiguousarray(acceleration, dtype=np.float64), nearest, 0.0, D)
+    lap("gather")
     return DepthMaps(Z, nearest, D)

@@ -15,10 +15,10 @@ the midpoints of the edges whose ends differ, listed counter-clockwise, and is
 fan-triangulated from its first vertex (a full cell gives two triangles, a
 single corner one). The two saddle cases (diagonally opposite corners inside)
 are resolved by the cell centre: the corners are joined by a hexagon when the
-centre belongs to the region, else they become two corner triangles. The
-centre's region is that of the cell's mean d and mean f, so the wave and
-surface triangulations of a cell never overlap and together tile exactly
-the triangulation of C.
+centre belongs to the region, else they become two corner triangles. For C the
+centre is in when the cell's mean d exceeds gamma; for its two parts
+:func:`saddle_centres` decides so that the wave and surface triangles never
+overlap and together are exactly C's triangles.
 
 Back to 3D (Eqs. 7-8): a vertex at pixel ``(x_p, y_p)`` with projected depth
 ``z_p`` is ``Q ((-1 + 2 x_p / W) w, (-1 + 2 y_p / H) w, z_p, w)`` with
@@ -45,11 +45,38 @@ def region_labels(D, F, gamma, beta):
     return labels
 
 
-def centre_labels(D, F, gamma, beta):
-    """(ny - 1, nx - 1) int8: the region of each cell's centre, from its corners' mean d and f."""
-    d = 0.25 * (D[:-1, :-1] + D[:-1, 1:] + D[1:, :-1] + D[1:, 1:])
-    f = 0.25 * (F[:-1, :-1] + F[:-1, 1:] + F[1:, :-1] + F[1:, 1:])
-    return region_labels(d, f, gamma, beta)
+def saddle_centres(labels, D, F, gamma, beta):
+    """{WAVE: (ny-1, nx-1) bool, SURFACE: ...}: whether a region joins its saddle cells' diagonal.
+
+    Only matters in cells where the region holds two opposite corners and not
+    the other two. The other diagonal decides: both outside C -> join when the
+    cell's mean d > gamma (as C's own triangulation does); one outside, one the
+    other region -> join (C's polygon there is a pentagon containing the
+    centre); both the other region -> the cell's mean f decides, wave when it
+    is > beta, so exactly one of the two joins. The two regions' triangles then
+    never overlap and together are C's triangulation.
+    """
+    corners = (labels[:-1, :-1], labels[:-1, 1:], labels[1:, 1:], labels[1:, :-1])  # BL, BR, TR, TL
+    centre_d = 0.25 * sum(D[s] for s in ((slice(None, -1), slice(None, -1)), (slice(None, -1), slice(1, None)),
+                                          (slice(1, None), slice(1, None)), (slice(1, None), slice(None, -1))))
+    centre_f = 0.25 * (F[:-1, :-1] + F[:-1, 1:] + F[1:, 1:] + F[1:, :-1])
+    out = {}
+    for label, other in ((WAVE, SURFACE), (SURFACE, WAVE)):
+        wins_tie = (centre_f > beta) if label == WAVE else (centre_f <= beta)
+        join = np.zeros(centre_d.shape, dtype=bool)
+        for p, q in ((0, 2), (1, 3)):  # the label's diagonal; (r, s) the other one
+            r, t = (1, 3) if p == 0 else (0, 2)
+            pair = (corners[p] == label) & (corners[q] == label) & (corners[r] != label) & (corners[t] != label)
+            outside = (corners[r] == OUTSIDE) & (corners[t] == OUTSIDE)
+            rival = (corners[r] == other) & (corners[t] == other)
+            join |= pair & np.where(outside, centre_d > gamma, np.where(rival, wins_tie, True))
+        out[label] = join
+    return out
+
+
+def centre_in_c(D, gamma):
+    """(ny - 1, nx - 1) bool: whether C joins a saddle cell's diagonal (the cell's mean d > gamma)."""
+    return 0.25 * (D[:-1, :-1] + D[:-1, 1:] + D[1:, :-1] + D[1:, 1:]) > gamma
 
 
 @njit_inline
