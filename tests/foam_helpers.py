@@ -7,6 +7,8 @@ simulated cache that way, so the foam tests measure the d the foam pass is
 designed for whichever definition the solver on this branch writes.
 """
 
+from pathlib import Path
+
 import numpy as np
 
 from foamfx import cache as cache_io
@@ -46,22 +48,31 @@ def with_frame_acceleration(src, dst):
     return cache_io.open(dst)
 
 
-def scene_file(tmp_path, base, name="scene.toml", **presets):
+def scene_file(folder, base, name=None, **presets):
     """A copy of ``SCENES/base`` with extra ``[presets.NAME]`` tables (dicts of dotted keys -> TOML text)."""
     text = (SCENES / base).read_text()
     for preset, keys in presets.items():
         text += f"\n[presets.{preset}]\n" + "".join(f"{k} = {v}\n" for k, v in keys.items())
-    path = tmp_path / name
+    path = Path(folder) / (name or base)
     path.write_text(text)
     return path
 
 
-def simulated_water(tmp_path, scene, preset, name):
-    """Simulate ``scene`` [``preset``] into tmp_path/name and return the frame-acceleration cache folder."""
-    simulate(scene, tmp_path / name, preset=preset, quiet=True)
-    dst = tmp_path / f"{name}_d" / "water"
-    with_frame_acceleration(tmp_path / name / "water", dst)
-    return dst
+def shot_water(tmp_path_factory, base, preset, **presets):
+    """(scene file, water cache folder with frame accelerations) of ``base`` [``preset``], made once per session.
+
+    ``presets`` adds ``[presets.NAME]`` tables to a copy of the scene (dotted keys -> TOML text).
+    """
+    root = tmp_path_factory.getbasetemp() / "foam_shots"
+    key = f"{Path(base).stem}_{preset}"
+    scene = Path(root) / f"{key}.toml"
+    water = Path(root) / f"{key}_d" / "water"
+    if not (water / cache_io.MANIFEST).exists():
+        root.mkdir(parents=True, exist_ok=True)
+        scene = scene_file(root, base, f"{key}.toml", **presets)
+        simulate(scene, root / key, preset=preset, quiet=True)
+        with_frame_acceleration(root / key / "water", water)
+    return scene, water
 
 
 def births_per_frame(foam_dir):
@@ -73,4 +84,4 @@ def births_per_frame(foam_dir):
 def foam_pass(scene, water, out, **kwargs):
     """run_foam with quiet=True; returns the opened foam cache."""
     run_foam(scene, water, out, quiet=True, **kwargs)
-    return cache_io.open(out / "foam")
+    return cache_io.open(Path(out) / "foam")
