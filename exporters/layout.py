@@ -24,8 +24,6 @@ import numpy as np
 from foamfx import cache as fcache
 from foamfx.errors import CacheError, FoamfxError
 
-#: The caches an export reads, in the order they are written.
-KINDS = ("water", "foam")
 STEM = "foamfx"
 ROOT_NAME = f"{STEM}.usda"
 TOPOLOGY_NAME = f"{STEM}.topology.usda"
@@ -74,8 +72,7 @@ def open_caches(out_dir):
     if (out_dir / fcache.MANIFEST).exists():
         raise FoamfxError(f"{out_dir}: this is a cache folder; pass the simulation folder above it "
                           f"({out_dir.parent})")
-    caches = {kind: fcache.open(out_dir / kind) for kind in KINDS
-              if (out_dir / kind / fcache.MANIFEST).exists()}
+    caches = fcache.shot_caches(out_dir)  # a foam pass of its own folder brings its water
     if not caches:
         raise CacheError(f"{out_dir}: no foamfx cache here (expected water/{fcache.MANIFEST} "
                          f"or foam/{fcache.MANIFEST})")

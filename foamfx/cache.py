@@ -316,15 +316,33 @@ def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: 
     raise CacheError(f"{path}: not a foamfx cache (no {MANIFEST} here or in {kind}/)")
 
 
+def shot_caches(path):
+    """``{kind: Cache}`` of the shot folder ``path``: ``path/water`` and ``path/foam``, water first.
+
+    A foam pass written to its own folder (``foamfx foam --out OTHER``) has no
+    ``water/`` beside it; its manifest names the water cache it read
+    (``"water": {"path": ...}``), which is followed then, so the pass opens,
+    renders and exports with its water like any other shot.
+    """
+    path = Path(path)
+    caches = {kind: Cache(path / kind) for kind in ("water", "foam") if (path / kind / MANIFEST).exists()}
+    if "foam" in caches and "water" not in caches:
+        water = (caches["foam"].manifest.get("water") or {}).get("path")
+        if water and (Path(water) / MANIFEST).exists():
+            caches = {"water": Cache(water), "foam": caches["foam"]}
+    return caches
+
+
 def open_shot(path):
     """The caches of one shot: ``OUT`` (its water and foam caches) or one cache folder.
 
     Returns a list of :class:`Cache`, water first; CacheError when there is none.
+    See :func:`shot_caches` for a foam pass in a folder of its own.
     """
     path = Path(path)
     if (path / MANIFEST).exists():
         return [Cache(path)]
-    caches = [Cache(path / kind) for kind in ("water", "foam") if (path / kind / MANIFEST).exists()]
+    caches = list(shot_caches(path).values())
     return caches or [open(path)]  # open raises the "not a foamfx cache" error
 
 
