@@ -16,10 +16,13 @@ h = 2. Stages (one frame of :meth:`foamfx.foam.birth.Birth.emit`):
     triangulate  marching squares of C* and C minus C* (two passes)
     emission     back to 3D Eqs. (7)-(8), Weber counts, samples, ids
 
-Times are medians over ``--repeat`` frames after one warm-up (compilation).
-The target is <= 0.5 s per frame for 2.5 M particles on 2 cores.
+Times are medians over ``--repeat`` frames after one warm-up (compilation);
+``load_avg`` is the machine's 1-minute load when the row was timed (on a
+shared machine a load above the core count stretches every number). The
+target is <= 0.5 s per frame for 2.5 M particles on 2 cores.
 """
 
+import os
 import statistics
 import time
 
@@ -90,7 +93,8 @@ def run(args):
             totals.append(time.perf_counter() - t0)
             parts.append(stats["seconds"])
         row = {"particles": len(water), "nodes": f"{args.nodes[0]}x{args.nodes[1]}",
-               "threads": numba.get_num_threads(), "total_s": statistics.median(totals)}
+               "threads": numba.get_num_threads(), "load_avg": round(os.getloadavg()[0], 2),
+               "total_s": statistics.median(totals)}
         for stage in STAGES:
             row[f"{stage}_s"] = statistics.median(p.get(stage, 0.0) for p in parts)
         row["water_nodes"] = stats["water_nodes"]

@@ -1,15 +1,23 @@
 """The foam pass: foam born, moved and dissolved over a finished water cache.
 
 It reads only what the water cache holds (per frame, by persistent id) and
-never imports :mod:`foamfx.solver`. Stages of one frame (``run.py``)::
+never imports :mod:`foamfx.solver`. ``foamfx foam`` (:mod:`foamfx.foam.run`)
+runs, per frame f::
 
     motion        advect the living foam from frame f-1 to f (water interpolated
                   by id), angular-momentum transfer Eqs. (14)-(15), types, solids
     dissolution   lifespan from momentum (§3.2.3), screen-density culling, opacity
-    birth         projection maps Eqs. (1)-(5), curvature flow Eq. (9), regions
-                  Eqs. (6), (10), marching squares, back to 3D Eqs. (7)-(8),
-                  Weber-number emission
-    write         one atomic foam frame (+ a full-precision checkpoint)
+    birth         Birth.emit (birth.py): the maps Z, D (Eqs. 1-5, projection.py),
+                  the curvature flow Eq. (9) and F (curvature.py), the regions C,
+                  C* (Eqs. 6, 10) and their marching-squares triangles back in 3D
+                  (Eqs. 7-8, regions.py), Weber-number emission (emission.py)
+    write         one atomic foam frame and a full-precision checkpoint
+                  (checkpoint.py); with --maps the maps as PNG/.npy (maps.py)
 
-Parameters are the scene's ``[foam]`` section (:mod:`foamfx.foam.params`).
+Motion and dissolution are ``(foam, water_prev, water, ctx, rng) -> stats``
+stages listed by :func:`foamfx.foam.run.default_stages`; the first frame of a
+pass gets births only. Settings are the scene's ``[foam]`` section
+(:mod:`foamfx.foam.params`, :mod:`foamfx.foam.settings` for ``--set``);
+:mod:`foamfx.foam.auto` picks gamma and beta from the shot itself. See
+docs/foam.md.
 """

@@ -9,9 +9,10 @@ the whole sequence, the automatic mode first builds the maps of
     gamma = max(quantile of d over every water node, auto_gamma_min)
     beta  = quantile of f over the nodes of C = {d > gamma}
 
-(quantiles ``auto_gamma_quantile``, ``auto_beta_quantile``; default: the 15 %
-most accelerated water the camera sees is C, the most curved quarter of C is
-C*). The floor ``auto_gamma_min`` (m/s^2) keeps still water foam-free: its d
+(quantiles ``auto_gamma_quantile``, ``auto_beta_quantile``; default: the more
+accelerated half of the water the camera sees is C, the most curved tenth of C
+is C*; on the dam break that gives gamma 4.6-8.5 m/s^2 and beta 10.7-12.9 1/m
+from 16^3 to 64^3, next to the fixed defaults 4 and 10). The floor ``auto_gamma_min`` (m/s^2) keeps still water foam-free: its d
 is ~0 everywhere, and a quantile of nothing but noise would otherwise make all
 of it a candidate. The first frame of a shot is skipped when others exist
 (the water cache has no frame before it, so its d is 0 by definition).

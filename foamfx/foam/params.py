@@ -25,8 +25,8 @@ class BirthSection(_Model):
     gamma: float = Field(4.0, ge=0)  # m/s^2, acceleration threshold of C = {d > gamma}
     beta: float = 10.0  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
     auto: bool = False  # choose gamma and beta from the shot's own d and f (a query pass)
-    auto_gamma_quantile: float = Field(0.85, gt=0, lt=1)  # gamma = this quantile of d over water nodes
-    auto_beta_quantile: float = Field(0.75, gt=0, lt=1)  # beta = this quantile of f over C
+    auto_gamma_quantile: float = Field(0.5, gt=0, lt=1)  # gamma = this quantile of d over water nodes
+    auto_beta_quantile: float = Field(0.9, gt=0, lt=1)  # beta = this quantile of f over C
     auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
     auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
     # emission (Weber number, methods.md §1.2)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
+from foamfx._jit import njit_inline, njit_parallel, prange
 
 #: Node rows per band of the parallel depth-buffer pass (each band is written by one thread).
 BAND_ROWS = 16
@@ -140,39 +140,52 @@ def project_particles(x, P, width, height, radius, out):
             out[p, 3] = -1.0
 
 
-@njit
+@njit_parallel
 def band_lists(proj, spacing, band_rows, nbands, start_out):
     """Particles listed under every row band their footprint touches (so each band sees only its own).
 
     proj : (n, 4) from :func:`project_particles`; start_out : (nbands + 1,)
     int64, written: band b's entries are ``entries[start_out[b]:start_out[b + 1]]``.
     Returns entries (m,) int64 particle indices, in particle order within a band.
-    Serial: two passes (count, fill), O(n + m).
+    Parallel over fixed chunks of particles (count per chunk and band, prefix
+    sums in band-then-chunk order, fill), so the lists are those of a serial
+    pass whatever the thread count.
     """
-    start_out[:] = 0
-    for p in range(proj.shape[0]):
-        if proj[p, 3] >= 0.0:
-            lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
-            for b in range(lo, hi + 1):
-                start_out[b + 1] += 1
+    n = proj.shape[0]
+    nchunks = max(1, min(256, n // 16384))
+    size = (n + nchunks - 1) // nchunks
+    counts = np.zeros((nchunks, nbands), dtype=np.int64)
+    for c in prange(nchunks):
+        for p in range(c * size, min((c + 1) * size, n)):
+            if proj[p, 3] >= 0.0:
+                lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
+                for b in range(lo, hi + 1):
+                    counts[c, b] += 1
+    cursor = np.empty((nchunks, nbands), dtype=np.int64)
+    total = 0
     for b in range(nbands):
-        start_out[b + 1] += start_out[b]
-    entries = np.empty(start_out[nbands], dtype=np.int64)
-    cursor = start_out[:-1].copy()
-    for p in range(proj.shape[0]):
-        if proj[p, 3] >= 0.0:
-            lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
-            for b in range(lo, hi + 1):
-                entries[cursor[b]] = p
-                cursor[b] += 1
+        start_out[b] = total
+        for c in range(nchunks):
+            cursor[c, b] = total
+            total += counts[c, b]
+    start_out[nbands] = total
+    entries = np.empty(total, dtype=np.int64)
+    for c in prange(nchunks):
+        for p in range(c * size, min((c + 1) * size, n)):
+            if proj[p, 3] >= 0.0:
+                lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
+                for b in range(lo, hi + 1):
+                    entries[cursor[c, b]] = p
+                    cursor[c, b] += 1
     return entries
 
 
 @njit_inline
 def _band_span(yp, rp, spacing, band_rows, nbands):
     """First and last row band of the node rows within ``rp`` of ``yp`` (clamped to the map)."""
-    lo = int(math.floor(((yp - rp) / spacing - 0.5) / band_rows))
-    hi = int(math.floor(((yp + rp) / spacing - 0.5) / band_rows))
+    inv = 1.0 / spacing
+    lo = int(math.floor((yp - rp) * inv - 0.5)) // band_rows
+    hi = int(math.floor((yp + rp) * inv - 0.5)) // band_rows
     return min(max(lo, 0), nbands - 1), min(max(hi, 0), nbands - 1)
 
 
@@ -199,15 +212,16 @@ def depth_buffer(proj_listed, entries, r_z, spacing, band_start, band_rows, z_ou
     """
     ny, nx = z_out.shape
     nbands = band_start.shape[0] - 1
+    inv = 1.0 / spacing
     for b in prange(nbands):
         row_lo = b * band_rows
         row_hi = min(row_lo + band_rows, ny)
         for q in range(band_start[b], band_start[b + 1]):
             xp, yp, zp, rp = proj_listed[q, 0], proj_listed[q, 1], proj_listed[q, 2], proj_listed[q, 3]
-            j0 = max(int(math.ceil((yp - rp) / spacing - 0.5)), row_lo)
-            j1 = min(int(math.floor((yp + rp) / spacing - 0.5)), row_hi - 1)
-            i0 = max(int(math.ceil((xp - rp) / spacing - 0.5)), 0)
-            i1 = min(int(math.floor((xp + rp) / spacing - 0.5)), nx - 1)
+            j0 = max(int(math.ceil((yp - rp) * inv - 0.5)), row_lo)
+            j1 = min(int(math.floor((yp + rp) * inv - 0.5)), row_hi - 1)
+            i0 = max(int(math.ceil((xp - rp) * inv - 0.5)), 0)
+            i1 = min(int(math.floor((xp + rp) * inv - 0.5)), nx - 1)
             p = entries[q]
             inv_r2 = 1.0 / (rp * rp)
             z_front = zp - r_z
