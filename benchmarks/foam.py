@@ -5,12 +5,13 @@ Synthetic water, so any size can be timed without simulating it: a 1 x 0.4 x
 half of it, as the FLIP seeding gives), its surface a standing wave, velocities
 of that wave (up to ~2 m/s at the crests) and an acceleration d that is large
 near the crests, so C covers about a third of the water seen. The camera is the
-dam break's ``main`` and the projective space the paper's 400 x 300 nodes at
-h = 2. Stages (one frame of :meth:`foamfx.foam.birth.Birth.emit`):
+dam break's ``main`` (``--views main``: water on ~25 % of the nodes) or a
+close one looking down into the tank (``close``: ~80 %), the projective space
+the paper's 400 x 300 nodes at h = 2. Stages (one frame of :meth:`foamfx.foam.birth.Birth.emit`):
 
-    project      Eqs. (1)-(3) for every particle (parallel)
-    sort         particles into row bands (counting sort, serial) + contiguous copy
-    depth        Eqs. (4)-(5), the depth buffer (parallel over row bands)
+    depth        Eqs. (1)-(5): projection and depth buffer, each thread a block of
+                 particles into maps of its own (parallel)
+    merge        the threads' maps into one (parallel over rows)
     gather       D from the nearest particles
     curvature    distance map, curvature flow Eq. (9) x iterations, F
     triangulate  marching squares of C* and C minus C* (two passes)
@@ -29,7 +30,9 @@ import time
 import numpy as np
 
 DESCRIPTION = "foam birth per frame by stage (synthetic water, 400 x 300 nodes)"
-STAGES = ("project", "sort", "depth", "gather", "curvature", "triangulate", "emission")
+STAGES = ("depth", "merge", "gather", "curvature", "triangulate", "emission")
+#: camera (position, look_at) per view
+VIEWS = {"main": ((1.9, 1.1, 2.1), (0.5, 0.25, 0.5)), "close": ((0.5, 0.9, 1.25), (0.5, 0.3, 0.5))}
 
 
 def add_arguments(parser):
@@ -37,6 +40,9 @@ def add_arguments(parser):
                         help="water particle counts (default 0.25M 1M 2.5M)")
     parser.add_argument("--repeat", type=int, default=5, help="timed frames (default 5)")
     parser.add_argument("--nodes", type=int, nargs=2, default=[400, 300], help="projective nodes N_x N_y")
+    parser.add_argument("--views", nargs="+", choices=sorted(VIEWS), default=["main", "close"],
+                        help="main: the dam break's camera (water on ~25%% of the nodes); close: water "
+                             "on ~80%% of them")
 
 
 def synthetic_water(count, seed=0):
@@ -63,12 +69,12 @@ def synthetic_water(count, seed=0):
     return water, 0.5 * spacing
 
 
-def context(radius, nodes):
+def context(radius, nodes, view="main"):
     from foamfx.camera import Camera
     from foamfx.foam.context import FoamContext
     from foamfx.foam.params import FoamSection
 
-    camera = Camera("main", (1.9, 1.1, 2.1), (0.5, 0.25, 0.5), (0.0, 1.0, 0.0), 40.0)
+    camera = Camera(view, *VIEWS[view], (0.0, 1.0, 0.0), 40.0)
     params = FoamSection(nodes=list(nodes))
     return FoamContext(params=params, camera=camera, width=nodes[0] * 2, height=nodes[1] * 2, fps=30.0,
                        dx=4.0 * radius, particle_radius=radius, particle_mass=1000.0 * (2 * radius) ** 3,
@@ -81,9 +87,9 @@ def run(args):
     from foamfx.foam.birth import Birth
 
     rows = []
-    for size in args.sizes:
+    for size, view in [(s, v) for s in args.sizes for v in args.views]:
         water, radius = synthetic_water(int(size))
-        ctx = context(radius, args.nodes)
+        ctx = context(radius, args.nodes, view)
         birth = Birth(ctx)
         birth.emit(water, ctx, np.random.default_rng(0), 0, 2)  # warm-up: compilation, first touch
         totals, parts, stats = [], [], None
@@ -92,7 +98,7 @@ def run(args):
             _, stats = birth.emit(water, ctx, np.random.default_rng(r), 0, 2)
             totals.append(time.perf_counter() - t0)
             parts.append(stats["seconds"])
-        row = {"particles": len(water), "nodes": f"{args.nodes[0]}x{args.nodes[1]}",
+        row = {"particles": len(water), "view": view, "nodes": f"{args.nodes[0]}x{args.nodes[1]}",
                "threads": numba.get_num_threads(), "load_avg": round(os.getloadavg()[0], 2),
                "total_s": statistics.median(totals)}
         for stage in STAGES:

@@ -219,3 +219,7 @@ def test_missing_or_wrong_water_cache_is_one_line(shot, tmp_path, capsys):
     assert code == 2 and "kind: 'foam', expected a water cache" in err
     manifest = json.loads((foam_only / "foam" / "manifest.json").read_text())
     assert manifest["kind"] == "foam"
+    before = tree_digest(water_dir)
+    code, err = run_cli(capsys, scene, "--water", water_dir, "--out", water_dir)
+    assert code == 2 and err.count("\n") == 1 and "would write the foam into the water cache" in err
+    assert tree_digest(water_dir) == before and not (water_dir / "foam").exists()

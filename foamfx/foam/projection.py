@@ -17,20 +17,20 @@ splats overlap and the map has no holes) and ``r_z = r |P_3,1:3|`` in depth.
 Every node within ``r_p`` of ``(x_p, y_p)`` takes the depth-buffer minimum of
 Eq. (4), ``z_ij <- min(z_ij, z_p - r_z h_ij)`` with ``h_ij = sqrt(1 - rho^2 /
 r_p^2)`` (Eq. 5), and the index of the particle that won, from which D (and the
-velocity, omega, ... of the water seen at the node) are read.
+velocity, omega, ... of the water seen at the node) are read. Threads rasterise
+contiguous blocks of particles into maps of their own, merged afterwards; the
+minimum is exact and ties go to the lower index, so the maps are the same for
+any number of threads.
 """
 
 import math
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from foamfx._jit import njit_inline, njit_parallel, prange
-
-#: Node rows per band of the parallel depth-buffer pass (each band is written by one thread).
-BAND_ROWS = 16
-
 
 @dataclass(frozen=True)
 class ProjectiveSpace:
@@ -115,6 +115,24 @@ class DepthMaps:
         return self.nearest >= 0
 
 
+@njit_inline
+def _project_one(x, p, P, width, height, radius, row0):
+    """Eqs. (1)-(3) for particle p: (x_p, y_p, z_p, r_p); r_p = -1 when it cannot touch the image."""
+    px, py, pz = x[p, 0], x[p, 1], x[p, 2]
+    xc = P[0, 0] * px + P[0, 1] * py + P[0, 2] * pz + P[0, 3]
+    yc = P[1, 0] * px + P[1, 1] * py + P[1, 2] * pz + P[1, 3]
+    zc = P[2, 0] * px + P[2, 1] * py + P[2, 2] * pz + P[2, 3]
+    w = P[3, 0] * px + P[3, 1] * py + P[3, 2] * pz + P[3, 3]
+    if not (w > 0.0) or zc < -w or zc > w:  # behind the near plane or past the far plane
+        return 0.0, 0.0, zc, -1.0
+    xp = width * (0.5 + 0.5 * xc / w)
+    yp = height * (0.5 + 0.5 * yc / w)
+    rp = radius * width * row0 / w
+    if not (rp > 0.0) or xp + rp < 0.0 or xp - rp > width or yp + rp < 0.0 or yp - rp > height:
+        rp = -1.0
+    return xp, yp, zc, rp
+
+
 @njit_parallel
 def project_particles(x, P, width, height, radius, out):
     """Eqs. (1)-(3) for every particle.
@@ -126,103 +144,37 @@ def project_particles(x, P, width, height, radius, out):
     """
     row0 = math.sqrt(P[0, 0] ** 2 + P[0, 1] ** 2 + P[0, 2] ** 2)
     for p in prange(x.shape[0]):
-        px, py, pz = x[p, 0], x[p, 1], x[p, 2]
-        xc = P[0, 0] * px + P[0, 1] * py + P[0, 2] * pz + P[0, 3]
-        yc = P[1, 0] * px + P[1, 1] * py + P[1, 2] * pz + P[1, 3]
-        zc = P[2, 0] * px + P[2, 1] * py + P[2, 2] * pz + P[2, 3]
-        w = P[3, 0] * px + P[3, 1] * py + P[3, 2] * pz + P[3, 3]
-        xp = width * (0.5 + 0.5 * xc / w) if w > 0.0 else 0.0
-        yp = height * (0.5 + 0.5 * yc / w) if w > 0.0 else 0.0
-        rp = radius * width * row0 / w if w > 0.0 else -1.0
-        out[p, 0], out[p, 1], out[p, 2], out[p, 3] = xp, yp, zc, rp
-        if (w <= 0.0 or zc < -w or zc > w or not (rp > 0.0) or xp + rp < 0.0 or xp - rp > width
-                or yp + rp < 0.0 or yp - rp > height):
-            out[p, 3] = -1.0
+        out[p, 0], out[p, 1], out[p, 2], out[p, 3] = _project_one(x, p, P, width, height, radius, row0)
 
 
 @njit_parallel
-def band_lists(proj, spacing, band_rows, nbands, start_out):
-    """Particles listed under every row band their footprint touches (so each band sees only its own).
+def depth_buffer(x, P, width, height, radius, spacing, z_maps, near_maps):
+    """Eqs. (1)-(5): every particle projected and its footprint's depth-buffer minimum taken.
 
-    proj : (n, 4) from :func:`project_particles`; start_out : (nbands + 1,)
-    int64, written: band b's entries are ``entries[start_out[b]:start_out[b + 1]]``.
-    Returns entries (m,) int64 particle indices, in particle order within a band.
-    Parallel over fixed chunks of particles (count per chunk and band, prefix
-    sums in band-then-chunk order, fill), so the lists are those of a serial
-    pass whatever the thread count.
+    x : (n, 3) float64, m; P : (4, 4); width, height : px; radius : r of Eq. (3), m;
+    spacing : h, px. z_maps, near_maps : (G, ny, nx) float64 / int64, filled
+    with +inf / -1 by the caller: group g of G takes the g-th contiguous block
+    of particles into its own maps (no two threads write one map). The groups
+    are merged by :func:`merge_depth`; ties go to the smaller particle index,
+    so the result is the same for any G and any thread count.
     """
-    n = proj.shape[0]
-    nchunks = max(1, min(256, n // 16384))
-    size = (n + nchunks - 1) // nchunks
-    counts = np.zeros((nchunks, nbands), dtype=np.int64)
-    for c in prange(nchunks):
-        for p in range(c * size, min((c + 1) * size, n)):
-            if proj[p, 3] >= 0.0:
-                lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
-                for b in range(lo, hi + 1):
-                    counts[c, b] += 1
-    cursor = np.empty((nchunks, nbands), dtype=np.int64)
-    total = 0
-    for b in range(nbands):
-        start_out[b] = total
-        for c in range(nchunks):
-            cursor[c, b] = total
-            total += counts[c, b]
-    start_out[nbands] = total
-    entries = np.empty(total, dtype=np.int64)
-    for c in prange(nchunks):
-        for p in range(c * size, min((c + 1) * size, n)):
-            if proj[p, 3] >= 0.0:
-                lo, hi = _band_span(proj[p, 1], proj[p, 3], spacing, band_rows, nbands)
-                for b in range(lo, hi + 1):
-                    entries[cursor[c, b]] = p
-                    cursor[c, b] += 1
-    return entries
-
-
-@njit_inline
-def _band_span(yp, rp, spacing, band_rows, nbands):
-    """First and last row band of the node rows within ``rp`` of ``yp`` (clamped to the map)."""
+    groups, ny, nx = z_maps.shape
+    n = x.shape[0]
+    size = (n + groups - 1) // groups
+    row0 = math.sqrt(P[0, 0] ** 2 + P[0, 1] ** 2 + P[0, 2] ** 2)
+    r_z = radius * math.sqrt(P[2, 0] ** 2 + P[2, 1] ** 2 + P[2, 2] ** 2)
     inv = 1.0 / spacing
-    lo = int(math.floor((yp - rp) * inv - 0.5)) // band_rows
-    hi = int(math.floor((yp + rp) * inv - 0.5)) // band_rows
-    return min(max(lo, 0), nbands - 1), min(max(hi, 0), nbands - 1)
-
-
-@njit_parallel
-def gather_entries(proj, entries, out):
-    """``out[q] = proj[entries[q]]``: each band's particles contiguous in memory."""
-    for q in prange(entries.shape[0]):
-        p = entries[q]
-        for c in range(4):
-            out[q, c] = proj[p, c]
-
-
-@njit_parallel
-def depth_buffer(proj_listed, entries, r_z, spacing, band_start, band_rows, z_out, nearest_out):
-    """Eqs. (4)-(5): the depth-buffer minimum over every particle's footprint.
-
-    proj_listed : (m, 4) projected particles as listed per band
-    (:func:`band_lists`, :func:`gather_entries`); entries : (m,) their particle
-    indices; r_z : clip-z radius of Eq. (3); band_start : (nbands + 1,).
-    z_out : (ny, nx) float64, filled with +inf by the caller; nearest_out :
-    (ny, nx) int64, filled with -1. Each band of rows is written by one
-    iteration only and ties go to the smaller particle index, so the result does
-    not depend on the thread count.
-    """
-    ny, nx = z_out.shape
-    nbands = band_start.shape[0] - 1
-    inv = 1.0 / spacing
-    for b in prange(nbands):
-        row_lo = b * band_rows
-        row_hi = min(row_lo + band_rows, ny)
-        for q in range(band_start[b], band_start[b + 1]):
-            xp, yp, zp, rp = proj_listed[q, 0], proj_listed[q, 1], proj_listed[q, 2], proj_listed[q, 3]
-            j0 = max(int(math.ceil((yp - rp) * inv - 0.5)), row_lo)
-            j1 = min(int(math.floor((yp + rp) * inv - 0.5)), row_hi - 1)
+    for g in prange(groups):
+        z_out = z_maps[g]
+        nearest_out = near_maps[g]
+        for p in range(g * size, min((g + 1) * size, n)):
+            xp, yp, zp, rp = _project_one(x, p, P, width, height, radius, row0)
+            if rp < 0.0:
+                continue
+            j0 = max(int(math.ceil((yp - rp) * inv - 0.5)), 0)
+            j1 = min(int(math.floor((yp + rp) * inv - 0.5)), ny - 1)
             i0 = max(int(math.ceil((xp - rp) * inv - 0.5)), 0)
             i1 = min(int(math.floor((xp + rp) * inv - 0.5)), nx - 1)
-            p = entries[q]
             inv_r2 = 1.0 / (rp * rp)
             z_front = zp - r_z
             for j in range(j0, j1 + 1):
@@ -236,6 +188,20 @@ def depth_buffer(proj_listed, entries, r_z, spacing, band_start, band_rows, z_ou
                     if z < z_out[j, i] or (z == z_out[j, i] and p < nearest_out[j, i]):
                         z_out[j, i] = z
                         nearest_out[j, i] = p
+
+
+@njit_parallel
+def merge_depth(z_maps, near_maps, z_out, nearest_out):
+    """The per-group maps of :func:`depth_buffer` merged: least depth, ties to the smaller index."""
+    groups, ny, nx = z_maps.shape
+    for j in prange(ny):
+        for i in range(nx):
+            best, who = z_maps[0, j, i], near_maps[0, j, i]
+            for g in range(1, groups):
+                z, k = z_maps[g, j, i], near_maps[g, j, i]
+                if k >= 0 and (who < 0 or z < best or (z == best and k < who)):
+                    best, who = z, k
+            z_out[j, i], nearest_out[j, i] = best, who
 
 
 @njit_parallel
@@ -259,8 +225,8 @@ def project(space, x, radius):
 def depth_maps(space, x, acceleration, radius, seconds=None):
     """:class:`DepthMaps` of particles ``x`` (n, 3) m with accelerations (n,) m/s^2, radius r (m).
 
-    ``seconds`` (dict), when given, receives the time of each step: project,
-    sort (particles into row bands), depth (Eqs. 4-5), gather (D).
+    ``seconds`` (dict), when given, receives the time of each step: depth
+    (Eqs. 1-5, per thread group), merge (the groups' maps), gather (D).
     """
     clock = [time.perf_counter()]
 
@@ -269,19 +235,16 @@ def depth_maps(space, x, acceleration, radius, seconds=None):
         if seconds is not None:
             seconds[name] = seconds.get(name, 0.0) + clock[-1] - clock[-2]
 
-    proj = project(space, x, radius)
-    lap("project")
-    nbands = max(1, -(-space.ny // BAND_ROWS))
-    start = np.empty(nbands + 1, dtype=np.int64)
-    entries = band_lists(proj, space.spacing, BAND_ROWS, nbands, start)
-    proj_listed = np.empty((entries.shape[0], 4))
-    gather_entries(proj, entries, proj_listed)
-    lap("sort")
-    r_z = float(radius) * float(np.linalg.norm(space.P[2, :3]))
-    Z = np.full((space.ny, space.nx), np.inf)
-    nearest = np.full((space.ny, space.nx), -1, dtype=np.int64)
-    depth_buffer(proj_listed, entries, r_z, space.spacing, start, BAND_ROWS, Z, nearest)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    groups = max(1, min(numba.get_num_threads(), x.shape[0] // 4096))
+    z_maps = np.full((groups, space.ny, space.nx), np.inf)
+    near_maps = np.full((groups, space.ny, space.nx), -1, dtype=np.int64)
+    depth_buffer(x, space.P, space.width, space.height, float(radius), space.spacing, z_maps, near_maps)
     lap("depth")
+    Z = np.empty((space.ny, space.nx))
+    nearest = np.empty((space.ny, space.nx), dtype=np.int64)
+    merge_depth(z_maps, near_maps, Z, nearest)
+    lap("merge")
     D = np.empty_like(Z)
     gather_scalar(np.ascontiguousarray(acceleration, dtype=np.float64), nearest, 0.0, D)
     lap("gather")

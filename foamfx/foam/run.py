@@ -174,8 +174,8 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
     if out.exists() and not out.is_dir():
         raise FoamfxError(f"{out}: --out exists and is not a directory")
     foam_dir = out / "foam"
-    if foam_dir.resolve() == water.folder.resolve():
-        raise FoamfxError(f"{out}: --out: would write the foam over the water cache")
+    if water.folder.resolve() in (foam_dir.resolve(), *foam_dir.resolve().parents):
+        raise FoamfxError(f"{out}: --out: would write the foam into the water cache {water.folder}")
     chosen = select_frames(water.frames, frames)
     if not chosen:
         raise FoamfxError(f"--frames: no water frames there ({water.folder} has "
