@@ -156,6 +156,11 @@ def test_auto_mode_reports_and_records_its_thresholds(shot, tmp_path, capsys):
     assert auto["C_nodes"] < auto["water_nodes"]
     frame = cache_io.open(tmp_path / "auto" / "foam")[9]
     assert frame.meta["stages"]["birth"]["gamma"] == auto["gamma"]
+    # a threshold given with --auto is kept, the other one chosen with it
+    code, err = run_cli(capsys, scene, "--water", water_dir, "--out", tmp_path / "half", "--auto", "--gamma", "6")
+    half = cache_io.open(tmp_path / "half" / "foam").manifest["auto"]
+    assert code == 0 and half["gamma"] == 6.0 and half["gamma_given"] and not half["beta_given"]
+    assert "gamma = 6 m/s^2 (given)" in err and half["beta"] != auto["beta"]
 
 
 def test_maps_are_written_as_png_and_npy(shot, tmp_path, capsys):

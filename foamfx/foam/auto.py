@@ -34,27 +34,29 @@ def sample_frames(frames, count):
     return [frames[i] for i in sorted(set(picks.tolist()))]
 
 
-def choose_thresholds(water, frames, ctx, birth, progress=None):
+def choose_thresholds(water, frames, ctx, birth, progress=None, gamma=None, beta=None):
     """{"gamma", "beta", "frames", ...} from a query pass over ``frames`` of cache ``water``.
 
     ``birth`` is a :class:`foamfx.foam.birth.Birth` (its maps are used, its
-    thresholds are not); ``progress`` is called once per frame.
+    thresholds are not); ``progress`` is called once per frame. A ``gamma`` or
+    ``beta`` given (``--gamma``, ``--beta``) is kept and only the other chosen.
     """
     p = ctx.params.birth
     chosen = sample_frames(frames, p.auto_frames)
-    d_values, maps_kept = [], []
+    given = {"gamma_given": gamma is not None, "beta_given": beta is not None}
+    maps_kept = []
     for f in chosen:
         maps = birth.maps(WaterFrame.from_cache_frame(water[f]), ctx)
-        d_values.append(maps.D[maps.water])
         maps_kept.append((maps.D[maps.water], maps.F[maps.water]))
         if progress is not None:
             progress()
-    d_all = np.concatenate(d_values) if d_values else np.zeros(0)
+    d_all = np.concatenate([d for d, _ in maps_kept]) if maps_kept else np.zeros(0)
     gamma_quantile = float(np.quantile(d_all, p.auto_gamma_quantile)) if d_all.size else 0.0
-    gamma = max(gamma_quantile, p.auto_gamma_min)
+    gamma = max(gamma_quantile, p.auto_gamma_min) if gamma is None else float(gamma)
     f_in_c = np.concatenate([f[d > gamma] for d, f in maps_kept]) if maps_kept else np.zeros(0)
-    beta = float(np.quantile(f_in_c, p.auto_beta_quantile)) if f_in_c.size else float(p.beta)
-    return {"gamma": gamma, "beta": beta, "frames": chosen, "water_nodes": int(d_all.size),
+    if beta is None:
+        beta = float(np.quantile(f_in_c, p.auto_beta_quantile)) if f_in_c.size else float(p.beta)
+    return {"gamma": gamma, "beta": float(beta), "frames": chosen, "water_nodes": int(d_all.size),
             "C_nodes": int(f_in_c.size), "gamma_quantile_value": gamma_quantile,
             "gamma_quantile": p.auto_gamma_quantile, "beta_quantile": p.auto_beta_quantile,
-            "gamma_min": p.auto_gamma_min}
+            "gamma_min": p.auto_gamma_min, **given}

@@ -22,7 +22,8 @@ def register(sub):
     p.add_argument("--gamma", type=float, help="acceleration threshold gamma of Eq. (6), m/s^2")
     p.add_argument("--beta", type=float, help="curvature threshold beta of Eq. (10), 1/m")
     p.add_argument("--auto", action="store_true", default=None,
-                   help="choose gamma and beta from the shot's own d and f (a query pass) and report them")
+                   help="choose gamma and beta from the shot's own d and f (a query pass) and report them; "
+                        "a --gamma or --beta given as well is kept")
     p.add_argument("--mask", type=Path, metavar="PNG", help="screen-space mask scaling emission (white 1, black 0)")
     p.add_argument("--camera", metavar="NAME", help="camera of the projective space (default: the first)")
     p.add_argument("--maps", action="store_true", help="also write Z, D, F, C, C* per frame (PNG + .npy) to "
@@ -44,10 +45,11 @@ def _run(args):
     if not args.quiet:
         if summary["auto"]:
             a = summary["auto"]
-            print(f"foamfx foam: auto thresholds gamma = {a['gamma']:.4g} m/s^2 (q{a['gamma_quantile']:g} of d "
-                  f"over {a['water_nodes']:,} water nodes, floor {a['gamma_min']:g}), beta = {a['beta']:.4g} 1/m "
-                  f"(q{a['beta_quantile']:g} of f over {a['C_nodes']:,} nodes of C), from frames "
-                  f"{', '.join(map(str, a['frames']))}", file=sys.stderr)
+            gamma = ("given" if a["gamma_given"] else f"q{a['gamma_quantile']:g} of d over {a['water_nodes']:,} "
+                     f"water nodes, floor {a['gamma_min']:g}")
+            beta = "given" if a["beta_given"] else f"q{a['beta_quantile']:g} of f over {a['C_nodes']:,} nodes of C"
+            print(f"foamfx foam: auto thresholds gamma = {a['gamma']:.4g} m/s^2 ({gamma}), beta = {a['beta']:.4g} "
+                  f"1/m ({beta}), from frames {', '.join(map(str, a['frames']))}", file=sys.stderr)
         a, b = summary["frames"]
         print(f"foamfx foam: frames {a}-{b} in {summary['out']} ({summary['foam']:,} foam particles, "
               f"{summary['seconds']:.1f} s)", file=sys.stderr)

@@ -201,7 +201,7 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
 
         with tqdm(total=min(params.birth.auto_frames, len(chosen)), unit="frame", disable=quiet,
                   desc="foam auto thresholds", dynamic_ncols=True, leave=False) as bar:
-            auto_chosen = choose_thresholds(water, chosen, ctx, birth, lambda: bar.update(1))
+            auto_chosen = choose_thresholds(water, chosen, ctx, birth, lambda: bar.update(1), gamma, beta)
     if auto_chosen is not None:
         birth.gamma, birth.beta = auto_chosen["gamma"], auto_chosen["beta"]
     writer.write_manifest(build_manifest(settings, ctx, water, cam, fingerprint, digests, chosen, auto_chosen,
