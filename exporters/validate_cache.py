@@ -24,7 +24,6 @@ import numpy as np
 
 from foamfx import cache as fcache
 from foamfx.errors import FoamfxError
-from foamfx.exporters.layout import KINDS
 from foamfx.exporters.usd import primvar_name, primvar_plan, sdf_type
 
 #: Default attributes of a kind whose cache is gone (an export copied elsewhere).
@@ -54,7 +53,7 @@ FOAM_RANGES = {
 def open_export_caches(out_dir):
     """``{kind: Cache}`` of the caches still next to the export (unreadable ones become findings)."""
     caches, findings = {}, []
-    for kind in KINDS:
+    for kind in fcache.SHOT_KINDS:
         if (Path(out_dir) / kind / fcache.MANIFEST).exists():
             try:
                 caches[kind] = fcache.open(Path(out_dir) / kind)

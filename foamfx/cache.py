@@ -316,6 +316,10 @@ def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: 
     raise CacheError(f"{path}: not a foamfx cache (no {MANIFEST} here or in {kind}/)")
 
 
+#: The caches a shot folder can hold, in reading order.
+SHOT_KINDS = ("water", "foam")
+
+
 def shot_caches(path):
     """``{kind: Cache}`` of the shot folder ``path``: ``path/water`` and ``path/foam``, water first.
 
@@ -325,7 +329,7 @@ def shot_caches(path):
     renders and exports with its water like any other shot.
     """
     path = Path(path)
-    caches = {kind: Cache(path / kind) for kind in ("water", "foam") if (path / kind / MANIFEST).exists()}
+    caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if (path / kind / MANIFEST).exists()}
     if "foam" in caches and "water" not in caches:
         water = (caches["foam"].manifest.get("water") or {}).get("path")
         if water and (Path(water) / MANIFEST).exists():
