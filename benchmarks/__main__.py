@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-NAMES = ["water", "angular", "export", "render"]
+NAMES = ["water", "angular", "export", "render", "foam_motion"]
 
 
 def machine_info():

@@ -7,9 +7,9 @@ section (it is left out of the water cache's fingerprint), so changing foam
 settings never asks for a re-simulation.
 """
 
-from typing import Optional
+from typing import Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class _Model(BaseModel):
@@ -28,19 +28,65 @@ class BirthSection(_Model):
 # -- motion (paper §3.2.2) ------------------------------------------------------------------------
 
 class MotionSection(_Model):
-    """How foam moves: base advection, types, angular-momentum transfer."""
+    """How foam moves: base advection, types, angular-momentum transfer (docs/foam_motion.md)."""
 
-    alpha: float = Field(10.0, ge=0)  # angular-momentum transfer constant of Eq. (15)
+    # Eq. (15), solved implicitly (stable for any alpha >= 0; the velocity change is at most
+    # sqrt(alpha)/2 times the rms rotational mismatch, so the range is capped where that bound
+    # stops being useful)
+    alpha: float = Field(10.0, ge=0, le=100)  # angular-momentum transfer constant of Eq. (15)
     wave_only: bool = False  # apply Eq. (15) to wave foam only (paper §6)
+    tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
+    support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
+    inertia_factor: float = Field(1.0 / 30.0, gt=0)  # k in I_f = k m (L = I_f omega)
+    integrator: Literal["heun", "euler"] = "heun"  # heun: 2nd order (orbits keep their radius), 2 passes
+    cfl: float = Field(1.0, gt=0, le=10)  # cells a foam or water particle may cross per substep
+    min_substeps: int = Field(1, ge=1, le=64)
+    max_substeps: int = Field(8, ge=1, le=64)
+    # types (re-evaluated every substep) by the water-neighbour fraction phi = sum w / w_full
+    spray_fraction: float = Field(0.18, ge=0)  # phi below: spray (ballistic)
+    bubble_fraction: float = Field(0.6, gt=0)  # phi above: bubble (buoyancy + drag)
+    wave_speed: float = Field(1.0, ge=0)  # m/s; foam at least this fast is wave foam
+    spray_drag: float = Field(0.0, ge=0)  # 1/s, air drag of spray
+    bubble_buoyancy: float = Field(2.0, ge=0)  # k_b: buoyant acceleration = -k_b * gravity
+    bubble_drag: float = Field(80.0, ge=0)  # 1/s, drag of bubbles towards the water velocity
+    surface_hold: float = Field(5.0, ge=0)  # 1/s, pull of surface foam to phi = surface_level
+    surface_level: float = Field(0.4, gt=0, lt=1)  # the neighbour fraction surface foam sits at
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.bubble_fraction <= self.spray_fraction:
+            raise ValueError("bubble_fraction: must be greater than spray_fraction")
+        if not self.spray_fraction < self.surface_level < self.bubble_fraction:
+            raise ValueError("surface_level: must lie between spray_fraction and bubble_fraction")
+        if self.max_substeps < self.min_substeps:
+            raise ValueError("max_substeps: must be >= min_substeps")
+        return self
 
 
 # -- dissolution (paper §3.2.3) -------------------------------------------------------------------
 
 class DissolutionSection(_Model):
-    """How foam dies: lifespan, screen-density culling, opacity ramps."""
+    """How foam dies: lifespan from momentum, screen-density culling, opacity ramps."""
 
-    lifespan_min: float = Field(2.0, gt=0)  # s
-    lifespan_max: float = Field(5.0, gt=0)  # s
+    lifespan_min: float = Field(2.0, gt=0)  # s, lifespan at birth of the weakest foam
+    lifespan_max: float = Field(5.0, gt=0)  # s, at birth of the strongest; cap of the gain
+    threshold: float = Field(0.0, ge=0)  # s, a particle whose lifespan falls below dies
+    momentum_speed: float = Field(1.0, gt=0)  # m/s, speed at which the momentum gain saturates
+    momentum_gain: float = Field(1.5, ge=0)  # s of life gained per s at momentum_speed or faster
+    spray_decay: float = Field(1.0, ge=0)  # s of life lost per s, per type
+    surface_decay: float = Field(1.0, ge=0)
+    wave_decay: float = Field(1.0, ge=0)
+    bubble_decay: float = Field(1.0 / 3.0, ge=0)
+    fade_in: float = Field(0.25, ge=0)  # s, opacity ramp after birth
+    fade_out: float = Field(0.5, ge=0)  # s, opacity ramp before death (fading is irreversible)
+    screen_density: float = Field(0.0, ge=0)  # foam particles per pixel above which foam is culled; 0 = off
+    screen_cell: int = Field(4, ge=1, le=64)  # pixels, side of the culling cells
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.lifespan_max < self.lifespan_min:
+            raise ValueError("lifespan_max: must be >= lifespan_min")
+        return self
 
 
 class FoamSection(_Model):

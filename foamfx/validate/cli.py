@@ -1,13 +1,13 @@
-"""``foamfx validate fig5|fig6 --out DIR``: the paper's validation experiments (§5.1)."""
+"""``foamfx validate fig5|fig6|fig9 --out DIR``: the paper's validation experiments (§5.1)."""
 
 import json
 import sys
 
-EXPERIMENTS = ("fig5", "fig6")
+EXPERIMENTS = ("fig5", "fig6", "fig9")
 
 
 def register(sub):
-    p = sub.add_parser("validate", help="run a validation experiment of the paper (fig5, fig6)",
+    p = sub.add_parser("validate", help="run a validation experiment of the paper (fig5, fig6, fig9)",
                        description="Run one of the paper's validation experiments and write "
                                    "NAME.json (metrics) and NAME.png (plot) under --out.")
     p.add_argument("experiment", choices=EXPERIMENTS)

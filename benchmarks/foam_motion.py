@@ -1,0 +1,160 @@
+"""Foam motion stage: advection with Eq. (15) for millions of foam particles over synthetic water.
+
+The paper's largest scene (Table 2, Fig. 13) has 3.5 M foam over 1.7 M water;
+Fig. 10 has 3.1 M over 2.5 M. The water here is a 2 x 2 x 2 jittered block
+(8 per cell) of N_w particles in a swirl with noise and random omega, its
+ids shuffled between the two frames (so matching by id does real work); the
+foam sits in a band of +-1.5 dx around the water's top surface, where foam
+lives. Per substep, where the time goes (medians over ``--repeat``):
+``interpolate`` (water to the substep time, by id), ``grid`` (hash grid over
+the water), ``sample`` (the fused foam-water pass with Eq. 15), ``integrate``
+(types), ``substep`` (their sum, plus the visit order once per frame);
+``substep_cpu_per_thread_s`` is the process CPU time of a substep divided
+by the thread count: on a shared, loaded machine it is closer to what the
+substep takes on idle cores than the wall time. ``frame_s`` is one whole :func:`advance` (id matching and the end-of-frame
+attribute pass included) at ``--substeps`` substeps.
+
+``--source`` also measures the advection-source decision (docs/foam_motion.md):
+the base velocity at foam from the water particles through the hash grid
+(foamfx) against a grid velocity (trilinear particle-to-grid splat, then
+trilinear interpolation), both against the analytic field the water carries,
+in the bulk and at the free surface, with their costs.
+"""
+
+import statistics
+import time
+
+import numpy as np
+
+DESCRIPTION = "foam motion: advection + Eq. (15) for N_f foam over N_w water, per substep"
+
+
+def add_arguments(parser):
+    parser.add_argument("--water", type=float, nargs="+", default=[0.25e6, 2.5e6],
+                        help="water particle counts (default 0.25 M and 2.5 M)")
+    parser.add_argument("--foam-ratio", type=float, default=1.4, help="foam per water particle (3.5 M / 2.5 M)")
+    parser.add_argument("--repeat", type=int, default=5, help="timed substeps (default 5)")
+    parser.add_argument("--substeps", type=int, default=2, help="substeps of the timed frame")
+    parser.add_argument("--alpha", type=float, default=10.0)
+    parser.add_argument("--source", action="store_true", help="also compare particle vs grid advection")
+
+
+def swirl(x):
+    """The analytic water velocity (m/s): a swirl about the block's vertical axis plus a shear."""
+    c = x - np.array([0.5, 0.0, 0.5])
+    return np.stack([-2.0 * c[:, 2] + 0.3 * x[:, 1], 0.2 * np.sin(6.0 * x[:, 0]), 2.0 * c[:, 0]], axis=1)
+
+
+def water_block(count, seed=0):
+    """(dx, x (n, 3), top y): a block of ~count particles, 8 per cell, 1 m wide, 0.4 m tall."""
+    cells = count / 8.0
+    dx = (1.0 * 0.4 * 1.0 / cells) ** (1.0 / 3.0)
+    n = [int(round(1.0 / dx)), int(round(0.4 / dx)), int(round(1.0 / dx))]
+    rng = np.random.default_rng(seed)
+    grid = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 1, 3)
+    octants = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(1, 8, 3)
+    x = (grid + 0.25 + 0.5 * octants).reshape(-1, 3).astype(np.float64)
+    x = (x + 0.3 * (rng.random(x.shape) - 0.5) * 0.5) * dx
+    return dx, x, n[1] * dx
+
+
+def scene(count, foam_ratio, alpha, substeps, seed=0):
+    from foamfx.camera import Camera
+    from foamfx.foam.context import FoamContext
+    from foamfx.foam.params import FoamSection
+    from foamfx.foam.state import FoamParticles
+    from foamfx.foam.water import WaterFrame
+
+    dx, x, top = water_block(count, seed)
+    n = x.shape[0]
+    rng = np.random.default_rng(seed + 1)
+    fps = 30.0
+    v = swirl(x) + rng.normal(0.0, 0.05, x.shape)
+    omega = rng.normal(0.0, 5.0, x.shape)
+    ids = np.arange(n, dtype=np.int64)
+    perm = rng.permutation(n)
+    prev = WaterFrame(1, 0.0, ids, x, v, omega, np.zeros(n))
+    x1 = x + v / fps
+    next_ = WaterFrame(2, 1.0 / fps, ids[perm], x1[perm], v[perm], omega[perm], np.zeros(n))
+    nf = int(foam_ratio * n)
+    foam = FoamParticles.empty(nf)
+    foam.x[:, 0] = rng.random(nf)
+    foam.x[:, 2] = rng.random(nf)
+    foam.x[:, 1] = top + rng.uniform(-1.5, 1.5, nf) * dx
+    foam.lifespan[:] = 5.0
+    params = FoamSection.model_validate({"motion": {"alpha": alpha, "min_substeps": substeps,
+                                                    "max_substeps": substeps}})
+    cam = Camera("bench", (0.5, 1.5, 2.5), (0.5, 0.2, 0.5), (0.0, 1.0, 0.0), 40.0)
+    ctx = FoamContext(params, cam, 800, 600, fps, dx, 0.25 * dx, 1000.0 * dx ** 3 / 8.0,
+                      np.array([0.0, -9.81, 0.0]), np.array([0.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0]))
+    return ctx, prev, next_, foam
+
+
+def time_substeps(ctx, prev, next_, foam, repeat):
+    import numba
+
+    from foamfx.foam import transfer, types
+    from foamfx.foam.advection import WaterBetween
+    from foamfx.foam.motion import kernel_support
+
+    h = kernel_support(ctx)
+    w_full = types.full_weight(h, ctx.dx, ctx.dim)
+    between = WaterBetween(prev, next_, h)
+    out = transfer.Sample.empty(len(foam))
+    names = ("interpolate", "grid", "order", "sample", "integrate")
+    rows = {k: [] for k in names}
+    cpu = []
+    for k in range(repeat + 1):
+        timings = {}
+        c0 = time.process_time()
+        field = between.field(0.5, timings)
+        t0 = time.perf_counter()
+        visit = field.visit_order(foam.x)
+        t1 = time.perf_counter()
+        transfer.sample(foam.x, foam.v, field, ctx.params.motion, w_full, visit=visit, out=out)
+        t2 = time.perf_counter()
+        types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # dt = 0: same work, foam stays put
+        t3 = time.perf_counter()
+        c1 = time.process_time()
+        if k == 0:
+            continue  # warm-up (compilation)
+        rows["interpolate"].append(timings["interpolate"])
+        rows["grid"].append(timings["grid"])
+        rows["order"].append(t1 - t0)
+        rows["sample"].append(t2 - t1)
+        rows["integrate"].append(t3 - t2)
+        cpu.append(c1 - c0 - (t1 - t0))
+    med = {f"{k}_s": statistics.median(v) for k, v in rows.items()}
+    med["substep_s"] = med["interpolate_s"] + med["grid_s"] + med["sample_s"] + med["integrate_s"]
+    # CPU seconds of a substep over the threads: the wall time on an idle machine, about
+    med["substep_cpu_per_thread_s"] = statistics.median(cpu) / numba.get_num_threads()
+    med["match_s"] = between.match_seconds
+    return med
+
+
+def run(args):
+    import numba
+
+    from foamfx.foam import motion
+
+    rows = []
+    for count in args.water:
+        ctx, prev, next_, foam = scene(int(count), args.foam_ratio, args.alpha, args.substeps)
+        row = {"water": len(prev), "foam": len(foam), "alpha": args.alpha, "threads": numba.get_num_threads()}
+        row.update(time_substeps(ctx, prev, next_, foam, args.repeat))
+        frames = []
+        for _ in range(2):
+            state = foam.__class__.from_arrays({k: a.copy() for k, a in foam.arrays().items()})
+            t0 = time.perf_counter()
+            stats = motion.advance(state, prev, next_, ctx)
+            frames.append(time.perf_counter() - t0)
+        row["frame_s"] = min(frames)
+        row["frame_substeps"] = stats["substeps"]
+        row["ns_per_foam_substep"] = 1e9 * row["substep_s"] / len(foam)
+        rows.append(row)
+        del state, foam, prev, next_
+    if args.source:
+        from benchmarks.foam_source import compare_sources
+
+        rows += compare_sources(int(min(args.water)))
+    return rows

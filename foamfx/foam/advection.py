@@ -1,0 +1,170 @@
+"""Base advection's water: two cached frames merged by id, at any time between them.
+
+The foam follows the water particles themselves (Kim and Lee; Ihmsen et al.
+2012, methods.md §1.2, §2.5): the velocity at a foam particle is the
+kernel-weighted (Shepard) average of the water particles within the support
+h, found through the shared hash grid (:mod:`foamfx.kernels.hashgrid`). The
+same neighbours give Eq. (15)'s sum, so one pass yields both; a grid velocity
+would need a second structure and is not in the water cache
+(docs/foam_motion.md, "Advection source", has the measurement).
+
+Between two cached frames the water is interpolated by persistent id, at
+frame fraction s in [0, 1]:
+
+- an id in both frames: position, velocity and omega linear in s;
+- an id only in the first frame (the solver removed it during the frame):
+  it coasts on, x0 + v0 s T, and its kernel weight fades as 1 - s;
+- an id only in the second frame (born during the frame): it arrives along
+  x1 - v1 (1 - s) T, its weight growing as s.
+
+So the water a foam particle sees changes continuously in time, also across
+frames, and particles that exist in one frame only never pop in or out.
+"""
+
+import math
+import time
+
+import numpy as np
+
+from foamfx.errors import NumericalError
+from foamfx.kernels import foam_sample, hashgrid
+
+MODE_BOTH, MODE_REMOVED, MODE_BORN = 0, 1, 2
+
+
+def match_ids(id0, id1):
+    """Rows of ids in both arrays and in one only.
+
+    Returns (both0, both1, only0, only1): int64 index arrays with
+    ``id0[both0] == id1[both1]``; ``only0`` / ``only1`` index the ids missing
+    from the other frame. Ids must be unique within each frame.
+    """
+    id0 = np.asarray(id0, dtype=np.int64)
+    id1 = np.asarray(id1, dtype=np.int64)
+    if id0.shape == id1.shape and np.array_equal(id0, id1):
+        rows = np.arange(id0.shape[0], dtype=np.int64)
+        empty = np.zeros(0, dtype=np.int64)
+        return rows, rows, empty, empty
+    o0 = np.argsort(id0, kind="stable")
+    o1 = np.argsort(id1, kind="stable")
+    s0 = id0[o0]
+    s1 = id1[o1]
+    if (s0.size > 1 and not (np.diff(s0) > 0).all()) or (s1.size > 1 and not (np.diff(s1) > 0).all()):
+        raise ValueError("water ids are not unique within a frame")
+    pos = np.searchsorted(s1, s0)
+    pos_c = np.minimum(pos, max(s1.size - 1, 0))
+    found = (pos < s1.size) & (s1[pos_c] == s0) if s1.size else np.zeros(s0.size, dtype=bool)
+    in1 = np.zeros(s1.size, dtype=bool)
+    in1[pos_c[found]] = True
+    return o0[found], o1[pos_c[found]], o0[~found], o1[~in1]
+
+
+class WaterField:
+    """The water at one instant, ready for the foam-water pass.
+
+    grid : HashGrid over the water positions (cell = h); wv, womega (nw, 3),
+    wpresence, wspeed (nw,): velocity (m/s), omega (rad/s), presence weight and
+    |v| + h |omega| (m/s), all in the grid's sorted order; h : m.
+    """
+
+    def __init__(self, grid, wv, womega, wpresence, wspeed, h):
+        self.grid = grid
+        self.wv = wv
+        self.womega = womega
+        self.wpresence = wpresence
+        self.wspeed = wspeed
+        self.h = float(h)
+
+    def visit_order(self, x):
+        """An order of the points ``x`` (n, 3) by the grid cell they fall in (int64 (n,)).
+
+        Visiting foam in this order keeps the water neighbours of consecutive
+        queries in cache. Points outside the grid's dense box go last.
+        """
+        n = x.shape[0]
+        g = self.grid
+        keys = np.empty(n, dtype=np.int64)
+        hashgrid.point_keys(x, g.origin, 1.0 / g.cell_size, g.dims, g.table_size, keys)
+        nkeys = g.cell_start.shape[0] - 1
+        keys[keys < 0] = nkeys
+        start = np.empty(nkeys + 2, dtype=np.int64)
+        order = np.empty(n, dtype=np.int64)
+        hashgrid.counting_sort(keys, nkeys + 1, start, order)
+        return order
+
+
+class WaterBetween:
+    """Water frames ``prev`` and ``next`` (foamfx.foam.water.WaterFrame) merged by id."""
+
+    def __init__(self, prev, next_, h):
+        t0 = time.perf_counter()
+        self.h = float(h)
+        self.time0 = float(prev.time)
+        self.duration = float(next_.time) - float(prev.time)
+        if not self.duration >= 0.0:
+            raise ValueError(f"water frames out of order: t = {prev.time} s then {next_.time} s")
+        both0, both1, only0, only1 = match_ids(prev.id, next_.id)
+        parts0 = (both0, only0, only1)
+        self.counts = {"both": int(both0.size), "removed": int(only0.size), "born": int(only1.size)}
+
+        def merged(a0, a1):
+            # rows: [in both | first frame only | second frame only]; a missing side copies the other
+            return (np.concatenate([a0[both0], a0[only0], a1[only1]]),
+                    np.concatenate([a1[both1], a0[only0], a1[only1]]))
+
+        self.x0, self.x1 = merged(prev.x, next_.x)
+        self.v0, self.v1 = merged(prev.v, next_.v)
+        self.o0, self.o1 = merged(prev.omega, next_.omega)
+        self.mode = np.concatenate([np.full(p.size, m, dtype=np.int8)
+                                    for p, m in zip(parts0, (MODE_BOTH, MODE_REMOVED, MODE_BORN))])
+        m = self.mode.shape[0]
+        self._x = np.empty((m, 3))
+        self._wv = np.empty((m, 3))
+        self._wo = np.empty((m, 3))
+        self._wp = np.empty(m)
+        self._ws = np.empty(m)
+        self.match_seconds = time.perf_counter() - t0
+
+    def __len__(self):
+        return self.mode.shape[0]
+
+    def max_speed(self):
+        """Largest |v| + h |omega| of the water in either frame (m/s)."""
+        if not len(self):
+            return 0.0
+        best = 0.0
+        for v, o in ((self.v0, self.o0), (self.v1, self.o1)):
+            speed = np.sqrt((v * v).sum(axis=1)) + self.h * np.sqrt((o * o).sum(axis=1))
+            best = max(best, float(speed.max()))
+        return best
+
+    def field(self, s, timings=None):
+        """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration)."""
+        t0 = time.perf_counter()
+        s = float(min(max(s, 0.0), 1.0))
+        foam_sample.interpolate_positions(self.x0, self.x1, self.v0, self.v1, self.mode, s,
+                                          self.duration, self._x)
+        t1 = time.perf_counter()
+        if len(self) and not np.isfinite(self._x).all():
+            raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
+        grid = hashgrid.build(self._x, self.h)
+        t2 = time.perf_counter()
+        foam_sample.gather_water(grid.order, self.v0, self.v1, self.o0, self.o1, self.mode, s, self.h,
+                                 self._wv, self._wo, self._wp, self._ws)
+        t3 = time.perf_counter()
+        if timings is not None:
+            timings["interpolate"] = timings.get("interpolate", 0.0) + (t1 - t0) + (t3 - t2)
+            timings["grid"] = timings.get("grid", 0.0) + (t2 - t1)
+        return WaterField(grid, self._wv, self._wo, self._wp, self._ws, self.h)
+
+
+def substep_count(max_speed, duration, dx, params):
+    """Substeps for one frame: nobody crosses more than ``params.cfl`` cells per substep.
+
+    max_speed : m/s, the largest water or foam speed; duration : s; dx : m;
+    params : MotionSection (cfl, min_substeps, max_substeps).
+    """
+    if duration <= 0.0 or not math.isfinite(max_speed):
+        return params.min_substeps
+    n = math.ceil(max_speed * duration / (params.cfl * dx) - 1e-9)
+    return int(min(max(n, params.min_substeps), params.max_substeps))

@@ -1,0 +1,141 @@
+"""The motion stage of the foam pass: one cached frame of foam advection (paper §3.2.2).
+
+:func:`advance` moves the living foam from one water frame to the next in
+substeps. Each substep, at frame fraction s_k = k / n:
+
+1. ``sample``: one fused foam-water pass at the substep's start: base
+   velocity, neighbour fraction, type, Eq. (15) (:mod:`foamfx.kernels.foam_sample`);
+2. ``interpolate`` + ``grid``: the water at s_(k+1), merged by id
+   (:mod:`foamfx.foam.advection`), and the shared hash grid over it;
+3. with ``integrator = "heun"`` (default): an Euler predictor, a second
+   ``sample`` there, and the mean of both ends' carrier velocities (second
+   order: foam orbiting a vortex keeps its radius, where Euler spirals out by
+   a factor sqrt(1 + (omega dt)^2) per substep);
+4. ``integrate``: every type moves by dt (:mod:`foamfx.kernels.foam_integrate`),
+   inside the domain box;
+5. ``solids``: pushed out of the colliders at the substep's end time.
+
+The end-of-substep water is the next substep's start. After the last
+substep one more pass at s = 1 (no motion) sets what the frame stores: types,
+the foam velocities, omega, L = I_f omega and omega_pf at the particles' final
+positions. ``age`` grows by the frame's duration.
+"""
+
+import time
+
+import numpy as np
+
+from foamfx.errors import NumericalError
+from foamfx.foam import transfer, types
+from foamfx.foam.advection import WaterBetween, substep_count
+
+#: Speed ratios |v_f| / U_loc are taken where U_loc exceeds this (m/s): still water has none.
+RATIO_FLOOR = 1e-3
+
+
+def kernel_support(ctx):
+    """h = support * dx (m), the foam-water kernel radius."""
+    return float(ctx.params.motion.support) * float(ctx.dx)
+
+
+def foam_inertia(ctx):
+    """I_f = k m (kg m^2): a foam particle carries the inertia of one water particle."""
+    return float(ctx.params.motion.inertia_factor) * float(ctx.particle_mass)
+
+
+def _max_ratio(foam, sample):
+    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
+    keep = carried & (sample.local_speed > RATIO_FLOOR)
+    if not keep.any():
+        return 0.0
+    speed = np.sqrt((foam.v[keep] ** 2).sum(axis=1))
+    return float((speed / sample.local_speed[keep]).max())
+
+
+def _add(timings, **seconds):
+    for name, value in seconds.items():
+        timings[name] = timings.get(name, 0.0) + value
+
+
+def _check_finite(foam, where):
+    for name in ("x", "v"):
+        a = getattr(foam, name)
+        if a.size and not np.isfinite(a).all():
+            bad = int((~np.isfinite(a).all(axis=1)).sum())
+            raise NumericalError(f"foam motion: {bad} foam particle {name} values are NaN or Inf {where}")
+
+
+def advance(foam, water_prev, water_next, ctx, rng=None):
+    """Move ``foam`` (FoamParticles, in place) from ``water_prev.time`` to ``water_next.time``.
+
+    water_prev, water_next : foamfx.foam.water.WaterFrame; ctx : FoamContext;
+    rng : unused (the motion is deterministic), accepted for the stage interface.
+    Updates x, v, foam_type, omega, L, omega_pf and age. Returns stats: counts
+    by type, substeps, max_speed_ratio (largest |v_f| / U_loc of surface and
+    wave foam over the substeps, U_loc = max over the water neighbours of
+    |v_p| + h |omega_p|; bounded by 1 + sqrt(alpha)), water ids matched /
+    removed / born, and seconds per sub-stage.
+    """
+    p = ctx.params.motion
+    h = kernel_support(ctx)
+    w_full = types.full_weight(h, ctx.dx, ctx.dim)
+    timings = {}
+    between = WaterBetween(water_prev, water_next, h)
+    timings["match"] = between.match_seconds
+    n = len(foam)
+    _check_finite(foam, "before motion")
+    foam_speed = float(np.sqrt((foam.v ** 2).sum(axis=1)).max()) if n else 0.0
+    duration = between.duration
+    substeps = substep_count(max(between.max_speed(), foam_speed), duration, ctx.dx, p)
+    dt = duration / substeps if duration > 0.0 else 0.0
+    out = transfer.Sample.empty(n)
+    heun = p.integrator == "heun"
+    if heun:
+        ahead = transfer.Sample.empty(n)
+        x_pred = np.empty_like(foam.x)
+        v_pred = np.empty_like(foam.v)
+        type_pred = np.empty_like(foam.foam_type)
+    visit = None
+    max_ratio = 0.0
+    steps = substeps if dt > 0.0 else 0
+    field = between.field(0.0 if steps else 1.0, timings)
+    for k in range(steps + 1):
+        last = k == steps
+        t0 = time.perf_counter()
+        if visit is None and n:
+            visit = field.visit_order(foam.x)
+        t1 = time.perf_counter()
+        transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=last, out=out)
+        t2 = time.perf_counter()
+        _add(timings, order=t1 - t0, sample=t2 - t1)
+        if last:
+            types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)
+            break
+        field = between.field((k + 1) / substeps, timings)  # the end of this substep
+        if heun:
+            # predictor: an Euler step; corrector: the mean of the carrier velocities at both ends
+            t0 = time.perf_counter()
+            x_pred[...] = foam.x
+            v_pred[...] = foam.v
+            types.integrate(x_pred, v_pred, type_pred, out, dt, ctx, h)
+            t1 = time.perf_counter()
+            transfer.sample(x_pred, v_pred, field, p, w_full, visit=visit, out=ahead)
+            t2 = time.perf_counter()
+            # where the predicted point sees no water, keep the start's velocity (Euler)
+            found = ahead.frac > 0.0
+            out.u[found] = 0.5 * (out.u[found] + ahead.u[found])
+            _add(timings, integrate=t1 - t0, sample=t2 - t1)
+        t0 = time.perf_counter()
+        types.integrate(foam.x, foam.v, foam.foam_type, out, dt, ctx, h)
+        t1 = time.perf_counter()
+        types.keep_out_of_solids(foam, ctx, between.time0 + (k + 1) * dt)
+        foam.age += dt
+        max_ratio = max(max_ratio, _max_ratio(foam, out))
+        _add(timings, integrate=t1 - t0, solids=time.perf_counter() - t1)
+    foam.omega[...] = out.omega
+    foam.omega_pf[...] = out.omega_pf
+    foam.L[...] = foam_inertia(ctx) * foam.omega
+    _check_finite(foam, "after motion")
+    return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": substeps,
+            "dt": dt, "max_speed_ratio": max_ratio, "speed_ratio_bound": transfer.speed_ratio_bound(p.alpha),
+            "water": dict(between.counts), "seconds": timings}
