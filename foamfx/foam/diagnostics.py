@@ -72,18 +72,25 @@ def expected_nearest(density, dim):
 def clark_evans(points, max_queries=MAX_QUERIES, seed=0):
     """Edge-corrected Clark–Evans ratio of ``points`` (n, d), d = 1, 2 or 3, in their bounding box.
 
-    Returns {"ratio", "mean_nn", "expected_nn", "n", "used", "density"}; ratio
-    is None with fewer than 3 points or a flat window.
+    Returns {"ratio", "mean_nn", "expected_nn", "n", "used", "density", "dim"}:
+    points spread along fewer axes (all in a plane, say) are measured in that
+    lower dimension (``dim``); ratio is None with fewer than 3 points or all
+    points in one place.
     """
     pts = np.asarray(points, dtype=np.float64)
     n, d = pts.shape[0], pts.shape[1] if pts.ndim == 2 else 0
-    result = {"ratio": None, "mean_nn": None, "expected_nn": None, "n": int(n), "used": 0, "density": None}
+    result = {"ratio": None, "mean_nn": None, "expected_nn": None, "n": int(n), "used": 0, "density": None,
+              "dim": d}
     if n < 3 or d not in (1, 2, 3):
         return result
+    flat = pts.max(axis=0) - pts.min(axis=0) <= 0.0
+    if flat.all():
+        return result
+    if flat.any():  # points in a plane (or on a line): the ratio in that lower dimension
+        pts = np.ascontiguousarray(pts[:, ~flat])
+        d = pts.shape[1]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     extent = hi - lo
-    if not (extent > 0).all():
-        return result
     density = n / float(np.prod(extent))
     queries = np.arange(n, dtype=np.int64)
     if n > max_queries:
@@ -99,7 +106,7 @@ def clark_evans(points, max_queries=MAX_QUERIES, seed=0):
     mean = float((dist[use] * weight).sum() / weight.sum())
     expected = expected_nearest(density, d)
     result.update(ratio=mean / expected, mean_nn=mean, expected_nn=expected, used=int(use.sum()),
-                  density=density)
+                  density=density, dim=d)
     return result
 
 

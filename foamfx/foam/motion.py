@@ -124,6 +124,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
             # where the predicted point sees no water, keep the start's velocity (Euler)
             found = ahead.frac > 0.0
             out.u[found] = 0.5 * (out.u[found] + ahead.u[found])
+            # the mean is bounded by the larger speed scale of the two ends
+            np.maximum(out.local_speed, ahead.local_speed, out=out.local_speed, where=found)
             _add(timings, integrate=t1 - t0, sample=t2 - t1)
         t0 = time.perf_counter()
         types.integrate(foam.x, foam.v, foam.foam_type, out, dt, ctx, h)

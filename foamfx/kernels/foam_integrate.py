@@ -10,8 +10,8 @@ own constant coefficients::
 - bubble: a = -k_b g (buoyancy), k = bubble drag, u = the transferred water
   velocity at the particle;
 - surface and wave foam carry no inertia: v = u (wave foam follows the crest
-  with the water), surface foam plus a hold towards the neighbour fraction
-  ``surface_level``.
+  with the water); surface foam's position is also pulled towards the
+  neighbour fraction ``surface_level`` (a correction of x, not part of v).
 
 The exact solution makes the drag stable for any substep (no k dt < 2
 limit). Particles stay inside the domain box shrunk by ``margin``: a crossing
@@ -87,11 +87,14 @@ def integrate_types(x, v, foam_type, u, frac, grad, dt, gravity, spray_drag, bub
                     hx = hold_rate * s * grad[f, 0]
                     hy = hold_rate * s * grad[f, 1]
                     hz = hold_rate * s * grad[f, 2]
-            v[f, 0] = u[f, 0] + hx
-            v[f, 1] = u[f, 1] + hy
-            v[f, 2] = u[f, 2] + hz
-            for c in range(naxes):
-                x[f, c] += v[f, c] * dt
+            # the hold corrects the position; the velocity stays the water's (motion blur)
+            v[f, 0] = u[f, 0]
+            v[f, 1] = u[f, 1]
+            v[f, 2] = u[f, 2]
+            x[f, 0] += (u[f, 0] + hx) * dt
+            x[f, 1] += (u[f, 1] + hy) * dt
+            if naxes == 3:
+                x[f, 2] += (u[f, 2] + hz) * dt
         if dim == 2:
             v[f, 2] = 0.0
         for c in range(naxes):

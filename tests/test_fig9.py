@@ -1,0 +1,47 @@
+"""Paper Fig. 9: foam on a wave (Eq. 17) with and without angular momentum."""
+
+import json
+
+import numpy as np
+from PIL import Image
+
+from foamfx.cli import build_parser
+from foamfx.validate import fig9
+
+
+def test_angular_momentum_spreads_the_foam_along_the_wave_and_spins_it(tmp_path):
+    metrics = fig9.run(tmp_path, quiet=True, frames=45)
+    summary = metrics["summary"]
+    c = summary["clumping"]
+    assert abs(c["with"] - 1.0) < abs(c["without"] - 1.0)  # closer to a random pattern
+    assert c["without"] < 0.85 < c["with"]
+    e = summary["rotational_energy_J"]
+    assert e["with"] > 1.5 * e["without"] > 0.0
+    # the experiment's assumptions: same start, nothing lost, base advection keeps foam on the line
+    assert metrics["with"]["clumping"][0] == metrics["without"]["clumping"][0]
+    assert metrics["initial"]["clumping"] < 0.8  # the foam starts in clumps
+    assert max(metrics["without"]["spread_m"]) < 0.05
+    assert summary["spread_m"]["with"] > summary["spread_m"]["without"]
+    assert metrics["water_particles"] == 100 and metrics["foam_particles"] == 5000
+    assert len(metrics["time_s"]) == 46 and len(metrics["with"]["clumping"]) == 46
+    data = json.loads((tmp_path / "fig9.json").read_text())
+    assert data["summary"] == json.loads(json.dumps(summary))
+    with Image.open(tmp_path / "fig9.png") as im:
+        assert im.format == "PNG" and im.size[0] > 800 and np.asarray(im).std() > 10
+
+
+def test_fig9_is_a_validate_experiment():
+    args = build_parser().parse_args(["validate", "fig9", "--out", "somewhere"])
+    assert args.experiment == "fig9"
+
+
+def test_the_foam_count_is_conserved_and_the_wave_obeys_eq17():
+    times, rows, foam, water = fig9.run_one(fig9.ALPHA, frames=6)
+    assert len(foam) == fig9.FOAM and np.isfinite(foam.x).all()
+    t = times[-1]
+    x0 = np.arange(fig9.WATER) * fig9.SPACING
+    x = x0 + fig9.V0X * t
+    y = fig9.Y0 * np.sin(2 * np.pi * x / fig9.LAMBDA0) * np.cos(2 * np.pi * fig9.F0 * t)
+    np.testing.assert_allclose(water.x[:, 0], x, atol=1e-12)
+    np.testing.assert_allclose(water.x[:, 1], y, atol=1e-12)
+    assert np.all(np.abs(water.omega[:, 2]) <= fig9.OMEGA_MAX) and np.ptp(water.omega[:, 2]) > fig9.OMEGA_MAX

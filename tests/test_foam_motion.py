@@ -1,0 +1,370 @@
+"""Foam motion stage: Eqs. (14)-(15), base advection by id, types, solids (paper §3.2.2)."""
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from foam_synthetic import ALL_WAVE, FPS, context, foam_at, frame, water_block
+from foamfx.errors import SceneError
+from foamfx.foam import motion, transfer, types
+from foamfx.foam.advection import WaterBetween, match_ids
+from foamfx.foam.params import FoamSection
+
+SPRAY, SURFACE, WAVE, BUBBLE = 0, 1, 2, 3
+
+
+def sample_at(foam_x, water, ctx, foam_v=None, attributes=True):
+    """The kernel outputs for foam at foam_x against one water frame."""
+    foam_x = np.ascontiguousarray(foam_x, dtype=float).reshape(-1, 3)
+    foam_v = np.zeros_like(foam_x) if foam_v is None else np.ascontiguousarray(foam_v, dtype=float)
+    h = motion.kernel_support(ctx)
+    field = WaterBetween(water, water, h).field(0.0)
+    return transfer.sample(foam_x, foam_v, field, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
+                           attributes=attributes)
+
+
+# -- Eq. (14) and Eq. (15) ------------------------------------------------------------------------
+
+def test_eq14_hand_computed_case():
+    # r = (1, 2, -1), u = v_f - v_p = (-1, 1, 3): r x u = (2*3 - (-1)*1, (-1)(-1) - 1*3, 1*1 - 2*(-1))
+    expected = np.array([7.0, -2.0, 3.0]) / 6.0
+    got = transfer.omega_pf([1.0, 2.0, 0.0], [0.0, 1.0, 3.0], [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    np.testing.assert_allclose(got[0], expected, rtol=0, atol=1e-15)
+    # the kernel's weighted attribute with a single water particle (W = 1): the same number
+    ctx = context(1.0, lower=(-5, -5, -5), upper=(5, 5, 5), motion={"support": 4.0})
+    water = frame(1, np.array([[0.0, 0.0, 1.0]]), v=[[1.0, 0.0, 0.0]])
+    s = sample_at([[1.0, 2.0, 0.0]], water, ctx, foam_v=[[0.0, 1.0, 3.0]])
+    assert s.foam_type[0] == SPRAY  # one neighbour: spray, so Eq. (14) uses its own velocity
+    np.testing.assert_allclose(s.omega_pf[0], expected, rtol=0, atol=1e-14)
+
+
+def rigid_water(rng, centre, count, spread, omega, drift):
+    x = centre + rng.normal(0.0, spread, (count, 3))
+    return x, np.cross(omega, x) + drift
+
+
+def test_co_rotating_foam_is_unchanged():
+    rng = np.random.default_rng(1)
+    omega, drift, x_f = np.array([0.3, -1.2, 2.0]), np.array([0.1, 0.2, -0.3]), np.array([0.2, 0.1, -0.1])
+    x_p, v_p = rigid_water(rng, x_f, 40, 0.3, omega, drift)
+    v_star = np.cross(omega, x_f) + drift  # moving with the rigid rotation
+    for alpha in (1.0, 10.0, 100.0):
+        np.testing.assert_allclose(transfer.transfer_implicit(x_f, v_star, x_p, v_p, [omega] * 40, alpha, 1.0),
+                                   v_star, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(transfer.transfer_explicit(x_f, v_star, x_p, v_p, [omega] * 40, alpha, 1.0),
+                                   v_star, rtol=0, atol=1e-12)
+    # the kernel: water in mirror pairs about the foam, so the base velocity is the rigid one there
+    half = rng.normal(0.0, 1.0, (20, 3))
+    half[:, 2] = 0.0  # planar, omega along z: then omega_pf = omega exactly
+    half *= rng.uniform(0.1, 0.9, (20, 1)) / np.linalg.norm(half, axis=1, keepdims=True)  # |r| > the Eq. 14 floor
+    x_p = np.concatenate([x_f + half, x_f - half])
+    om_z = np.array([0.0, 0.0, 3.0])
+    v_p = np.cross(om_z, x_p) + drift
+    ctx = context(0.5, lower=(-5, -5, -5), upper=(5, 5, 5), motion={**ALL_WAVE, "support": 2.0})
+    s = sample_at(x_f, frame(1, x_p, v=v_p, omega=om_z), ctx)
+    np.testing.assert_allclose(s.u[0], np.cross(om_z, x_f) + drift, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(s.omega_pf[0], om_z, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("spin", [4.0, -4.0])
+def test_foam_at_rest_gains_velocity_in_the_sense_of_omega(spin):
+    d, alpha = 0.3, 10.0
+    ctx = context(0.25, lower=(-3, -3, -3), upper=(3, 3, 3), gravity=(0, 0, 0),
+                  motion={**ALL_WAVE, "alpha": alpha, "support": 2.0})
+    water = frame(1, np.zeros((1, 3)), omega=[0.0, 0.0, spin])
+    s = sample_at([[d, 0.0, 0.0]], water, ctx)
+    # (I + alpha P) u = alpha P (omega x r), P = I - x x^T: u = alpha / (1 + alpha) omega d y
+    np.testing.assert_allclose(s.u[0], [0.0, alpha / (1 + alpha) * spin * d, 0.0], rtol=1e-14, atol=1e-15)
+    assert np.sign(s.u[0, 1]) == np.sign(spin) and s.u[0, 0] == 0.0  # along omega x r, normal to r
+    foam = foam_at([[d, 0.0, 0.0]], foam_type=WAVE)
+    stats = motion.advance(foam, water, frame(2, np.zeros((1, 3)), omega=[0.0, 0.0, spin]), ctx)
+    assert stats["types"]["wave"] == 1
+    assert np.sign(foam.x[0, 1]) == np.sign(spin) and abs(foam.x[0, 1]) > 0.5 * d * abs(spin) / FPS
+    # it orbits the water particle: Heun keeps the radius to second order in the turn per substep
+    assert abs(np.linalg.norm(foam.x[0]) - d) < 1e-3 * d
+
+
+def test_kernel_equals_the_reference_transfer_and_explicit_form_for_small_alpha():
+    rng = np.random.default_rng(2)
+    x_p = rng.uniform(-0.4, 0.4, (60, 3))
+    v_p = rng.normal(0, 1, (60, 3))
+    om = rng.normal(0, 5, (60, 3))
+    x_f = np.array([0.05, -0.02, 0.03])
+    h = 1.0
+    ctx = context(0.5, lower=(-5, -5, -5), upper=(5, 5, 5), motion={**ALL_WAVE, "alpha": 10.0, "support": 2.0})
+    s = sample_at(x_f, frame(1, x_p, v=v_p, omega=om), ctx)
+    _, W = transfer._weights(x_f, x_p, h)
+    v_base = (W[:, None] * v_p).sum(axis=0)
+    np.testing.assert_allclose(s.u[0], transfer.transfer_implicit(x_f, v_base, x_p, v_p, om, 10.0, h),
+                               rtol=1e-12, atol=1e-12)
+    # backward in alpha equals the paper's explicit Eq. (15) to first order
+    gaps = [np.linalg.norm(transfer.transfer_implicit(x_f, v_base, x_p, v_p, om, a, h)
+                           - transfer.transfer_explicit(x_f, v_base, x_p, v_p, om, a, h)) for a in (1e-3, 2e-3)]
+    assert 3.6 < gaps[1] / gaps[0] < 4.4  # O(alpha^2)
+    first = np.linalg.norm(transfer.transfer_explicit(x_f, v_base, x_p, v_p, om, 1e-3, h) - v_base)
+    assert gaps[0] < 1e-2 * first
+
+
+def test_velocity_change_never_exceeds_the_documented_bound():
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for trial in range(300):
+        m = [1, 2, 3, 8, 40][trial % 5]
+        x_p = rng.normal(0, 0.3, (m, 3))
+        if trial % 7 == 0:
+            x_p[:, 1:] *= 1e-3  # nearly collinear with the foam: P almost singular
+        x_f = rng.normal(0, 0.05, 3)
+        v_p, om = rng.normal(0, 1, (m, 3)), rng.normal(0, 10, (m, 3))
+        v_star = rng.normal(0, 1, 3)
+        r = x_f - x_p
+        rhat = r / np.linalg.norm(r, axis=1, keepdims=True)
+        _, W = transfer._weights(x_f, x_p, 2.0)
+        g = v_p + np.cross(om, r) - v_star
+        perp = g - rhat * (g * rhat).sum(axis=1, keepdims=True)
+        D = math.sqrt((W * (perp ** 2).sum(axis=1)).sum())
+        for alpha in (0.1, 1.0, 10.0, 100.0):
+            change = np.linalg.norm(transfer.transfer_implicit(x_f, v_star, x_p, v_p, om, alpha, 2.0) - v_star)
+            ratio = change / (transfer.velocity_change_bound(alpha) * D)
+            assert ratio <= 1.0 + 1e-9
+            worst = max(worst, ratio)
+    assert worst > 0.9  # the bound is sharp, not loose
+
+
+# -- base advection: water between frames by id ---------------------------------------------------
+
+def test_water_is_interpolated_by_id_with_removed_and_born_particles_fading():
+    x0 = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
+    v0 = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+    prev = frame(1, x0, v=v0, ids=[10, 11, 12])
+    # id 11 is removed, id 13 is born, and the order changes
+    x1 = np.array([[2.0, 0.0, 1.0 / FPS], [5.0, 0, 0], [0.0 + 1.0 / FPS, 0, 0]])
+    v1 = np.array([[0, 0, 1.0], [0, 0, -3.0], [1.0, 0, 0]])
+    nxt = frame(2, x1, v=v1, ids=[12, 13, 10])
+    both0, both1, only0, only1 = match_ids(prev.id, nxt.id)
+    assert prev.id[both0].tolist() == nxt.id[both1].tolist() == [10, 12]
+    assert prev.id[only0].tolist() == [11] and nxt.id[only1].tolist() == [13]
+    between = WaterBetween(prev, nxt, h=0.5)
+    assert between.counts == {"both": 2, "removed": 1, "born": 1}
+    T = 1.0 / FPS
+    for s in (0.0, 0.25, 1.0):
+        field = between.field(s)
+        # merged rows: [10, 12 | 11 (removed) | 13 (born)]; the field holds them in grid order
+        x = np.empty((4, 3))
+        x[field.grid.order] = field.grid.points_sorted
+        np.testing.assert_allclose(x[0], (1 - s) * x0[0] + s * x1[2], atol=1e-15)  # id 10, linear
+        np.testing.assert_allclose(x[2], x0[1] + v0[1] * s * T, atol=1e-15)  # id 11 coasts on
+        np.testing.assert_allclose(x[3], x1[1] - v1[1] * (1 - s) * T, atol=1e-15)  # id 13 arrives
+        presence, velocity = np.empty(4), np.empty((4, 3))
+        presence[field.grid.order] = field.wpresence
+        velocity[field.grid.order] = field.wv
+        np.testing.assert_allclose(presence, [1.0, 1.0, 1.0 - s, s], atol=1e-15)
+        np.testing.assert_allclose(velocity[1], (1 - s) * v0[2] + s * v1[0], atol=1e-15)  # id 12
+
+
+def reference_base_advection(x, frames, h, substeps, heun):
+    """Base advection in plain numpy: Shepard average of the id-interpolated water, Euler or Heun."""
+    x = x.copy()
+    for a, b in zip(frames[:-1], frames[1:]):
+        ida, idb = list(a.id), list(b.id)
+        T = b.time - a.time
+        rows = []
+        for i, pid in enumerate(ida):
+            if pid in idb:
+                j = idb.index(pid)
+                rows.append((a.x[i], b.x[j], a.v[i], b.v[j], 0))
+            else:
+                rows.append((a.x[i], a.x[i], a.v[i], a.v[i], 1))
+        for j, pid in enumerate(idb):
+            if pid not in ida:
+                rows.append((b.x[j], b.x[j], b.v[j], b.v[j], 2))
+
+        def water(s):
+            xs, vs, ps = [], [], []
+            for xa, xb, va, vb, mode in rows:
+                if mode == 0:
+                    xs.append((1 - s) * xa + s * xb)
+                    vs.append((1 - s) * va + s * vb)
+                    ps.append(1.0)
+                elif mode == 1:
+                    xs.append(xa + va * s * T)
+                    vs.append(va)
+                    ps.append(1.0 - s)
+                else:
+                    xs.append(xb - vb * (1 - s) * T)
+                    vs.append(vb)
+                    ps.append(s)
+            return np.array(xs), np.array(vs), np.array(ps)
+
+        def shepard(points, s):
+            wx, wv, wp = water(s)
+            r2 = ((points[:, None, :] - wx[None]) ** 2).sum(axis=2)
+            w = np.where(r2 < h * h, (1 - r2 / (h * h)) ** 3, 0.0) * wp[None]
+            return (w @ wv) / w.sum(axis=1, keepdims=True), w.sum(axis=1) > 0
+
+        dt = T / substeps
+        for k in range(substeps):
+            u1, _ = shepard(x, k / substeps)
+            u = u1
+            if heun:
+                u2, found = shepard(x + dt * u1, (k + 1) / substeps)
+                u = np.where(found[:, None], 0.5 * (u1 + u2), u1)
+            x = x + dt * u
+    return x
+
+
+@pytest.mark.parametrize("integrator", ["heun", "euler"])
+def test_alpha_zero_is_exactly_base_advection(integrator):
+    dx = 0.1
+    rng = np.random.default_rng(4)
+    x = water_block((0.0, 0.0, 0.0), (0.6, 0.4, 0.6), dx, seed=4)
+
+    def swirl(p):
+        c = p - [0.3, 0.0, 0.3]
+        return np.stack([-2.0 * c[:, 2], 0.3 * np.sin(8 * p[:, 0]), 2.0 * c[:, 0]], axis=1)
+
+    frames, ids = [], np.arange(x.shape[0])
+    for f in range(1, 5):
+        frames.append(frame(f, x, v=swirl(x), omega=rng.normal(0, 20, x.shape), ids=ids))
+        x = x + swirl(x) / FPS + rng.normal(0, 0.002, x.shape)
+        keep = rng.random(x.shape[0]) > 0.03  # some water removed, some born, order shuffled
+        born = rng.uniform([0.05, 0.05, 0.05], [0.55, 0.35, 0.55], (10, 3))
+        ids = np.concatenate([ids[keep], ids.max() + 1 + np.arange(10)])
+        x = np.concatenate([x[keep], born])
+        order = rng.permutation(x.shape[0])
+        x, ids = x[order], ids[order]
+    start = rng.uniform([0.15, 0.1, 0.15], [0.45, 0.3, 0.45], (50, 3))
+    settings = {**ALL_WAVE, "min_substeps": 3, "max_substeps": 3, "integrator": integrator}
+    trajectories = {}
+    for alpha in (0.0, 10.0):
+        ctx = context(dx, lower=(-1, -1, -1), upper=(2, 2, 2), gravity=(0, 0, 0), motion={**settings, "alpha": alpha})
+        foam = foam_at(start, foam_type=WAVE)
+        for a, b in zip(frames[:-1], frames[1:]):
+            motion.advance(foam, a, b, ctx)
+        trajectories[alpha] = foam.x.copy()
+    expected = reference_base_advection(start, frames, dx, 3, integrator == "heun")
+    np.testing.assert_allclose(trajectories[0.0], expected, rtol=0, atol=1e-12)
+    assert np.abs(trajectories[10.0] - expected).max() > 1e-3  # the transfer does move foam
+
+
+# -- types ----------------------------------------------------------------------------------------
+
+def pool(dx=0.05, depth=0.4, seed=0):
+    return water_block((0.0, 0.0, 0.0), (1.0, depth, 1.0), dx, seed=seed)
+
+
+def run_frames(foam, water_x, ctx, frames, water_v=None, record=None):
+    for f in range(1, frames + 1):
+        motion.advance(foam, frame(f, water_x, v=water_v), frame(f + 1, water_x, v=water_v), ctx)
+        if record is not None:
+            record(foam)
+
+
+def test_spray_above_the_water_is_ballistic():
+    dx = 0.05
+    ctx = context(dx, upper=(1.0, 4.0, 1.0), motion={"min_substeps": 2})
+    x0 = np.array([[0.3, 3.0, 0.4], [0.6, 2.5, 0.5]])
+    v0 = np.array([[0.5, 1.0, -0.2], [-0.3, 0.0, 0.1]])
+    foam = foam_at(x0, v=v0, foam_type=SPRAY)
+    water = pool(dx)
+    run_frames(foam, water, ctx, 12)
+    t = 12 / FPS
+    g = ctx.gravity
+    np.testing.assert_allclose(foam.x, x0 + v0 * t + 0.5 * g * t * t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(foam.v, v0 + g * t, rtol=0, atol=1e-12)
+    assert (foam.foam_type == SPRAY).all() and foam.age[0] == pytest.approx(t)
+
+
+def test_bubble_deep_in_still_water_rises_at_its_terminal_speed_and_surfaces():
+    dx = 0.05
+    ctx = context(dx)
+    foam = foam_at([[0.5, 0.1, 0.5]], foam_type=SURFACE)
+    water = pool(dx)
+    heights, kinds = [], []
+    run_frames(foam, water, ctx, 6, record=lambda f: (heights.append(f.x[0, 1]), kinds.append(f.foam_type[0])))
+    assert kinds[0] == BUBBLE and all(k == BUBBLE for k in kinds)
+    p = ctx.params.motion
+    terminal = p.bubble_buoyancy * 9.81 / p.bubble_drag  # v = -k_b g / k_d in still water
+    assert foam.v[0, 1] == pytest.approx(terminal, rel=1e-6)  # transient exp(-k_d t) = 1e-7 left
+    assert np.all(np.diff(heights) > 0)
+    run_frames(foam, water, ctx, 45)
+    assert foam.foam_type[0] == SURFACE  # reached the top (0.4 m) and stays there as foam
+    assert 0.35 < foam.x[0, 1] < 0.45
+
+
+def test_surface_foam_stays_on_a_still_surface_and_falling_spray_lands_on_it():
+    dx = 0.05
+    ctx = context(dx)
+    water = pool(dx)
+    foam = foam_at([[0.5, 0.41, 0.5], [0.2, 0.38, 0.7], [0.7, 0.8, 0.3]], foam_type=SURFACE)
+    lows, highs = [], []
+    run_frames(foam, water, ctx, 45, record=lambda f: (lows.append(f.x[:2, 1].min()), highs.append(f.x[:2, 1].max())))
+    assert (foam.foam_type == SURFACE).all()  # the spray landed and became surface foam
+    level = foam.x[:, 1]
+    assert np.ptp(level) < 0.2 * dx  # all held at one level
+    assert 0.4 - dx < level.mean() < 0.4 + dx
+    assert min(lows) > 0.4 - 2 * dx and max(highs) < 0.4 + 2 * dx
+    # still water moves nothing sideways but the hold's tiny pull across the jittered surface
+    np.testing.assert_allclose(foam.x[:, [0, 2]], [[0.5, 0.5], [0.2, 0.7], [0.7, 0.3]], atol=0.02 * dx)
+
+
+def test_foam_never_enters_a_collider_nor_leaves_the_domain():
+    from foamfx.grid import MacGrid
+    from foamfx.solids.colliders import Box, Collider, ColliderSet
+
+    dx = 0.05
+    grid = MacGrid((20, 20, 20), dx, (0.0, 0.0, 0.0))
+    box = ColliderSet([Collider(Box((0.6, 0.3, 0.5), (0.2, 0.6, 1.0)), name="wall")], grid)
+    ctx = context(dx, colliders=box)
+    water = pool(dx)
+    water = water[box.phi(water, 0.0) > 0.0]
+    v = np.zeros_like(water)
+    v[:, 0] = 1.5  # streaming at the wall (the water itself is cached; the foam must stop there)
+    rng = np.random.default_rng(5)
+    start = np.stack([rng.uniform(0.05, 0.45, 200), rng.uniform(0.3, 0.42, 200), rng.uniform(0.05, 0.95, 200)], 1)
+    foam = foam_at(start)
+    worst = []
+    run_frames(foam, water, ctx, 15, water_v=v,
+               record=lambda f: worst.append(float(box.phi(f.x, 0.0).min())))
+    assert min(worst) >= ctx.particle_radius - 1e-9
+    assert foam.x[:, 0].max() > 0.45  # it did reach the wall
+    assert (foam.x >= ctx.lower + ctx.particle_radius - 1e-12).all()
+    assert (foam.x <= ctx.upper - ctx.particle_radius + 1e-12).all()
+
+
+def test_types_follow_the_neighbour_fraction_thresholds():
+    dx = 0.05
+    ctx = context(dx)
+    water = frame(1, pool(dx))
+    heights = np.array([0.2, 0.39, 0.41, 0.43, 0.6])
+    pts = np.stack([np.full(5, 0.5), heights, np.full(5, 0.5)], axis=1)
+    s = sample_at(pts, water, ctx)
+    p = ctx.params.motion
+    assert s.frac[0] > p.bubble_fraction and s.foam_type[0] == BUBBLE
+    assert s.frac[-1] == 0.0 and s.foam_type[-1] == SPRAY
+    assert np.all(np.diff(s.frac) <= 0)  # fewer neighbours further up
+    for phi, kind in zip(s.frac, s.foam_type):
+        expected = SPRAY if phi < p.spray_fraction else BUBBLE if phi > p.bubble_fraction else SURFACE
+        assert kind == expected
+    assert 0.9 < s.frac[0] < 1.1  # full_weight is the weight deep in still water
+
+
+# -- settings -------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("motion_settings, field", [
+    ({"alpha": 101.0}, "alpha"), ({"alpha": -1.0}, "alpha"), ({"support": 0.0}, "support"),
+    ({"spray_fraction": 0.7}, "bubble_fraction"), ({"integrator": "rk4"}, "integrator"),
+    ({"min_substeps": 5, "max_substeps": 2}, "max_substeps"), ({"viscosity": 1.0}, "viscosity")])
+def test_impossible_motion_settings_are_rejected(motion_settings, field):
+    with pytest.raises(ValidationError, match=field):
+        FoamSection.model_validate({"motion": motion_settings})
+
+
+def test_a_scene_file_with_a_bad_alpha_names_the_field(tmp_path):
+    from foamfx.scene import load
+
+    scene = tmp_path / "s.toml"
+    scene.write_text('[scene]\nname = "s"\n[foam.motion]\nalpha = 1000.0\n')
+    with pytest.raises(SceneError, match=r"s\.toml: foam\.motion\.alpha"):
+        load(scene)
