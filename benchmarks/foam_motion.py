@@ -8,11 +8,14 @@ foam sits in a band of +-1.5 dx around the water's top surface, where foam
 lives. Per substep, where the time goes (medians over ``--repeat``):
 ``interpolate`` (water to the substep time, by id), ``grid`` (hash grid over
 the water), ``sample`` (the fused foam-water pass with Eq. 15), ``integrate``
-(types), ``substep`` (their sum, plus the visit order once per frame);
+(types), ``substep`` (their sum: one substep with ``integrator = "euler"``),
+``substep_heun`` (plus the predictor's integration: the default; its sample
+is the next substep's start, so it costs no extra sample);
 ``substep_cpu_per_thread_s`` is the process CPU time of a substep divided
 by the thread count: on a shared, loaded machine it is closer to what the
-substep takes on idle cores than the wall time. ``frame_s`` is one whole :func:`advance` (id matching and the end-of-frame
-attribute pass included) at ``--substeps`` substeps.
+substep takes on idle cores than the wall time. ``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
+matching, visit order and the end-of-frame attribute pass included) at
+``--substeps`` substeps.
 
 ``--source`` also measures the advection-source decision (docs/foam_motion.md):
 the base velocity at foam from the water particles through the hash grid
@@ -142,17 +145,24 @@ def run(args):
         ctx, prev, next_, foam = scene(int(count), args.foam_ratio, args.alpha, args.substeps)
         row = {"water": len(prev), "foam": len(foam), "alpha": args.alpha, "threads": numba.get_num_threads()}
         row.update(time_substeps(ctx, prev, next_, foam, args.repeat))
-        frames = []
-        for _ in range(2):
-            state = foam.__class__.from_arrays({k: a.copy() for k, a in foam.arrays().items()})
-            t0 = time.perf_counter()
-            stats = motion.advance(state, prev, next_, ctx)
-            frames.append(time.perf_counter() - t0)
-        row["frame_s"] = min(frames)
+        # Heun adds the predictor's integration (its sample is the next substep's start)
+        row["substep_heun_s"] = row["substep_s"] + row["integrate_s"]
+        for integrator in ("euler", "heun"):
+            settings = ctx.params.model_copy(update={"motion": ctx.params.motion.model_copy(
+                update={"integrator": integrator})})
+            run_ctx = ctx.__class__(**{**ctx.__dict__, "params": settings})
+            frames = []
+            for _ in range(2):
+                state = foam.__class__.from_arrays({k: a.copy() for k, a in foam.arrays().items()})
+                t0 = time.perf_counter()
+                stats = motion.advance(state, prev, next_, run_ctx)
+                frames.append(time.perf_counter() - t0)
+                del state
+            row[f"frame_{integrator}_s"] = min(frames)
         row["frame_substeps"] = stats["substeps"]
-        row["ns_per_foam_substep"] = 1e9 * row["substep_s"] / len(foam)
+        row["ns_per_foam_sample"] = 1e9 * row["sample_s"] / len(foam)
         rows.append(row)
-        del state, foam, prev, next_
+        del foam, prev, next_
     if args.source:
         from benchmarks.foam_source import compare_sources
 

@@ -7,7 +7,8 @@ import pytest
 from pydantic import ValidationError
 
 from foam_synthetic import ALL_WAVE, FPS, context, foam_at, frame, water_block
-from foamfx.errors import SceneError
+from foamfx.errors import CacheError, SceneError
+from helpers import needs_threads
 from foamfx.foam import motion, transfer, types
 from foamfx.foam.advection import WaterBetween, match_ids
 from foamfx.foam.params import FoamSection
@@ -164,7 +165,8 @@ def test_water_is_interpolated_by_id_with_removed_and_born_particles_fading():
 
 
 def reference_base_advection(x, frames, h, substeps, heun):
-    """Base advection in plain numpy: Shepard average of the id-interpolated water, Euler or Heun."""
+    """Base advection in plain numpy: Shepard average of the id-interpolated water, Euler or Heun
+    (with the predictor's sample reused as the next start, as foamfx does)."""
     x = x.copy()
     for a, b in zip(frames[:-1], frames[1:]):
         ida, idb = list(a.id), list(b.id)
@@ -204,13 +206,19 @@ def reference_base_advection(x, frames, h, substeps, heun):
             return (w @ wv) / w.sum(axis=1, keepdims=True), w.sum(axis=1) > 0
 
         dt = T / substeps
+        u1, _ = shepard(x, 0.0)
         for k in range(substeps):
-            u1, _ = shepard(x, k / substeps)
-            u = u1
             if heun:
-                u2, found = shepard(x + dt * u1, (k + 1) / substeps)
-                u = np.where(found[:, None], 0.5 * (u1 + u2), u1)
-            x = x + dt * u
+                # Heun; the predictor's sample is the next start unless the point moved away from it
+                x_pred = x + dt * u1
+                u2, found = shepard(x_pred, (k + 1) / substeps)
+                x = x + dt * np.where(found[:, None], 0.5 * (u1 + u2), u1)
+                fresh, _ = shepard(x, (k + 1) / substeps)
+                off = ((x - x_pred) ** 2).sum(axis=1) > (motion.REUSE_TOLERANCE * h) ** 2
+                u1 = np.where(off[:, None], fresh, u2)
+            else:
+                x = x + dt * u1
+                u1, _ = shepard(x, (k + 1) / substeps)
     return x
 
 
@@ -368,3 +376,37 @@ def test_a_scene_file_with_a_bad_alpha_names_the_field(tmp_path):
     scene.write_text('[scene]\nname = "s"\n[foam.motion]\nalpha = 1000.0\n')
     with pytest.raises(SceneError, match=r"s\.toml: foam\.motion\.alpha"):
         load(scene)
+
+
+@needs_threads
+def test_motion_is_deterministic_and_independent_of_the_thread_count():
+    import numba
+
+    dx = 0.05
+    rng = np.random.default_rng(8)
+    x = water_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), dx, seed=8)
+    v, om = rng.normal(0, 1, x.shape), rng.normal(0, 10, x.shape)
+    start = np.stack([rng.uniform(0.1, 0.9, 3000), rng.uniform(0.3, 0.5, 3000), rng.uniform(0.1, 0.9, 3000)], 1)
+    ctx = context(dx)
+    results = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, 2, 2):
+            numba.set_num_threads(threads)
+            foam = foam_at(start)
+            motion.advance(foam, frame(1, x, v=v, omega=om), frame(2, x + v / FPS, v=v, omega=om), ctx)
+            results.append(foam)
+    finally:
+        numba.set_num_threads(before)
+    for other in results[1:]:
+        for name in ("x", "v", "foam_type", "omega", "omega_pf", "L"):
+            np.testing.assert_array_equal(getattr(results[0], name), getattr(other, name))
+
+
+def test_water_frames_out_of_order_or_with_repeated_ids_are_cache_errors():
+    ctx = context(0.05)
+    x = np.zeros((2, 3))
+    with pytest.raises(CacheError, match="water frames 3 and 2: out of order"):
+        motion.advance(foam_at(x), frame(3, x), frame(2, x), ctx)
+    with pytest.raises(CacheError, match="not unique"):
+        motion.advance(foam_at(x), frame(1, x, ids=[4, 4]), frame(2, x, ids=[4, 5]), ctx)

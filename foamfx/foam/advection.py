@@ -26,8 +26,8 @@ import time
 
 import numpy as np
 
-from foamfx.errors import NumericalError
-from foamfx.kernels import foam_sample, hashgrid
+from foamfx.errors import CacheError, NumericalError
+from foamfx.kernels import foam_water, hashgrid
 
 MODE_BOTH, MODE_REMOVED, MODE_BORN = 0, 1, 2
 
@@ -102,8 +102,12 @@ class WaterBetween:
         self.time0 = float(prev.time)
         self.duration = float(next_.time) - float(prev.time)
         if not self.duration >= 0.0:
-            raise ValueError(f"water frames out of order: t = {prev.time} s then {next_.time} s")
-        both0, both1, only0, only1 = match_ids(prev.id, next_.id)
+            raise CacheError(f"water frames {prev.frame} and {next_.frame}: out of order "
+                             f"(t = {prev.time} s, then {next_.time} s)")
+        try:
+            both0, both1, only0, only1 = match_ids(prev.id, next_.id)
+        except ValueError as e:
+            raise CacheError(f"water frames {prev.frame} and {next_.frame}: {e}") from None
         parts0 = (both0, only0, only1)
         self.counts = {"both": int(both0.size), "removed": int(only0.size), "born": int(only1.size)}
 
@@ -142,14 +146,14 @@ class WaterBetween:
         """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration)."""
         t0 = time.perf_counter()
         s = float(min(max(s, 0.0), 1.0))
-        foam_sample.interpolate_positions(self.x0, self.x1, self.v0, self.v1, self.mode, s,
+        foam_water.interpolate_positions(self.x0, self.x1, self.v0, self.v1, self.mode, s,
                                           self.duration, self._x)
         t1 = time.perf_counter()
         if len(self) and not np.isfinite(self._x).all():
             raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
         grid = hashgrid.build(self._x, self.h)
         t2 = time.perf_counter()
-        foam_sample.gather_water(grid.order, self.v0, self.v1, self.o0, self.o1, self.mode, s, self.h,
+        foam_water.gather_water(grid.order, self.v0, self.v1, self.o0, self.o1, self.mode, s, self.h,
                                  self._wv, self._wo, self._wp, self._ws)
         t3 = time.perf_counter()
         if timings is not None:

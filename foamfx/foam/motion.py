@@ -10,7 +10,11 @@ substeps. Each substep, at frame fraction s_k = k / n:
 3. with ``integrator = "heun"`` (default): an Euler predictor, a second
    ``sample`` there, and the mean of both ends' carrier velocities (second
    order: foam orbiting a vortex keeps its radius, where Euler spirals out by
-   a factor sqrt(1 + (omega dt)^2) per substep);
+   a factor sqrt(1 + (omega dt)^2) per substep). The predictor's sample is
+   also the next substep's start (the corrected point lies O(dt^2) from the
+   predicted one, which keeps the scheme second order; particles the
+   corrector or a solid moved farther than REUSE_TOLERANCE h are sampled
+   anew), so Heun costs one sample per substep, as Euler does;
 4. ``integrate``: every type moves by dt (:mod:`foamfx.kernels.foam_integrate`),
    inside the domain box;
 5. ``solids``: pushed out of the colliders at the substep's end time.
@@ -18,7 +22,8 @@ substeps. Each substep, at frame fraction s_k = k / n:
 The end-of-substep water is the next substep's start. After the last
 substep one more pass at s = 1 (no motion) sets what the frame stores: types,
 the foam velocities, omega, L = I_f omega and omega_pf at the particles' final
-positions. ``age`` grows by the frame's duration.
+positions. ``age`` grows by the frame's duration. Samples per frame: n + 2
+with Heun, n + 1 with Euler.
 """
 
 import time
@@ -31,6 +36,9 @@ from foamfx.foam.advection import WaterBetween, substep_count
 
 #: Speed ratios |v_f| / U_loc are taken where U_loc exceeds this (m/s): still water has none.
 RATIO_FLOOR = 1e-3
+#: Heun: a substep starts from the sample taken at the previous predictor's points unless the
+#: particle ended farther than this many h from its prediction (then it is sampled anew).
+REUSE_TOLERANCE = 0.05
 
 
 def kernel_support(ctx):
@@ -95,23 +103,17 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
         x_pred = np.empty_like(foam.x)
         v_pred = np.empty_like(foam.v)
         type_pred = np.empty_like(foam.foam_type)
-    visit = None
     max_ratio = 0.0
     steps = substeps if dt > 0.0 else 0
     field = between.field(0.0 if steps else 1.0, timings)
-    for k in range(steps + 1):
-        last = k == steps
-        t0 = time.perf_counter()
-        if visit is None and n:
-            visit = field.visit_order(foam.x)
-        t1 = time.perf_counter()
-        transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=last, out=out)
-        t2 = time.perf_counter()
-        _add(timings, order=t1 - t0, sample=t2 - t1)
-        if last:
-            types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)
-            break
+    t0 = time.perf_counter()
+    visit = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
+    t1 = time.perf_counter()
+    transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=steps == 0, out=out)
+    _add(timings, order=t1 - t0, sample=time.perf_counter() - t1)
+    for k in range(steps):
         field = between.field((k + 1) / substeps, timings)  # the end of this substep
+        final = k == steps - 1
         if heun:
             # predictor: an Euler step; corrector: the mean of the carrier velocities at both ends
             t0 = time.perf_counter()
@@ -133,7 +135,21 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
         types.keep_out_of_solids(foam, ctx, between.time0 + (k + 1) * dt)
         foam.age += dt
         max_ratio = max(max_ratio, _max_ratio(foam, out))
-        _add(timings, integrate=t1 - t0, solids=time.perf_counter() - t1)
+        t2 = time.perf_counter()
+        _add(timings, integrate=t1 - t0, solids=t2 - t1)
+        # the water at the start of the next substep
+        if heun and not final:
+            # the predicted points' sample serves, except where the corrector or a solid
+            # moved a particle more than REUSE_TOLERANCE h away from its prediction
+            out, ahead = ahead, out
+            off = ((foam.x - x_pred) ** 2).sum(axis=1) > (REUSE_TOLERANCE * h) ** 2
+            redo = visit[off[visit]]
+            if redo.size:
+                transfer.sample(foam.x, foam.v, field, p, w_full, visit=redo, out=out)
+        else:
+            transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=final, out=out)
+        _add(timings, sample=time.perf_counter() - t2)
+    types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
     foam.omega[...] = out.omega
     foam.omega_pf[...] = out.omega_pf
     foam.L[...] = foam_inertia(ctx) * foam.omega

@@ -106,7 +106,8 @@ def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None):
 
     field : foamfx.foam.advection.WaterField; params : MotionSection;
     w_full : full-neighbourhood weight (foamfx.foam.types.full_weight);
-    visit : (n,) int64 processing order (default: field.visit_order(x)).
+    visit : (m,) int64, the rows to sample, in processing order (default: all,
+    field.visit_order(x)); rows not in ``visit`` keep their values in ``out``.
     Returns a :class:`Sample` (``out`` reused when given).
     """
     n = x.shape[0]

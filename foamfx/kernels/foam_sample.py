@@ -41,8 +41,6 @@ v* is the base velocity v~ for every type (bubbles are then dragged towards
 v_f, see :mod:`foamfx.kernels.foam_integrate`).
 """
 
-import math
-
 import numpy as np
 
 from foamfx._jit import njit_inline, njit_parallel, prange
@@ -124,6 +122,7 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
               frac_out, grad_out, local_out, omega_out, omega_pf_out):
     """Sums over the candidate buffer and the outputs of foam particle f (see sample_water)."""
     fx, fy, fz = xf[f, 0], xf[f, 1], xf[f, 2]
+    inv_h2 = 1.0 / h2
     sw = 0.0
     svx = 0.0
     svy = 0.0
@@ -178,7 +177,7 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
         rz = fz - buf[2, i]
         r2 = rx * rx + ry * ry + rz * rz
         pres = buf[9, i]
-        q = max(1.0 - r2 / h2, 0.0)
+        q = max(1.0 - r2 * inv_h2, 0.0)
         gq = pres * q * q  # d w / d x_f = -6 pres q^2 r / h^2
         w = gq * q
         vx, vy, vz = buf[3, i], buf[4, i], buf[5, i]
@@ -211,7 +210,7 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
             ry = fy - buf[1, i]
             rz = fz - buf[2, i]
             r2 = rx * rx + ry * ry + rz * rz
-            q = max(1.0 - r2 / h2, 0.0)
+            q = max(1.0 - r2 * inv_h2, 0.0)
             w = buf[9, i] * q * q * q
             vx, vy, vz = buf[3, i], buf[4, i], buf[5, i]
             sox += w * buf[6, i]
@@ -305,9 +304,9 @@ def sample_water(xf, vf, visit, h, rings, cell_start, order, points_sorted, orig
     """The fused foam-water pass (module doc).
 
     Foam (nf rows): xf (nf, 3) float64 m; vf (nf, 3) float64 m/s, the particles'
-    own velocity (Eq. 14 of spray and bubbles); visit (nf,) int64, the order to
-    process them in (sorted by grid cell: consecutive foam in one cell share
-    one gathered list of water candidates).
+    own velocity (Eq. 14 of spray and bubbles); visit (m,) int64, the rows to
+    process, in this order (sorted by grid cell: consecutive foam in one cell
+    share one gathered list of water candidates); other rows are not written.
     Water (nw rows, in the grid's sorted order, i.e. row s is point
     ``points_sorted[s]``): wv (nw, 3) m/s; womega (nw, 3) rad/s; wpresence (nw,)
     in [0, 1]; wspeed (nw,) m/s = |v_p| + h |omega_p|.
@@ -323,7 +322,7 @@ def sample_water(xf, vf, visit, h, rings, cell_start, order, points_sorted, orig
     m/s, the largest wspeed among the neighbours; with ``attributes``:
     omega_out, omega_pf_out (nf, 3) rad/s.
     """
-    nf = xf.shape[0]
+    nf = visit.shape[0]  # the particles to process (rows not in visit are left as they are)
     h2 = h * h
     tiny = _COINCIDENT * h2
     cell = 1.0 / inv_cell
@@ -379,62 +378,3 @@ def sample_water(xf, vf, visit, h, rings, cell_start, order, points_sorted, orig
                           attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out,
                           omega_pf_out)
             j = stop
-
-
-@njit_parallel
-def gather_water(order, v0, v1, o0, o1, mode, s, h, wv_out, womega_out,
-                 wpresence_out, wspeed_out):
-    """Water velocity, omega, presence and speed scale at frame fraction ``s``, in grid order.
-
-    Row j of the outputs is merged water particle ``order[j]`` (the grid's sort).
-    v0, v1, o0, o1 : (m, 3) float64, the two frames' velocities (m/s) and
-    omega (rad/s) of the merged particles; mode : (m,) int8, 0 in both frames,
-    1 in the first only (presence 1 - s), 2 in the second only (presence s);
-    s in [0, 1]; h : m. Velocity and omega are linear in s (mode 0) or held.
-    wspeed_out = |v| + h |omega| (m/s), the local speed scale.
-    """
-    for j in prange(order.shape[0]):
-        p = order[j]
-        md = mode[p]
-        if md == 0:
-            a = 1.0 - s
-            b = s
-            wpresence_out[j] = 1.0
-        elif md == 1:
-            a = 1.0
-            b = 0.0
-            wpresence_out[j] = 1.0 - s
-        else:
-            a = 0.0
-            b = 1.0
-            wpresence_out[j] = s
-        vv = 0.0
-        oo = 0.0
-        for c in range(3):
-            vc = a * v0[p, c] + b * v1[p, c]
-            oc = a * o0[p, c] + b * o1[p, c]
-            wv_out[j, c] = vc
-            womega_out[j, c] = oc
-            vv += vc * vc
-            oo += oc * oc
-        wspeed_out[j] = math.sqrt(vv) + h * math.sqrt(oo)
-
-
-@njit_parallel
-def interpolate_positions(x0, x1, v0, v1, mode, s, duration, x_out):
-    """Water positions at frame fraction ``s`` (m), merged particles by id.
-
-    mode 0 (in both frames): (1 - s) x0 + s x1. mode 1 (first frame only,
-    removed during the frame): x0 + v0 s duration. mode 2 (second frame only,
-    born during the frame): x1 - v1 (1 - s) duration. x0, x1, v0, v1 : (m, 3)
-    float64; mode : (m,) int8; duration : s; x_out : (m, 3) float64.
-    """
-    for p in prange(x0.shape[0]):
-        md = mode[p]
-        for c in range(3):
-            if md == 0:
-                x_out[p, c] = (1.0 - s) * x0[p, c] + s * x1[p, c]
-            elif md == 1:
-                x_out[p, c] = x0[p, c] + v0[p, c] * (s * duration)
-            else:
-                x_out[p, c] = x1[p, c] - v1[p, c] * ((1.0 - s) * duration)
