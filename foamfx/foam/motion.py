@@ -38,7 +38,7 @@ from foamfx.foam.advection import WaterBetween, substep_count
 RATIO_FLOOR = 1e-3
 #: Heun: a substep starts from the sample taken at the previous predictor's points unless the
 #: particle ended farther than this many h from its prediction (then it is sampled anew).
-REUSE_TOLERANCE = 0.05
+REUSE_TOLERANCE = 0.25
 
 
 def kernel_support(ctx):
