@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-NAMES = ["water", "angular", "foam", "export", "render"]
+NAMES = ["water", "angular", "foam", "foam_motion", "export", "render"]
 
 
 def machine_info():
