@@ -35,7 +35,7 @@ from foamfx import __version__
 from foamfx import cache as cache_io
 from foamfx.camera import select_camera
 from foamfx.errors import CacheError, FoamfxError, SceneError
-from foamfx.foam import checkpoint
+from foamfx.foam import checkpoint, diagnostics, dissolution, motion
 from foamfx.foam.birth import Birth, load_mask
 from foamfx.foam.context import context_from_water
 from foamfx.foam.settings import load_settings
@@ -44,14 +44,17 @@ from foamfx.foam.water import WaterFrame
 from foamfx.frames import select_frames
 
 
+def _dissolution_stage(foam, water_prev, water, ctx, rng):
+    return dissolution.dissolve(foam, ctx, rng)
+
+
 def default_stages():
     """The stages run on the living foam before birth, in order: ``[(name, fn), ...]``.
 
-    Empty until foam motion and dissolution (issue 11) are wired in, as
-    ``("motion", motion.advance)`` and ``("dissolution", lambda foam, water_prev,
-    water, ctx, rng: dissolution.dissolve(foam, ctx, rng))``.
+    motion (advection by the id-interpolated water, Eqs. 14-15, types, solids),
+    then dissolution (lifespan, screen-density culling, opacity ramps).
     """
-    return []
+    return [("motion", motion.advance), ("dissolution", _dissolution_stage)]
 
 
 def frame_digest(path):
@@ -164,6 +167,18 @@ def _counts(foam):
     return {"foam": len(foam), **{name: int(types[code]) for name, code in cache_io.FOAM_TYPES.items()}}
 
 
+def _fmt(value):
+    return "-" if value is None or not np.isfinite(value) else f"{value:.2f}"
+
+
+def _summary_row(diag, born):
+    """One frame's line of the manifest's ``diagnostics`` table."""
+    return {"count": diag["count"], "born": born, "types": diag["types"],
+            "clumping_screen": diag["clumping_screen"], "clumping_3d": diag["clumping_3d"],
+            "rotational_energy_J": diag["rotational_energy_J"],
+            "speed_ratio_max": (diag.get("speed_ratio") or {}).get("max")}
+
+
 def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=None, auto=None, mask=None,
              camera=None, maps=False, frames=None, force=False, quiet=False, stages=None):
     """Run (or resume) a foam pass; returns a summary dict. See the module docstring."""
@@ -204,8 +219,11 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
             auto_chosen = choose_thresholds(water, chosen, ctx, birth, lambda: bar.update(1), gamma, beta)
     if auto_chosen is not None:
         birth.gamma, birth.beta = auto_chosen["gamma"], auto_chosen["beta"]
-    writer.write_manifest(build_manifest(settings, ctx, water, cam, fingerprint, digests, chosen, auto_chosen,
-                                         mask_hash))
+    manifest = build_manifest(settings, ctx, water, cam, fingerprint, digests, chosen, auto_chosen, mask_hash)
+    # per-frame diagnostics of the frames already written (a resumed pass keeps them)
+    summary = {k: v for k, v in ((previous or {}).get("diagnostics") or {}).items()
+               if cache_io.open(foam_dir).has_frame(int(k))} if previous is not None else {}
+    writer.write_manifest({**manifest, "diagnostics": summary})
     stages = default_stages() if stages is None else list(stages)
     rng = np.random.default_rng(params.seed)
     resume = _resume_frame(foam_dir, chosen) if previous is not None else None
@@ -228,18 +246,30 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
         born, stats["birth"] = birth.emit(water_now, ctx, rng, next_id, f)
         foam.append(born)
         next_id += len(born)
+        t_diag = time.perf_counter()
+        diag = diagnostics.frame_diagnostics(foam, water_now, ctx)
+        stats["diagnostics_seconds"] = time.perf_counter() - t_diag
         seconds = time.perf_counter() - t0
         counts = _counts(foam)
         writer.write_frame(f, foam.frame_arrays(), {"time": water_now.time, "seconds": seconds,
-                                                    "counts": counts, "born": len(born), "stages": stats})
+                                                    "counts": counts, "born": len(born), "stages": stats,
+                                                    "diagnostics": diag})
+        summary[str(f)] = _summary_row(diag, len(born))
+        writer.write_manifest({**manifest, "diagnostics": summary})
         if maps:
             from foamfx.foam.maps import write_maps
 
             write_maps(foam_dir, f, birth.last_maps)
         checkpoint.write(foam_dir, f, foam, rng, next_id, fingerprint)
         water_prev = water_now
-        bar.set_postfix_str(f"frame {f} | {counts['foam']:,} foam | +{len(born):,} born | {seconds:.2f} s/frame")
+        bar.set_postfix_str(f"frame {f} | {counts['foam']:,} foam | +{len(born):,} born | "
+                            f"clumping {_fmt(diag['clumping_screen'])} | {seconds:.2f} s/frame")
+        if not quiet:
+            bar.write(f"frame {f}: {counts['foam']:,} foam (+{len(born):,}), clumping "
+                      f"{_fmt(diag['clumping_screen'])} screen / {_fmt(diag['clumping_3d'])} 3D, "
+                      f"rotational energy {diag['rotational_energy_J']:.3g} J")
         bar.update(1)
     bar.close()
     return {"out": str(foam_dir), "frames": (chosen[0], chosen[-1]), "resumed_from": resume,
-            "foam": len(foam), "auto": auto_chosen, "seconds": time.perf_counter() - started}
+            "foam": len(foam), "auto": auto_chosen, "diagnostics": summary,
+            "seconds": time.perf_counter() - started}
