@@ -6,7 +6,10 @@ and globbing skip them; :func:`remove_stale_temporaries` cleans up after a kill.
 """
 
 import contextlib
+import itertools
 import os
+import queue
+import threading
 from pathlib import Path
 
 
@@ -38,6 +41,69 @@ def atomic_open(path, mode="wb"):
             yield f
             f.flush()
             os.fsync(f.fileno())
+
+
+class BackgroundSync:
+    """Atomic writes whose ``fsync`` and rename run on a background thread, in order.
+
+    ``with sync.open(path) as f`` writes a temporary file as :func:`atomic_open`
+    does, but returns once the bytes are in the page cache: a worker thread
+    then fsyncs it and renames it over ``path``, in the order the files were
+    written, and runs the optional ``then`` callable after the rename. A file
+    therefore appears only complete and durable, and never before one written
+    earlier. The caller waits for the disk only in :meth:`wait` (or when more
+    than ``depth`` files are pending). A kill loses the files still pending (their
+    temporaries are removed by :func:`remove_stale_temporaries`); an error of
+    the worker is raised by the next :meth:`open` or :meth:`wait`.
+    """
+
+    def __init__(self, depth=2):
+        self._pending = queue.Queue(maxsize=depth)
+        self._error = None
+        self._serial = itertools.count()  # two pending writes of one path need two temporaries
+        self._thread = threading.Thread(target=self._work, name="foamfx-sync", daemon=True)
+        self._thread.start()
+
+    @contextlib.contextmanager
+    def open(self, path, mode="wb", then=None):
+        self._raise()
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}-{next(self._serial)}.tmp{path.suffix}")
+        try:
+            with open(tmp, mode) as f:
+                yield f
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        self._pending.put((tmp, path, then))
+
+    def wait(self):
+        """Block until every file written so far is durable and in place."""
+        self._pending.join()
+        self._raise()
+
+    def _raise(self):
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _work(self):
+        while True:
+            tmp, path, then = self._pending.get()
+            try:
+                if self._error is None:
+                    _fsync_file(tmp)
+                    os.replace(tmp, path)
+                    if then is not None:
+                        then()
+            except Exception as e:  # noqa: BLE001 - handed to the writing thread by _raise
+                self._error = e
+            finally:
+                if tmp.exists():
+                    with contextlib.suppress(OSError):
+                        tmp.unlink()
+                self._pending.task_done()
 
 
 def write_text(path, text):

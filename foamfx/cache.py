@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open, remove_stale_temporaries, write_text
+from foamfx.atomic import atomic_open, remove_stale_temporaries
 from foamfx.errors import CacheError, NumericalError
 
 FORMAT_VERSION = 1
@@ -118,7 +118,8 @@ class CacheWriter:
         self.folder.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(self.folder)
 
-    def write_manifest(self, manifest):
+    def write_manifest(self, manifest, opener=atomic_open):
+        """Write manifest.json atomically (``opener``: as for :meth:`write_frame`)."""
         manifest = dict(manifest)
         manifest.setdefault("format_version", FORMAT_VERSION)
         manifest["attributes"] = {
@@ -126,13 +127,17 @@ class CacheWriter:
                      "description": a.description}
             for a in self.attributes.values()
         }
-        write_text(self.folder / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        with opener(self.folder / MANIFEST, "w") as f:
+            f.write(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
 
-    def write_frame(self, frame, arrays, meta=None):
+    def write_frame(self, frame, arrays, meta=None, opener=atomic_open):
         """Write ``frame`` atomically. ``arrays`` holds every declared attribute.
 
         Arrays are cast to the declared dtype (float32 for exports); a missing
-        or extra attribute, a wrong length or a NaN/Inf is refused.
+        or extra attribute, a wrong length or a NaN/Inf is refused. ``opener``
+        is :func:`foamfx.atomic.atomic_open` or the ``open`` of a
+        :class:`foamfx.atomic.BackgroundSync` (the solver's: the fsync then
+        overlaps the next frame's simulation).
         """
         path = self.folder / frame_filename(frame)
         missing = set(self.attributes) - set(arrays)
@@ -152,7 +157,7 @@ class CacheWriter:
         meta["frame"] = int(frame)
         meta["count"] = int(n or 0)
         out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
-        with atomic_open(path) as f:
+        with opener(path) as f:
             np.savez(f, **out)
         return path
 

@@ -129,6 +129,9 @@ class SolverSection(_Model):
     advection: Literal["rk2", "euler"] = "rk2"
     separation: bool = True  # spread particles packed into overfull cells (keeps volume)
     pressure: PressureSection = PressureSection()
+    # how often `foamfx sim` checkpoints (run settings: not part of the cache fingerprint)
+    checkpoint_every: int = Field(10, ge=1)  # frames
+    checkpoint_seconds: float = Field(300.0, ge=0)  # wall-clock seconds since the last one; 0 = off
 
     @model_validator(mode="after")
     def _substeps(self):

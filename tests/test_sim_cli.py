@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import foamfx
+from foamfx.solver import checkpoint
 from helpers import ROOT, SCENES, foamfx_cli
 
 DAM = SCENES / "dam_break.toml"
@@ -79,6 +80,8 @@ def test_sim_writes_a_complete_cache(tmp_path):
     assert set(first["id"]) == set(last["id"])  # ids persist
     assert np.isfinite(last["omega"]).all() and np.abs(last["angular_momentum"]).max() > 0
     assert last["acceleration"].max() > 1.0  # the column is collapsing
+    # checkpoints every 10 frames by default, and always the last: frames 1..7 keep only frame 7's
+    assert checkpoint.available(tmp_path / "water") == [7]
     # running again finds nothing to do and changes nothing
     before = (tmp_path / "water" / "frame_000007.npz").read_bytes()
     again = foamfx_cli("sim", DAM, "--preset", "tiny", "--out", tmp_path, "--quiet")
@@ -94,29 +97,71 @@ def read_all(out):
     return {f: {k: np.array(v) for k, v in cache[f].items()} for f in cache.frames}
 
 
-def test_killed_run_resumes_to_the_same_cache(tmp_path):
-    args = [DAM, "--preset", "tiny", "--frames", "1:16", "--quiet"]
+def assert_same_arrays(a, b):
+    assert sorted(a) == sorted(b)
+    for f in a:
+        for k in a[f]:
+            np.testing.assert_array_equal(a[f][k], b[f][k], err_msg=f"frame {f} {k}")
+
+
+#: 16 frames, a checkpoint every 6: checkpoints land on frames 7, 13 and 16 (the last)
+RESUME_ARGS = [DAM, "--preset", "tiny", "--frames", "1:16", "--checkpoint-every", "6", "--quiet"]
+
+
+def test_killed_between_checkpoints_resumes_to_the_same_cache(tmp_path):
     reference = tmp_path / "reference"
-    assert foamfx_cli("sim", *args[:1], *args[1:], "--out", reference).returncode == 0
+    assert foamfx_cli("sim", *RESUME_ARGS, "--out", reference).returncode == 0
+    assert checkpoint.available(reference / "water") == [13, 16]  # the newest two are kept
     killed = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "foamfx", "sim", *map(str, args), "--out", str(killed)],
+    proc = subprocess.Popen([sys.executable, "-m", "foamfx", "sim", *map(str, RESUME_ARGS), "--out", str(killed)],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
-    target = killed / "water" / "frame_000006.npz"
+    target = killed / "water" / "frame_000009.npz"  # two frames past checkpoint 7, four before 13
     while not target.exists() and time.time() < deadline and proc.poll() is None:
         time.sleep(0.002)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     partial = foamfx.cache.open(killed).frames
+    saved = checkpoint.available(killed / "water")
     assert partial and partial[-1] < 16, "the run finished before it could be killed"
+    assert saved == [7] and partial[-1] >= 9, (saved, partial)  # frames on disk past the last checkpoint
     for f in partial:  # every frame on disk is whole
         frame = foamfx.cache.open(killed)[f]
         assert all(frame[k].shape[0] == frame.count for k in frame)
-    result = foamfx_cli("sim", *args, "--out", killed)
+    result = foamfx_cli("sim", *RESUME_ARGS, "--out", killed)
     assert result.returncode == 0, result.stderr
-    a, b = read_all(reference), read_all(killed)
-    assert sorted(a) == sorted(b) == list(range(1, 17))
-    for f in a:
-        for k in a[f]:
-            np.testing.assert_array_equal(a[f][k], b[f][k], err_msg=f"frame {f} {k}")
+    resumed = read_all(killed)
+    assert sorted(resumed) == list(range(1, 17))
+    assert_same_arrays(read_all(reference), resumed)
+    assert checkpoint.available(killed / "water") == [13, 16]
     assert not list((killed / "water").rglob(".*tmp*"))
+
+
+def test_resume_needs_every_frame_up_to_its_checkpoint(tmp_path):
+    """A frame deleted below every checkpoint: the run cannot resume past it, so it starts over
+    and writes the same cache again; with every frame present a rerun changes nothing."""
+    assert foamfx_cli("sim", *RESUME_ARGS, "--out", tmp_path).returncode == 0
+    before = read_all(tmp_path)
+    (tmp_path / "water" / "frame_000010.npz").unlink()  # checkpoints 13 and 16 both lie past it
+    frame_2 = tmp_path / "water" / "frame_000002.npz"
+    stamp = frame_2.stat().st_mtime_ns
+    assert foamfx_cli("sim", *RESUME_ARGS, "--out", tmp_path).returncode == 0
+    assert frame_2.stat().st_mtime_ns != stamp  # re-simulated from the start
+    assert_same_arrays(before, read_all(tmp_path))
+    stamp = frame_2.stat().st_mtime_ns
+    assert foamfx_cli("sim", *RESUME_ARGS, "--out", tmp_path).returncode == 0
+    assert frame_2.stat().st_mtime_ns == stamp
+
+
+def test_checkpoint_schedule_frames_and_wall_time():
+    clock = [0.0]
+    every_5 = checkpoint.Schedule(1, 23, every=5, seconds=0, clock=lambda: clock[0])
+    assert [f for f in range(2, 24) if every_5.due(f)] == [6, 11, 16, 21, 23]
+    timed = checkpoint.Schedule(1, 100, every=50, seconds=60, clock=lambda: clock[0])
+    clock[0] = 59.0
+    assert not timed.due(2)
+    clock[0] = 60.0
+    assert timed.due(3)
+    timed.written()
+    clock[0] = 119.0
+    assert not timed.due(4) and timed.due(51) and timed.due(100)

@@ -6,14 +6,22 @@ import sys
 def register(sub):
     p = sub.add_parser("sim", help="simulate water into DIR/water (resumes unless --force)",
                        description="Simulate a scene into DIR/water. An existing cache of the same "
-                                   "scene is resumed after its last finished frame.")
+                                   "scene is resumed from its newest checkpoint.")
     p.add_argument("scene", help="scene file (.toml), e.g. houdini_style_scenes/dam_break.toml")
     p.add_argument("--out", required=True, help="output folder (the cache goes to OUT/water)")
     p.add_argument("--preset", help="a [presets.NAME] of the scene, e.g. tiny")
     p.add_argument("--frames", help="frame range A:B (inclusive), overrides the scene's")
     p.add_argument("--force", action="store_true", help="discard an existing cache and start over")
     p.add_argument("--threads", type=int, help="numba threads (default: all cores)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (warnings still print)")
+    p.add_argument("--strict", action="store_true",
+                   help="exit with status 3 after the first frame whose pressure solve did not converge "
+                        "or that needed more than solver.max_substeps substeps (that frame is written)")
+    p.add_argument("--checkpoint-every", type=int, metavar="N",
+                   help="checkpoint every N frames (default: the scene's solver.checkpoint_every, 10)")
+    p.add_argument("--checkpoint-seconds", type=float, metavar="S",
+                   help="also checkpoint once S seconds of wall time have passed since the last one, "
+                        "0 = never by time (default: solver.checkpoint_seconds, 300)")
     p.set_defaults(func=_run)
 
 
@@ -30,9 +38,15 @@ def _run(args):
 
     frames = parse_frames(args.frames) if args.frames else None
     summary = simulate(args.scene, args.out, preset=args.preset, frames=frames, force=args.force,
-                       quiet=args.quiet)
+                       quiet=args.quiet, strict=args.strict, checkpoint_every=args.checkpoint_every,
+                       checkpoint_seconds=args.checkpoint_seconds)
     if not args.quiet:
         a, b = summary["frames"]
+        failed = summary["failures"]
+        note = ""
+        if failed["pressure_unconverged_frames"] or failed["substeps_capped_frames"]:
+            note = (f"; solver failures: pressure unconverged in {len(failed['pressure_unconverged_frames'])} "
+                    f"frames, substeps capped in {len(failed['substeps_capped_frames'])} frames")
         print(f"foamfx sim: frames {a}-{b} in {summary['out']} ({summary['particles']:,} particles, "
-              f"{summary['seconds']:.1f} s)", file=sys.stderr)
+              f"{summary['seconds']:.1f} s{note})", file=sys.stderr)
     return 0

@@ -39,7 +39,7 @@ from foamfx.fields import ForceField
 from foamfx.solids.geometry import build_colliders
 from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
-from foamfx.solver.timestep import substep_count
+from foamfx.solver.timestep import cells_per_substep, substeps_needed
 
 
 def make_grid(domain):
@@ -55,10 +55,47 @@ def make_grid(domain):
 
 @dataclass
 class SubstepStats:
+    """One substep: dt (s), the PCG's iterations, final relative residual and whether it
+    met its tolerance, and seconds per stage."""
+
     dt: float
     pressure_iterations: int
     pressure_residual: float
     seconds: dict = field(default_factory=dict)
+    pressure_converged: bool = True
+
+
+@dataclass
+class FrameStats:
+    """One frame: its substeps, and what the CFL bound asked for.
+
+    max_speed : m/s, the fastest particle at the start of the frame (the
+    substep count is sized on it); substeps_needed : substeps the CFL bound
+    asks for; max_substeps : the cap. Iterates (and ``len``) over the
+    :class:`SubstepStats`.
+    """
+
+    substeps: list
+    max_speed: float
+    substeps_needed: int
+    max_substeps: int
+    cells_per_substep: float  # cells the fastest particle may cross per substep (<= cfl unless capped)
+
+    def __iter__(self):
+        return iter(self.substeps)
+
+    def __len__(self):
+        return len(self.substeps)
+
+    @property
+    def substeps_capped(self):
+        """True when the frame needed more substeps than ``max_substeps`` allows."""
+        return self.substeps_needed > self.max_substeps
+
+    @property
+    def pressure_unconverged(self):
+        """Substeps whose pressure solve stopped at its iteration cap."""
+        return sum(1 for s in self.substeps if not s.pressure_converged)
 
 
 class FlipSolver:
@@ -135,22 +172,25 @@ class FlipSolver:
 
     # -- one frame --------------------------------------------------------------------------------
 
-    def substeps_for_next_frame(self):
-        frame_dt = 1.0 / self.fps
-        return substep_count(pk.max_speed(self.particles.v), self.grid.dx, frame_dt, self.params.cfl,
-                             self.params.min_substeps, self.params.max_substeps,
-                             self.forces.gravity_magnitude)
-
     def advance_frame(self):
-        """Advance by one frame (1 / fps seconds); returns the list of SubstepStats."""
-        n = self.substeps_for_next_frame()
+        """Advance by one frame (1 / fps seconds) in CFL-sized substeps; returns FrameStats.
+
+        Substeps are clamped to [min_substeps, max_substeps]; a capped frame
+        runs anyway (the caller reports it: ``FrameStats.substeps_capped``).
+        """
+        p = self.params
         frame_dt = 1.0 / self.fps
+        speed = pk.max_speed(self.particles.v)
+        g = self.forces.gravity_magnitude
+        needed = substeps_needed(speed, self.grid.dx, frame_dt, p.cfl, g)
+        n = min(max(needed, p.min_substeps), p.max_substeps)
         t_end = self.time + frame_dt
         stats = []
         for s in range(n):
             dt = frame_dt / n if s < n - 1 else t_end - self.time
             stats.append(self.substep(dt))
-        return stats
+        return FrameStats(stats, speed, needed, p.max_substeps,
+                          cells_per_substep(speed, self.grid.dx, frame_dt, n, g))
 
     # -- one substep ------------------------------------------------------------------------------
 
@@ -232,7 +272,7 @@ class FlipSolver:
             self._advect(dt, t + dt)
             self._check_finite("advect", "position", p.x)
         self.time = t + dt
-        return SubstepStats(dt, int(pstats.iterations), float(pstats.residual), sec)
+        return SubstepStats(dt, int(pstats.iterations), float(pstats.residual), sec, bool(pstats.converged))
 
     # -- stage helpers ----------------------------------------------------------------------------
 

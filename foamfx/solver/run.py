@@ -1,15 +1,27 @@
-"""``foamfx sim``: simulate a scene into OUT/water, resuming after the last finished frame.
+"""``foamfx sim``: simulate a scene into OUT/water, resuming from the last checkpoint.
 
 Frame ``frames[0]`` is the initial state (t = 0); frame f is the state at
-``(f - frames[0]) / fps`` seconds. After each frame the cache file and a
-checkpoint are written (both atomically): a run killed at any moment keeps
-every finished frame, and the next ``foamfx sim`` continues from the last frame
-that has both. ``force=True`` starts over.
+``(f - frames[0]) / fps`` seconds. Every frame's cache file is written; a
+checkpoint follows :class:`foamfx.solver.checkpoint.Schedule` and always the
+last frame. Both are atomic, their fsync overlapping the next frame's
+simulation (:class:`foamfx.atomic.BackgroundSync`). A run killed at any moment
+keeps every finished frame; the next ``foamfx sim`` restores the newest
+checkpoint whose frames are all on disk and simulates on from there, writing
+the frames after it again with the same content (the solver is
+deterministic). ``force=True`` starts over.
+
+Solver failures (a pressure solve stopped at its iteration cap, a frame that
+needed more substeps than ``max_substeps``) print one warning line per frame,
+are counted in the frame's metadata and, as running totals, in the manifest,
+and with ``strict=True`` stop the run after that frame is written
+(NumericalError, exit status 3).
 """
 
 import hashlib
 import json
+import math
 import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -18,11 +30,16 @@ from tqdm import tqdm
 
 from foamfx import __version__
 from foamfx import cache as cache_io
+from foamfx.atomic import BackgroundSync
 from foamfx.frames import parse_frames as parse_frame_range
-from foamfx.errors import CacheError, SceneError
-from foamfx.scene import deep_merge, load
+from foamfx.errors import CacheError, NumericalError, SceneError
+from foamfx.scene import LoadedScene, Scene, deep_merge, load
 from foamfx.solver import checkpoint
 from foamfx.solver.flip import FlipSolver
+
+
+#: [solver] keys that shape the run, not the water: left out of the fingerprint.
+RUN_SETTINGS = ("checkpoint_every", "checkpoint_seconds")
 
 
 def parse_frames(text):
@@ -37,8 +54,6 @@ def load_scene(path, preset=None, frames=None):
     scene = load(path, preset)
     if frames is not None:
         merged = deep_merge(scene.raw, {"scene": {"frames": list(frames)}})
-        from foamfx.scene import LoadedScene, Scene
-
         scene = LoadedScene(Scene.model_validate(merged), scene.path, preset, merged)
     return scene
 
@@ -49,6 +64,8 @@ def fingerprint(scene):
     params["scene"]["frames"] = params["scene"]["frames"][0]
     params["cameras"] = None  # cameras do not change the water
     params["foam"] = None  # nor do foam settings: re-tuning foam never re-simulates
+    for key in RUN_SETTINGS:  # nor how often the run checkpoints
+        params["solver"].pop(key, None)
     text = json.dumps(params, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -64,7 +81,7 @@ def default_camera(solver):
             "up": [0.0, 1.0, 0.0], "fov_deg": 45.0}
 
 
-def build_manifest(scene, solver):
+def build_manifest(scene, solver, failures=None):
     m = scene.model
     g = solver.grid
     cameras = [c.model_dump(mode="json") for c in m.cameras] or [default_camera(solver)]
@@ -87,6 +104,7 @@ def build_manifest(scene, solver):
         "meters_per_unit": 1.0,
         "cameras": cameras,
         "seed": m.scene.seed,
+        "failures": (failures or FailureLog()).as_dict(),
     }
 
 
@@ -100,7 +118,7 @@ def _clear(water_dir):
 
 
 def _resume_frame(water_dir, scene):
-    """Last frame with both a frame file and a checkpoint, or None to start fresh."""
+    """The newest checkpoint (up to the last frame) whose frames are all on disk, or None."""
     if not (water_dir / cache_io.MANIFEST).exists():
         return None
     existing = cache_io.open(water_dir)
@@ -108,15 +126,55 @@ def _resume_frame(water_dir, scene):
         raise SceneError(f"{water_dir}: holds a cache of a different scene or parameters "
                          f"(was {existing.manifest.get('scene', {}).get('name')!r}); "
                          "use --force to start over")
-    done = set(existing.frames) & set(checkpoint.available(water_dir))
-    return max(done) if done else None
+    first, last = scene.model.scene.frames
+    frames = set(existing.frames)
+    for k in reversed(checkpoint.available(water_dir)):
+        if k <= last and frames.issuperset(range(first, k + 1)):
+            return k
+    return None
+
+
+class FailureLog:
+    """Running totals of solver failures over a cache's frames (the manifest's ``failures``)."""
+
+    def __init__(self, totals=None):
+        totals = totals or {}
+        self.pressure_substeps = int(totals.get("pressure_unconverged_substeps", 0))
+        self.pressure_frames = list(totals.get("pressure_unconverged_frames", []))
+        self.capped_frames = list(totals.get("substeps_capped_frames", []))
+
+    def record(self, frame, stats):
+        """Count the failures of ``frame`` (FrameStats); True when there were any."""
+        unconverged = stats.pressure_unconverged
+        if unconverged:
+            self.pressure_substeps += unconverged
+            self.pressure_frames.append(int(frame))
+        if stats.substeps_capped:
+            self.capped_frames.append(int(frame))
+        return bool(unconverged or stats.substeps_capped)
+
+    def as_dict(self):
+        return {"pressure_unconverged_substeps": self.pressure_substeps,
+                "pressure_unconverged_frames": list(self.pressure_frames),
+                "substeps_capped_frames": list(self.capped_frames)}
+
+    @property
+    def frames(self):
+        return len(set(self.pressure_frames) | set(self.capped_frames))
 
 
 def frame_meta(solver, stats, seconds):
-    meta = {"time": solver.time, "seconds": seconds, "substeps": len(stats)}
+    """The ``__meta__`` of a frame file; ``stats`` is the frame's FrameStats (None for the first)."""
+    meta = {"time": solver.time, "seconds": seconds, "substeps": len(stats or ())}
     if stats:
         meta["pressure_iterations"] = [s.pressure_iterations for s in stats]
         meta["pressure_residual"] = max(s.pressure_residual for s in stats)
+        meta["pressure_converged"] = [s.pressure_converged for s in stats]
+        meta["max_speed"] = stats.max_speed
+        meta["substeps_needed"] = stats.substeps_needed
+        meta["cells_per_substep"] = stats.cells_per_substep
+        meta["failures"] = {"pressure_unconverged": stats.pressure_unconverged,
+                            "substeps_capped": stats.substeps_capped}
         stages = {}
         for s in stats:
             for k, v in s.seconds.items():
@@ -125,9 +183,49 @@ def frame_meta(solver, stats, seconds):
     return meta
 
 
-def simulate(scene_path, out, preset=None, frames=None, force=False, quiet=False):
-    """Run (or resume) a simulation; returns a summary dict."""
-    scene = load_scene(scene_path, preset, frames)
+def failure_message(frame, stats, params):
+    """One line saying what went wrong in ``frame``, or None."""
+    parts = []
+    unconverged = stats.pressure_unconverged
+    if unconverged:
+        worst = max(s.pressure_residual for s in stats if not s.pressure_converged)
+        parts.append(f"pressure solve stopped at max_iterations = {params.pressure.max_iterations} in "
+                     f"{unconverged} of {len(stats)} substeps (relative residual {worst:.2g}, tolerance "
+                     f"{params.pressure.tolerance:g}); raise solver.pressure.max_iterations")
+    if stats.substeps_capped:
+        band = math.ceil(params.cfl) + 2
+        parts.append(f"needs {stats.substeps_needed} substeps (max |v| {stats.max_speed:.3g} m/s, cfl "
+                     f"{params.cfl:g}) but max_substeps = {stats.max_substeps}: particles may cross "
+                     f"{stats.cells_per_substep:.1f} cells per substep, velocities reach {band} cells "
+                     "past the water; raise solver.max_substeps")
+    return f"frame {frame}: " + "; ".join(parts) if parts else None
+
+
+def _interval(name, value, default, minimum):
+    value = default if value is None else value
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= minimum):
+        raise SceneError(f"--{name.replace('_', '-')}: must be a number >= {minimum}, got {value!r}")
+    return value
+
+
+def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, strict=False,
+             checkpoint_every=None, checkpoint_seconds=None):
+    """Run (or resume) a simulation; returns a summary dict.
+
+    scene : scene file path, or a loaded :class:`foamfx.scene.LoadedScene`
+    (then ``preset`` and ``frames`` are ignored). strict : stop with
+    NumericalError (exit 3) after the first frame with a solver failure.
+    checkpoint_every (frames), checkpoint_seconds (wall seconds, 0 = off):
+    override the scene's ``[solver]`` keys. The summary holds the frame range,
+    the frame resumed from, the particle count, wall seconds, the failure
+    totals, each simulated frame's FrameStats (``frame_stats``) and its
+    seconds of simulation, cache writing and checkpointing (``timings``).
+    """
+    if not isinstance(scene, LoadedScene):
+        scene = load_scene(scene, preset, frames)
+    params = scene.model.solver
+    every = int(_interval("checkpoint_every", checkpoint_every, params.checkpoint_every, 1))
+    seconds = float(_interval("checkpoint_seconds", checkpoint_seconds, params.checkpoint_seconds, 0))
     out = Path(out)
     water_dir = out / "water"
     if out.exists() and not out.is_dir():
@@ -139,27 +237,64 @@ def simulate(scene_path, out, preset=None, frames=None, force=False, quiet=False
     checkpoint.clean(water_dir)
     first, last = scene.model.scene.frames
     resume = _resume_frame(water_dir, scene)
-    writer.write_manifest(build_manifest(scene, solver))
+    sync = BackgroundSync()
+    try:
+        return _run(scene, solver, writer, water_dir, sync, resume, quiet, strict,
+                    checkpoint.Schedule(first, last, every, seconds))
+    finally:
+        sync.wait()  # every frame and checkpoint durable and in place before returning
+
+
+def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule):
+    first, last = schedule.first, schedule.last
     started = time.perf_counter()
     if resume is None:
+        failures = FailureLog()
+        writer.write_manifest(build_manifest(scene, solver, failures))
         solver.initialize()
-        writer.write_frame(first, solver.frame_arrays(), frame_meta(solver, [], 0.0))
-        checkpoint.write(water_dir, first, solver)
+        writer.write_frame(first, solver.frame_arrays(), frame_meta(solver, None, 0.0), opener=sync.open)
+        if first == last:
+            checkpoint.write(water_dir, first, solver, {"failures": failures.as_dict()}, sync)
         resume = first
     else:
-        checkpoint.restore(water_dir, resume, solver)
+        failures = FailureLog(checkpoint.restore(water_dir, resume, solver).get("failures"))
+        writer.write_manifest(build_manifest(scene, solver, failures))
     bar = tqdm(total=last - first, initial=min(resume, last) - first, unit="frame", disable=quiet,
                desc=f"sim {scene.model.scene.name}", dynamic_ncols=True, leave=True)
-    for frame in range(resume + 1, last + 1):
-        t0 = time.perf_counter()
-        stats = solver.advance_frame()
-        seconds = time.perf_counter() - t0
-        writer.write_frame(frame, solver.frame_arrays(), frame_meta(solver, stats, seconds))
-        checkpoint.write(water_dir, frame, solver)
-        iters = [s.pressure_iterations for s in stats]
-        bar.set_postfix_str(f"frame {frame} | {len(stats)} substeps | {len(solver.particles):,} particles"
-                            f" | pcg {max(iters)} it | {seconds:.2f} s/frame")
-        bar.update(1)
-    bar.close()
+    frame_stats, timings = [], []
+    try:
+        for frame in range(resume + 1, last + 1):
+            t0 = time.perf_counter()
+            stats = solver.advance_frame()
+            t1 = time.perf_counter()
+            writer.write_frame(frame, solver.frame_arrays(), frame_meta(solver, stats, t1 - t0),
+                               opener=sync.open)
+            failed = failures.record(frame, stats)
+            if failed:  # the running totals, after the frame in the write order
+                writer.write_manifest(build_manifest(scene, solver, failures), opener=sync.open)
+                bar.write(f"foamfx sim: warning: {failure_message(frame, stats, scene.model.solver)}",
+                          file=sys.stderr)
+            t2 = time.perf_counter()
+            if (failed and strict) or schedule.due(frame):
+                checkpoint.write(water_dir, frame, solver, {"failures": failures.as_dict()}, sync)
+                schedule.written()
+            t3 = time.perf_counter()
+            frame_stats.append(stats)
+            timings.append({"frame": frame, "simulate_s": t1 - t0, "write_s": t2 - t1,
+                            "checkpoint_s": t3 - t2})
+            iters = [s.pressure_iterations for s in stats]
+            bar.set_postfix_str(f"frame {frame} | {len(stats)} substeps | {len(solver.particles):,} particles"
+                                f" | pcg {max(iters)} it | {t1 - t0:.2f} s/frame"
+                                + (f" | {failures.frames} failed frames" if failures.frames else ""))
+            bar.update(1)
+            if failed and strict:
+                raise NumericalError(f"{writer.folder / cache_io.frame_filename(frame)}: --strict: "
+                                     f"{failure_message(frame, stats, scene.model.solver)}")
+    finally:
+        bar.close()
+    t_wait = time.perf_counter()
+    sync.wait()
     return {"out": str(water_dir), "frames": (first, last), "resumed_from": resume,
-            "particles": len(solver.particles), "seconds": time.perf_counter() - started}
+            "particles": len(solver.particles), "seconds": time.perf_counter() - started,
+            "failures": failures.as_dict(), "frame_stats": frame_stats, "timings": timings,
+            "final_sync_s": time.perf_counter() - t_wait}
