@@ -1,12 +1,24 @@
 """Water solver benchmark: the 3D dam break at N^3 (issue #2's reference scene).
 
 1 x 1 x 1 m closed box of N^3 cells, water x in [0, 0.5], y in [0, 0.5],
-z in [0, 1], 8 particles per cell, FLIP ratio 0.95, CFL 5 with 1-6 substeps,
-10 frames at 30 fps (houdini_style_scenes/dam_break.toml). Each size runs in
-its own process, once without and once with the angular-momentum stage, after
-a small warm-up that compiles every kernel. Reported per substep: seconds by
-stage (medians over substeps), PCG iterations, particle-substeps per second,
-and the peak resident memory the run added on top of the warmed-up process.
+z in [0, 1], 8 particles per cell, FLIP ratio 0.95, CFL 5, 30 fps
+(houdini_style_scenes/dam_break.toml), 10 frames by default. Each size runs
+in its own process, once without and once with the angular-momentum stage,
+after a small warm-up that compiles every kernel, through the same path as
+``foamfx sim`` (:func:`foamfx.solver.run.simulate`: cache frames written,
+checkpoints on the scene's schedule, into a temporary folder).
+
+Rows per size:
+
+- per substep (one without, one with the angular stage): seconds by stage
+  (medians over substeps), PCG iterations, particle-substeps per second;
+- ``whole frame`` (the run with the angular stage, the default scene): wall
+  seconds per simulated frame with the cache write and the amortised
+  checkpoint included (the fsync that overlaps the next frame included, as
+  is the wait for the last one), and their share of it.
+
+Peak resident memory is what the run added on top of the warmed-up process,
+the write path included; ``disk_bytes_per_particle`` is the frame file's size.
 """
 
 import json
@@ -15,6 +27,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -35,6 +48,7 @@ def add_arguments(parser):
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128], help="N of the N^3 grid")
     parser.add_argument("--frames", type=int, default=10, help="frames to simulate (30 fps)")
     parser.add_argument("--no-angular", action="store_true", help="skip the runs with angular momentum")
+    parser.add_argument("--checkpoint-every", type=int, help="frames between checkpoints (default: the scene's)")
 
 
 def rss_mib():
@@ -45,12 +59,13 @@ def rss_mib():
     return float("nan")
 
 
-def worker(size, frames, angular):
+def worker(size, frames, angular, checkpoint_every=None):
     """Run in a child process; prints one JSON line."""
     sys.path.insert(0, str(ROOT / "tests"))
     from helpers import scene_with
 
     from foamfx.solver.flip import FlipSolver
+    from foamfx.solver.run import simulate
 
     warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}))
     warm.initialize()
@@ -60,17 +75,13 @@ def worker(size, frames, angular):
     resource_base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     scene = scene_with(SCENE, None, domain={"resolution": size}, scene={"frames": [1, frames + 1]},
                        angular={"enabled": angular})
-    t0 = time.perf_counter()
-    solver = FlipSolver(scene)
-    solver.initialize()
-    setup = time.perf_counter() - t0
-    substeps = []
-    for _ in range(frames):
-        substeps += solver.advance_frame()
+    with tempfile.TemporaryDirectory(prefix="foamfx-bench-") as out:
+        summary = simulate(scene, out, quiet=True, checkpoint_every=checkpoint_every)
+        frame_bytes = os.path.getsize(Path(out) / "water" / "frame_000002.npz")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    n = len(solver.particles)
-    row = {"N": size, "angular": angular, "particles": n, "substeps": len(substeps),
-           "setup_s": setup}
+    substeps = [s for frame in summary["frame_stats"] for s in frame]
+    n = summary["particles"]
+    row = {"N": size, "angular": angular, "stage": "substep", "particles": n, "substeps": len(substeps)}
     totals = [sum(s.seconds.values()) for s in substeps]
     row["substep_s"] = statistics.median(totals)
     for group, stages in GROUPS.items():
@@ -81,6 +92,17 @@ def worker(size, frames, angular):
     row["peak_mib"] = peak
     added = max(peak, resource_base) - base
     row["bytes_per_particle"] = added * 2**20 / n
+    timings = summary["timings"]
+    simulated = sum(t["simulate_s"] for t in timings)
+    written = sum(t["write_s"] for t in timings)
+    checkpointed = sum(t["checkpoint_s"] for t in timings) + summary["final_sync_s"]
+    whole = simulated + written + checkpointed
+    row["frame"] = {"frames": len(timings), "frame_s": whole / len(timings),
+                    "simulate_s": simulated / len(timings), "write_s": written / len(timings),
+                    "checkpoint_s": checkpointed / len(timings),
+                    "checkpoints": sum(1 for t in timings if t["checkpointed"]),
+                    "write_share": (written + checkpointed) / whole,
+                    "disk_bytes_per_particle": frame_bytes / n}
     print(json.dumps(row))
 
 
@@ -88,19 +110,26 @@ def run(args):
     rows = []
     for size in args.sizes:
         for angular in ([False] if args.no_angular else [False, True]):
-            cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames), str(int(angular))]
+            cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames), str(int(angular)),
+                   str(args.checkpoint_every or 0)]
             out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
             if out.returncode != 0:
                 raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        frame = {"N": size, "angular": rows[-1]["angular"], "stage": "whole frame",
+                 "particles": rows[-1]["particles"], **rows[-1]["frame"],
+                 "bytes_per_particle": rows[-1]["bytes_per_particle"]}
+        for r in rows[-2:]:
+            r.pop("frame", None)
         if not args.no_angular:
             # issue #3's measure: the stage's cost per substep over the substep without it;
             # added_share also counts what the stage costs the other stages (cache, memory)
             without, with_am = rows[-2], rows[-1]
             with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
             with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
+        rows.append(frame)
     return rows
 
 
 if __name__ == "__main__":
-    worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])))
+    worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), int(sys.argv[4]) or None)

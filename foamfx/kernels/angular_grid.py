@@ -27,6 +27,7 @@ forces N, torque N m, angular momentum kg m^2/s.
 import math
 import time
 
+import numba
 import numpy as np
 
 from foamfx._jit import njit_parallel, prange
@@ -42,6 +43,14 @@ MAX_CELLS = 1 << 27
 
 #: Values per lattice node: F (3), M (3), rho (1), R (3).
 NODE_VALUES = 10
+
+#: Parallel loop iterations handed to a thread at a time (x slabs of the node
+#: sums, (x, y) rows of the gather). Without it each thread gets one equal
+#: share of the box, and the thread with the most water sets the time: 62 % of
+#: the particles sit in one half of the 128^3 dam break after 10 frames. Which
+#: thread takes an iteration does not change any result.
+SCATTER_CHUNK = 1
+GATHER_CHUNK = 16
 
 #: The two passes are chains of multiply-adds; letting LLVM fuse them (one
 #: rounding instead of two, nothing reordered) made them 10-15 % faster.
@@ -168,14 +177,19 @@ def node_moments(x, v_after, v_before, dv_ext, scale, cell_start, sorted_dims, o
     before_stride = 1 if v_before.shape[0] > 1 else 0
     ext_stride = 1 if dv_ext.shape[0] > 1 else 0
     ny, nz = cy + 1, cz + 1
-    for node in prange(nodes_out.shape[0]):
-        for a in range(NODE_VALUES):
-            nodes_out[node, a] = 0.0
     nslabs = (cx + 1) // 2
     for colour in range(2):
         for half in prange((nslabs - colour + 1) // 2):
             slab = 2 * half + colour
             end = min(2 * slab + 2, cx)  # cells [2 slab, end), node planes [2 slab, end]
+            # zero the node planes first touched here, just before the slab adds to them (they
+            # stay in cache): an even slab all of its planes, an odd one its middle plane and,
+            # at the end of the box, its last
+            first_plane = 2 * slab + colour
+            last_plane = end if (colour == 0 or slab + 1 >= nslabs) else 2 * slab + 1
+            for node in range(first_plane * ny * nz, (last_plane + 1) * ny * nz):
+                for a in range(NODE_VALUES):
+                    nodes_out[node, a] = 0.0
             # per particle of a cell: t (position in the cell, units of s), f, t x f
             buf = np.empty((64, 9))
             for ci in range(2 * slab, end):
@@ -392,12 +406,15 @@ class _Box:
         return int(np.prod(self.cdims + 1))
 
     def scatter(self, x, v_after, v_before, dv_ext, scale, nodes):
-        node_moments(x, v_after, v_before, dv_ext, scale, self.cell_start, self.sorted_dims,
-                     self.offset, self.lo, self.cdims, self.origin, 1.0 / self.s, self.s, nodes)
+        # slabs handed out one at a time: the water is rarely spread evenly along x
+        with numba.parallel_chunksize(SCATTER_CHUNK):
+            node_moments(x, v_after, v_before, dv_ext, scale, self.cell_start, self.sorted_dims,
+                         self.offset, self.lo, self.cdims, self.origin, 1.0 / self.s, self.s, nodes)
 
     def gather(self, x, nodes, dt, decay, L):
-        return accumulate_torque(x, self.cell_start, self.sorted_dims, self.offset, self.lo,
-                                 self.cdims, self.origin, 1.0 / self.s, nodes, self.s, dt, decay, L)
+        with numba.parallel_chunksize(GATHER_CHUNK):
+            return accumulate_torque(x, self.cell_start, self.sorted_dims, self.offset, self.lo,
+                                     self.cdims, self.origin, 1.0 / self.s, nodes, self.s, dt, decay, L)
 
 
 def _check_lattice_size(cdims, s, n):

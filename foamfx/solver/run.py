@@ -275,13 +275,14 @@ def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule
                 bar.write(f"foamfx sim: warning: {failure_message(frame, stats, scene.model.solver)}",
                           file=sys.stderr)
             t2 = time.perf_counter()
-            if (failed and strict) or schedule.due(frame):
+            saved = (failed and strict) or schedule.due(frame)
+            if saved:
                 checkpoint.write(water_dir, frame, solver, {"failures": failures.as_dict()}, sync)
                 schedule.written()
             t3 = time.perf_counter()
             frame_stats.append(stats)
             timings.append({"frame": frame, "simulate_s": t1 - t0, "write_s": t2 - t1,
-                            "checkpoint_s": t3 - t2})
+                            "checkpoint_s": t3 - t2, "checkpointed": saved})
             iters = [s.pressure_iterations for s in stats]
             bar.set_postfix_str(f"frame {frame} | {len(stats)} substeps | {len(solver.particles):,} particles"
                                 f" | pcg {max(iters)} it | {t1 - t0:.2f} s/frame"
