@@ -49,6 +49,9 @@ def add_arguments(parser):
     parser.add_argument("--frames", type=int, default=10, help="frames to simulate (30 fps)")
     parser.add_argument("--no-angular", action="store_true", help="skip the runs with angular momentum")
     parser.add_argument("--checkpoint-every", type=int, help="frames between checkpoints (default: the scene's)")
+    parser.add_argument("--speeds", action="store_true",
+                        help="instead: the substeps the dam break needs (uncapped, no angular stage, "
+                             "nothing written), one row per size; use --frames 60 for its 2 s")
 
 
 def rss_mib():
@@ -106,7 +109,48 @@ def worker(size, frames, angular, checkpoint_every=None):
     print(json.dumps(row))
 
 
+CAPS = (6, 8, 12, 16)
+
+
+def speeds_worker(size, frames):
+    """Run in a child process: the dam break with max_substeps lifted; prints one JSON line."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    import numpy as np
+    from helpers import scene_with
+
+    from foamfx.solver.flip import FlipSolver
+
+    scene = scene_with(SCENE, None, domain={"resolution": size}, scene={"frames": [1, frames + 1]},
+                       angular={"enabled": False}, solver={"max_substeps": 10_000})
+    solver = FlipSolver(scene)
+    solver.initialize()
+    needed, speeds, tails, seconds = [], [], [], []
+    for _ in range(frames):
+        stats = solver.advance_frame()
+        needed.append(stats.substeps_needed)
+        speeds.append(stats.max_speed)
+        seconds += [sum(s.seconds.values()) for s in stats]
+        v = solver.particles.v
+        tails.append(float(np.sqrt(np.percentile(np.einsum("ij,ij->i", v, v), 99.99))))
+    worst = int(np.argmax(speeds))
+    row = {"N": size, "frames": frames, "particles": len(solver.particles), "max_speed": max(speeds),
+           "at_frame": worst + 2, "p9999_speed": max(tails), "max_needed": max(needed),
+           "substeps": sum(needed), "substep_s": statistics.median(seconds)}
+    for cap in CAPS:
+        row[f"frames_over_{cap}"] = sum(1 for n in needed if n > cap)
+    print(json.dumps(row))
+
+
 def run(args):
+    if args.speeds:
+        rows = []
+        for size in args.sizes:
+            cmd = [sys.executable, "-m", "benchmarks.water", "speeds", str(size), str(args.frames)]
+            out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
+            if out.returncode != 0:
+                raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        return rows
     rows = []
     for size in args.sizes:
         for angular in ([False] if args.no_angular else [False, True]):
@@ -132,4 +176,7 @@ def run(args):
 
 
 if __name__ == "__main__":
-    worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), int(sys.argv[4]) or None)
+    if sys.argv[1] == "speeds":
+        speeds_worker(int(sys.argv[2]), int(sys.argv[3]))
+    else:
+        worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), int(sys.argv[4]) or None)

@@ -44,42 +44,59 @@ def atomic_open(path, mode="wb"):
 
 
 class BackgroundSync:
-    """Atomic writes whose ``fsync`` and rename run on a background thread, in order.
+    """Atomic writes finished on a background thread, in the order they were made.
 
-    ``with sync.open(path) as f`` writes a temporary file as :func:`atomic_open`
-    does, but returns once the bytes are in the page cache: a worker thread
-    then fsyncs it and renames it over ``path``, in the order the files were
-    written, and runs the optional ``then`` callable after the rename. A file
-    therefore appears only complete and durable, and never before one written
-    earlier. The caller waits for the disk only in :meth:`wait` (or when more
-    than ``depth`` files are pending). A kill loses the files still pending (their
-    temporaries are removed by :func:`remove_stale_temporaries`); an error of
-    the worker is raised by the next :meth:`open` or :meth:`wait`.
+    :meth:`write` hands over a function that fills the file; :meth:`open`
+    fills it on the calling thread. Either way a worker thread then fsyncs the
+    temporary file, renames it over its target and runs the optional ``then``
+    callable: a file appears only complete and durable, and never before one
+    written earlier. The caller waits for the disk only in :meth:`wait` or when
+    ``depth`` files are already pending. A kill loses the files still pending
+    (their temporaries are removed by :func:`remove_stale_temporaries`); an
+    error of the worker is raised by the next call.
+
+    The worker runs Python code, so while the caller sits in a numba kernel
+    (which holds the GIL) it only gets on inside the GIL-free parts (zlib's
+    CRC, the ``write`` and ``fsync`` system calls): enough to overlap a frame's
+    writing with the next frame's simulation.
     """
 
-    def __init__(self, depth=2):
+    def __init__(self, depth=1):
         self._pending = queue.Queue(maxsize=depth)
         self._error = None
         self._serial = itertools.count()  # two pending writes of one path need two temporaries
         self._thread = threading.Thread(target=self._work, name="foamfx-sync", daemon=True)
         self._thread.start()
 
-    @contextlib.contextmanager
-    def open(self, path, mode="wb", then=None):
-        self._raise()
+    def _temporary(self, path):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.{os.getpid()}-{next(self._serial)}.tmp{path.suffix}")
+        return path, path.with_name(f".{path.stem}.{os.getpid()}-{next(self._serial)}.tmp{path.suffix}")
+
+    def write(self, path, fill, mode="wb", then=None):
+        """Write ``path`` in the background: ``fill(f)`` writes the content into the open file.
+
+        Whatever ``fill`` reads must not change until the file is written.
+        """
+        self._raise()
+        path, tmp = self._temporary(path)
+        self._pending.put((tmp, path, fill, mode, then))
+
+    @contextlib.contextmanager
+    def open(self, path, mode="wb", then=None):
+        """Fill the file here (``with sync.open(path) as f``); fsync and rename in the background."""
+        self._raise()
+        path, tmp = self._temporary(path)
         try:
             with open(tmp, mode) as f:
                 yield f
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        self._pending.put((tmp, path, then))
+        self._pending.put((tmp, path, None, mode, then))
 
     def wait(self):
-        """Block until every file written so far is durable and in place."""
+        """Block until every file handed over so far is durable and in place."""
         self._pending.join()
         self._raise()
 
@@ -90,9 +107,12 @@ class BackgroundSync:
 
     def _work(self):
         while True:
-            tmp, path, then = self._pending.get()
+            tmp, path, fill, mode, then = self._pending.get()
             try:
                 if self._error is None:
+                    if fill is not None:
+                        with open(tmp, mode) as f:
+                            fill(f)
                     _fsync_file(tmp)
                     os.replace(tmp, path)
                     if then is not None:
@@ -103,6 +123,8 @@ class BackgroundSync:
                 if tmp.exists():
                     with contextlib.suppress(OSError):
                         tmp.unlink()
+                # drop the arrays ``fill`` holds now, not when the next file arrives
+                del tmp, path, fill, mode, then
                 self._pending.task_done()
 
 

@@ -118,8 +118,8 @@ class CacheWriter:
         self.folder.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(self.folder)
 
-    def write_manifest(self, manifest, opener=atomic_open):
-        """Write manifest.json atomically (``opener``: as for :meth:`write_frame`)."""
+    def write_manifest(self, manifest, sync=None):
+        """Write manifest.json atomically (``sync``: as for :meth:`write_frame`)."""
         manifest = dict(manifest)
         manifest.setdefault("format_version", FORMAT_VERSION)
         manifest["attributes"] = {
@@ -127,17 +127,22 @@ class CacheWriter:
                      "description": a.description}
             for a in self.attributes.values()
         }
-        with opener(self.folder / MANIFEST, "w") as f:
-            f.write(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+        if sync is None:
+            with atomic_open(self.folder / MANIFEST, "w") as f:
+                f.write(text)
+        else:
+            sync.write(self.folder / MANIFEST, lambda f: f.write(text), mode="w")
 
-    def write_frame(self, frame, arrays, meta=None, opener=atomic_open):
+    def write_frame(self, frame, arrays, meta=None, sync=None):
         """Write ``frame`` atomically. ``arrays`` holds every declared attribute.
 
         Arrays are cast to the declared dtype (float32 for exports); a missing
-        or extra attribute, a wrong length or a NaN/Inf is refused. ``opener``
-        is :func:`foamfx.atomic.atomic_open` or the ``open`` of a
-        :class:`foamfx.atomic.BackgroundSync` (the solver's: the fsync then
-        overlaps the next frame's simulation).
+        or extra attribute, a wrong length or a NaN/Inf is refused. With a
+        :class:`foamfx.atomic.BackgroundSync` (the solver's) the file is written
+        and fsynced on its thread, overlapping the next frame's simulation; the
+        arrays handed over must then not change in place until it is written
+        (the casts are copies; pass an array already of its dtype as a copy).
         """
         path = self.folder / frame_filename(frame)
         missing = set(self.attributes) - set(arrays)
@@ -157,8 +162,11 @@ class CacheWriter:
         meta["frame"] = int(frame)
         meta["count"] = int(n or 0)
         out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
-        with opener(path) as f:
-            np.savez(f, **out)
+        if sync is None:
+            with atomic_open(path) as f:
+                np.savez(f, **out)
+        else:
+            sync.write(path, lambda f: np.savez(f, **out))
         return path
 
 

@@ -201,6 +201,20 @@ def failure_message(frame, stats, params):
     return f"frame {frame}: " + "; ".join(parts) if parts else None
 
 
+def _frame_arrays(solver):
+    """The cache attributes of the solver's state as arrays the background writer owns.
+
+    The writer's casts (float64 -> float32) make copies; an attribute the solver
+    already keeps in its cache dtype (id, acceleration) is copied here, since the
+    next substep changes the solver's own arrays while the frame is being written.
+    """
+    arrays = solver.frame_arrays()
+    for name, a in arrays.items():
+        if np.asarray(a).dtype == np.dtype(cache_io.WATER_ATTRIBUTES[name].dtype):
+            arrays[name] = np.array(a)
+    return arrays
+
+
 def _interval(name, value, default, minimum):
     value = default if value is None else value
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= minimum):
@@ -252,7 +266,7 @@ def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule
         failures = FailureLog()
         writer.write_manifest(build_manifest(scene, solver, failures))
         solver.initialize()
-        writer.write_frame(first, solver.frame_arrays(), frame_meta(solver, None, 0.0), opener=sync.open)
+        writer.write_frame(first, _frame_arrays(solver), frame_meta(solver, None, 0.0), sync=sync)
         if first == last:
             checkpoint.write(water_dir, first, solver, {"failures": failures.as_dict()}, sync)
         resume = first
@@ -267,11 +281,10 @@ def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule
             t0 = time.perf_counter()
             stats = solver.advance_frame()
             t1 = time.perf_counter()
-            writer.write_frame(frame, solver.frame_arrays(), frame_meta(solver, stats, t1 - t0),
-                               opener=sync.open)
+            writer.write_frame(frame, _frame_arrays(solver), frame_meta(solver, stats, t1 - t0), sync=sync)
             failed = failures.record(frame, stats)
             if failed:  # the running totals, after the frame in the write order
-                writer.write_manifest(build_manifest(scene, solver, failures), opener=sync.open)
+                writer.write_manifest(build_manifest(scene, solver, failures), sync=sync)
                 bar.write(f"foamfx sim: warning: {failure_message(frame, stats, scene.model.solver)}",
                           file=sys.stderr)
             t2 = time.perf_counter()
