@@ -1,7 +1,7 @@
 """Water solver benchmark: the 3D dam break at N^3 (issue #2's reference scene).
 
 1 x 1 x 1 m closed box of N^3 cells, water x in [0, 0.5], y in [0, 0.5],
-z in [0, 1], 8 particles per cell, FLIP ratio 0.95, CFL 5, 30 fps
+z in [0, 1], 8 particles per cell, FLIP ratio 0.95, CFL 5, 1-12 substeps, 30 fps
 (houdini_style_scenes/dam_break.toml), 10 frames by default. Each size runs
 in its own process, once without and once with the angular-momentum stage,
 after a small warm-up that compiles every kernel, through the same path as

@@ -121,7 +121,7 @@ class SolverSection(_Model):
     flip_ratio: float = Field(0.0, ge=0, le=1)  # share of FLIP's incremental update in the velocity
     cfl: float = Field(5.0, gt=0)
     min_substeps: int = Field(1, ge=1)
-    max_substeps: int = Field(6, ge=1)
+    max_substeps: int = Field(12, ge=1)  # docs/solver.md, "max_substeps": the measurements behind 12
     particles_per_cell: Literal[8] = 8
     seed_jitter: float = Field(0.3, ge=0, le=1)  # random offset, as a fraction of a cell octant
     gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2

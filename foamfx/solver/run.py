@@ -17,6 +17,7 @@ and with ``strict=True`` stop the run after that frame is written
 (NumericalError, exit status 3).
 """
 
+import contextlib
 import hashlib
 import json
 import math
@@ -255,8 +256,12 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     try:
         return _run(scene, solver, writer, water_dir, sync, resume, quiet, strict,
                     checkpoint.Schedule(first, last, every, seconds))
-    finally:
-        sync.wait()  # every frame and checkpoint durable and in place before returning
+    except BaseException:
+        # keep what is finished (a frame written before the error, --strict's checkpoint),
+        # and report the error that stopped the run, not a later one of the writer
+        with contextlib.suppress(Exception):
+            sync.wait()
+        raise
 
 
 def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule):

@@ -18,12 +18,6 @@ def substeps_needed(max_speed, dx, frame_dt, cfl, gravity_magnitude=0.0):
     return max(1, math.ceil(frame_dt * speed / (cfl * dx)))
 
 
-def substep_count(max_speed, dx, frame_dt, cfl, min_substeps, max_substeps, gravity_magnitude=0.0):
-    """:func:`substeps_needed` clamped to [min_substeps, max_substeps]."""
-    n = substeps_needed(max_speed, dx, frame_dt, cfl, gravity_magnitude)
-    return int(min(max(n, min_substeps), max_substeps))
-
-
 def cells_per_substep(max_speed, dx, frame_dt, substeps, gravity_magnitude=0.0):
     """Cells the fastest particle may cross per substep when a frame takes ``substeps``."""
     return frame_dt * (max_speed + gravity_magnitude * frame_dt) / (substeps * dx)
