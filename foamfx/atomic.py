@@ -77,10 +77,14 @@ class BackgroundSync:
         """Write ``path`` in the background: ``fill(f)`` writes the content into the open file.
 
         Whatever ``fill`` reads must not change until the file is written.
+        Returns a :class:`threading.Event` set once the worker is done with it
+        (written, or failed: the next call raises the error).
         """
         self._raise()
         path, tmp = self._temporary(path)
-        self._pending.put((tmp, path, fill, mode, then))
+        done = threading.Event()
+        self._pending.put((tmp, path, fill, mode, then, done))
+        return done
 
     @contextlib.contextmanager
     def open(self, path, mode="wb", then=None):
@@ -93,7 +97,7 @@ class BackgroundSync:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        self._pending.put((tmp, path, None, mode, then))
+        self._pending.put((tmp, path, None, mode, then, None))
 
     def wait(self):
         """Block until every file handed over so far is durable and in place."""
@@ -107,7 +111,7 @@ class BackgroundSync:
 
     def _work(self):
         while True:
-            tmp, path, fill, mode, then = self._pending.get()
+            tmp, path, fill, mode, then, done = self._pending.get()
             try:
                 if self._error is None:
                     if fill is not None:
@@ -123,8 +127,10 @@ class BackgroundSync:
                 if tmp.exists():
                     with contextlib.suppress(OSError):
                         tmp.unlink()
+                if done is not None:
+                    done.set()
                 # drop the arrays ``fill`` holds now, not when the next file arrives
-                del tmp, path, fill, mode, then
+                del tmp, path, fill, mode, then, done
                 self._pending.task_done()
 
 

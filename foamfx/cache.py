@@ -142,7 +142,8 @@ class CacheWriter:
         :class:`foamfx.atomic.BackgroundSync` (the solver's) the file is written
         and fsynced on its thread, overlapping the next frame's simulation; the
         arrays handed over must then not change in place until it is written
-        (the casts are copies; pass an array already of its dtype as a copy).
+        (the casts are copies; pass an array already of its dtype as a copy), and
+        the return value is the :class:`threading.Event` set once it is (else the path).
         """
         path = self.folder / frame_filename(frame)
         missing = set(self.attributes) - set(arrays)
@@ -165,9 +166,8 @@ class CacheWriter:
         if sync is None:
             with atomic_open(path) as f:
                 np.savez(f, **out)
-        else:
-            sync.write(path, lambda f: np.savez(f, **out))
-        return path
+            return path
+        return sync.write(path, lambda f: np.savez(f, **out))
 
 
 class Frame:

@@ -372,14 +372,19 @@ class FlipSolver:
 
     # -- outputs ----------------------------------------------------------------------------------
 
-    def omega(self):
+    def omega(self, out=None):
+        """Angular velocity (n, 3), rad/s, into ``out`` (float64 or float32) when given."""
         p = self.particles
         if self.angular is None:
-            return np.zeros_like(p.L)
-        return self.angular.omega(p.L, p.C)
+            if out is None:
+                return np.zeros_like(p.L)
+            out[...] = 0.0
+            return out
+        return self.angular.omega(p.L, p.C, out=out)
 
-    def frame_arrays(self):
-        """The cache attributes of the current state (cast to float32 by the writer)."""
+    def frame_arrays(self, omega_out=None):
+        """The cache attributes of the current state (cast to float32 by the writer);
+        omega is computed into ``omega_out`` when given."""
         p = self.particles
-        return {"id": p.id, "position": p.x, "velocity": p.v, "omega": self.omega(),
+        return {"id": p.id, "position": p.x, "velocity": p.v, "omega": self.omega(omega_out),
                 "angular_momentum": p.L, "acceleration": p.d}

@@ -202,18 +202,41 @@ def failure_message(frame, stats, params):
     return f"frame {frame}: " + "; ".join(parts) if parts else None
 
 
-def _frame_arrays(solver):
-    """The cache attributes of the solver's state as arrays the background writer owns.
+class FrameSnapshot:
+    """The cache attributes of the solver's state, copied into arrays kept from frame to frame.
 
-    The writer's casts (float64 -> float32) make copies; an attribute the solver
-    already keeps in its cache dtype (id, acceleration) is copied here, since the
-    next substep changes the solver's own arrays while the frame is being written.
+    The background writer reads them while the next frame simulates, so they
+    must be copies; reusing them rather than allocating each frame saves the
+    page faults of fresh memory (1.2 s a frame of the 1.5 s the writing cost at
+    128^3 on the development machine). :meth:`take` waits until the previous
+    frame's file is written before it overwrites the arrays.
     """
-    arrays = solver.frame_arrays()
-    for name, a in arrays.items():
-        if np.asarray(a).dtype == np.dtype(cache_io.WATER_ATTRIBUTES[name].dtype):
-            arrays[name] = np.array(a)
-    return arrays
+
+    def __init__(self, attributes):
+        self.attributes = attributes
+        self._store = {}
+        self._written = None
+
+    def _array(self, name, n):
+        spec = self.attributes[name]
+        store = self._store.get(name)
+        if store is None or store.shape[0] < n:
+            store = self._store[name] = np.empty(spec.shape(n + n // 4), dtype=spec.dtype)
+        return store[:n]
+
+    def take(self, solver):
+        if self._written is not None:
+            self._written.wait()
+        n = len(solver.particles)
+        out = {name: self._array(name, n) for name in self.attributes}
+        for name, a in solver.frame_arrays(omega_out=out["omega"]).items():
+            if a is not out[name]:
+                np.copyto(out[name], a, casting="same_kind")
+        return out
+
+    def handed_over(self, written):
+        """``written``: the writer's event for the frame made of these arrays."""
+        self._written = written
 
 
 def _interval(name, value, default, minimum):
@@ -267,11 +290,13 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
 def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule):
     first, last = schedule.first, schedule.last
     started = time.perf_counter()
+    snapshot = FrameSnapshot(writer.attributes)
     if resume is None:
         failures = FailureLog()
         writer.write_manifest(build_manifest(scene, solver, failures))
         solver.initialize()
-        writer.write_frame(first, _frame_arrays(solver), frame_meta(solver, None, 0.0), sync=sync)
+        snapshot.handed_over(writer.write_frame(first, snapshot.take(solver), frame_meta(solver, None, 0.0),
+                                                sync=sync))
         if first == last:
             checkpoint.write(water_dir, first, solver, {"failures": failures.as_dict()}, sync)
         resume = first
@@ -286,7 +311,8 @@ def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule
             t0 = time.perf_counter()
             stats = solver.advance_frame()
             t1 = time.perf_counter()
-            writer.write_frame(frame, _frame_arrays(solver), frame_meta(solver, stats, t1 - t0), sync=sync)
+            snapshot.handed_over(writer.write_frame(frame, snapshot.take(solver),
+                                                    frame_meta(solver, stats, t1 - t0), sync=sync))
             failed = failures.record(frame, stats)
             if failed:  # the running totals, after the frame in the write order
                 writer.write_manifest(build_manifest(scene, solver, failures), sync=sync)
