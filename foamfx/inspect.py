@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from foamfx import cache as cache_io
+from foamfx import failures
 from foamfx.atomic import atomic_path
 from foamfx.errors import FoamfxError
 
@@ -105,11 +106,11 @@ def _cache_report(c, frame=None):
         entry = {"frame": f, "time": _number(fr.time), "count": fr.count,
                  "counts_by_type": _counts_by_type(c, fr)}
         if "failures" in fr.meta:  # a simulated water frame
-            entry["failures"] = _frame_failures(fr.meta)
+            entry["failures"] = failures.frame_failures(fr.meta)
         per_frame.append(entry)
     report["per_frame"] = per_frame
     if c.kind == "water":
-        report["failures"] = _failure_totals(c.manifest.get("failures"))
+        report["failures"] = failures.totals(c.manifest.get("failures"))
     counts = [p["count"] for p in per_frame]
     report["count"] = {"min": min(counts), "max": max(counts), "total": int(sum(counts))} if counts else {}
     report["stats_frame"] = chosen[-1] if chosen else None
@@ -118,26 +119,6 @@ def _cache_report(c, frame=None):
         fr = c[chosen[-1]]
         report["stats"] = {name: attribute_stats(fr[name]) for name in fr}
     return report
-
-
-def _frame_failures(meta):
-    """The solver failures of one water frame, from its ``__meta__``."""
-    f = meta["failures"]
-    return {"pressure_unconverged": int(f.get("pressure_unconverged", 0)),
-            "substeps_capped": bool(f.get("substeps_capped", False)),
-            "substeps": meta.get("substeps"), "substeps_needed": meta.get("substeps_needed"),
-            "max_speed": meta.get("max_speed"), "pressure_residual": meta.get("pressure_residual")}
-
-
-def _failure_totals(totals):
-    """The manifest's running failure totals (None for a cache written before they existed)."""
-    if totals is None:
-        return None
-    pressure = sorted(totals.get("pressure_unconverged_frames", []))
-    capped = sorted(totals.get("substeps_capped_frames", []))
-    return {"pressure_unconverged_substeps": int(totals.get("pressure_unconverged_substeps", 0)),
-            "pressure_unconverged_frames": pressure, "substeps_capped_frames": capped,
-            "failed_frames": len(set(pressure) | set(capped))}
 
 
 def inspect_cache(path, frame=None):
@@ -367,38 +348,6 @@ def _stats_lines(stats, indent="    "):
             for r in table]
 
 
-def _failure_summary(f):
-    if f is None:
-        return "solver failures: not recorded (cache written before foamfx counted them)"
-    if not f["failed_frames"]:
-        return "solver failures: none"
-    parts = []
-    if f["pressure_unconverged_frames"]:
-        parts.append(f"pressure solve unconverged in {f['pressure_unconverged_substeps']} substeps of "
-                     f"{_frame_list(f['pressure_unconverged_frames'])}")
-    if f["substeps_capped_frames"]:
-        parts.append(f"substeps capped at max_substeps in {_frame_list(f['substeps_capped_frames'])}")
-    return f"solver failures in {f['failed_frames']} frames: " + "; ".join(parts)
-
-
-def _frame_list(frames, shown=8):
-    head = ", ".join(str(f) for f in frames[:shown])
-    more = f", ... ({len(frames)} in all)" if len(frames) > shown else ""
-    return f"{'frame' if len(frames) == 1 else 'frames'} {head}{more}"
-
-
-def _frame_failure_note(p):
-    f = p.get("failures") if p else None
-    if not f or not (f["pressure_unconverged"] or f["substeps_capped"]):
-        return ""
-    notes = []
-    if f["pressure_unconverged"]:
-        notes.append(f"pressure unconverged in {f['pressure_unconverged']}/{f['substeps']} substeps")
-    if f["substeps_capped"]:
-        notes.append(f"needed {f['substeps_needed']} substeps, ran {f['substeps']}")
-    return "  ! " + ", ".join(notes)
-
-
 def format_report(report):
     """The text ``foamfx inspect`` prints for a report of :func:`inspect_path`."""
     lines = []
@@ -410,10 +359,10 @@ def format_report(report):
             lines.append(f"  frames {fr['first']}..{fr['last']} ({fr['count']} frames"
                          + (f", missing {fr['missing']})" if fr["missing"] else ")"))
             if "failures" in c:
-                lines.append("  " + _failure_summary(c["failures"]))
+                lines.append("  " + failures.summary_line(c["failures"]))
             per = c["per_frame"]
             # long caches: the first and last five frames, and every frame with a solver failure
-            keep = [len(per) <= 20 or i < 5 or i >= len(per) - 5 or bool(_frame_failure_note(p))
+            keep = [len(per) <= 20 or i < 5 or i >= len(per) - 5 or bool(failures.frame_note(p))
                     for i, p in enumerate(per)]
             for i, p in enumerate(per):
                 if not keep[i]:
@@ -422,7 +371,7 @@ def format_report(report):
                     continue
                 types = ", ".join(f"{k} {v}" for k, v in p["counts_by_type"].items())
                 lines.append(f"    frame {p['frame']:>6}  t {_fmt(p['time']):>8} s  {p['count']:>9} particles"
-                             f"  ({types}){_frame_failure_note(p)}")
+                             f"  ({types}){failures.frame_note(p)}")
             if c["stats"]:
                 lines.append(f"  attributes at frame {c['stats_frame']}:")
                 lines += _stats_lines(c["stats"])

@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from foamfx import __version__
 from foamfx import cache as cache_io
+from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
 from foamfx.frames import parse_frames as parse_frame_range
 from foamfx.errors import CacheError, NumericalError, SceneError
@@ -133,35 +134,6 @@ def _resume_frame(water_dir, scene):
         if k <= last and frames.issuperset(range(first, k + 1)):
             return k
     return None
-
-
-class FailureLog:
-    """Running totals of solver failures over a cache's frames (the manifest's ``failures``)."""
-
-    def __init__(self, totals=None):
-        totals = totals or {}
-        self.pressure_substeps = int(totals.get("pressure_unconverged_substeps", 0))
-        self.pressure_frames = list(totals.get("pressure_unconverged_frames", []))
-        self.capped_frames = list(totals.get("substeps_capped_frames", []))
-
-    def record(self, frame, stats):
-        """Count the failures of ``frame`` (FrameStats); True when there were any."""
-        unconverged = stats.pressure_unconverged
-        if unconverged:
-            self.pressure_substeps += unconverged
-            self.pressure_frames.append(int(frame))
-        if stats.substeps_capped:
-            self.capped_frames.append(int(frame))
-        return bool(unconverged or stats.substeps_capped)
-
-    def as_dict(self):
-        return {"pressure_unconverged_substeps": self.pressure_substeps,
-                "pressure_unconverged_frames": list(self.pressure_frames),
-                "substeps_capped_frames": list(self.capped_frames)}
-
-    @property
-    def frames(self):
-        return len(set(self.pressure_frames) | set(self.capped_frames))
 
 
 def frame_meta(solver, stats, seconds):
