@@ -12,6 +12,9 @@ Rows per size:
 
 - per substep (one without, one with the angular stage): seconds by stage
   (medians over substeps), PCG iterations, particle-substeps per second;
+  ``angular_share`` is the stage over the median substep of the run without
+  it (issue #3's measure), ``angular_over_rest`` the stage over the rest of
+  the same substeps (median), which the load of a shared machine moves less;
 - ``whole frame`` (the run with the angular stage, the default scene): wall
   seconds per simulated frame with the cache write and the amortised
   checkpoint included (the fsync that overlaps the next frame included, as
@@ -90,6 +93,9 @@ def worker(size, frames, angular, checkpoint_every=None):
     for group, stages in GROUPS.items():
         row[f"{group}_s"] = statistics.median(sum(s.seconds.get(k, 0.0) for k in stages) for s in substeps)
     row["pcg_iters"] = statistics.median(s.pressure_iterations for s in substeps)
+    if angular:  # the stage over the rest of the same substep: free of the noise between two processes
+        row["angular_over_rest"] = statistics.median(
+            s.seconds["angular"] / (sum(s.seconds.values()) - s.seconds["angular"]) for s in substeps)
     row["us_per_particle_substep"] = 1e6 * row["substep_s"] / n
     row["particles_per_s"] = n / row["substep_s"]
     row["peak_mib"] = peak
