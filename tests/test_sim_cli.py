@@ -11,7 +11,7 @@ import pytest
 
 import foamfx
 from foamfx.solver import checkpoint
-from helpers import ROOT, SCENES, foamfx_cli
+from helpers import ROOT, SCENES, foamfx_cli, needs_threads
 
 DAM = SCENES / "dam_break.toml"
 
@@ -151,6 +151,16 @@ def test_resume_needs_every_frame_up_to_its_checkpoint(tmp_path):
     stamp = frame_2.stat().st_mtime_ns
     assert foamfx_cli("sim", *RESUME_ARGS, "--out", tmp_path).returncode == 0
     assert frame_2.stat().st_mtime_ns == stamp
+
+
+@needs_threads
+def test_one_thread_and_all_threads_write_the_same_cache(tmp_path):
+    """The whole solver (the angular stage's chunked scheduling included) and the background
+    writer: the thread count changes no byte of any array."""
+    args = [DAM, "--preset", "tiny", "--frames", "1:6", "--quiet"]
+    assert foamfx_cli("sim", *args, "--out", tmp_path / "all").returncode == 0
+    assert foamfx_cli("sim", *args, "--threads", "1", "--out", tmp_path / "one").returncode == 0
+    assert_same_arrays(read_all(tmp_path / "all"), read_all(tmp_path / "one"))
 
 
 def test_checkpoint_schedule_frames_and_wall_time():
