@@ -6,7 +6,10 @@ and globbing skip them; :func:`remove_stale_temporaries` cleans up after a kill.
 """
 
 import contextlib
+import itertools
 import os
+import queue
+import threading
 from pathlib import Path
 
 
@@ -38,6 +41,97 @@ def atomic_open(path, mode="wb"):
             yield f
             f.flush()
             os.fsync(f.fileno())
+
+
+class BackgroundSync:
+    """Atomic writes finished on a background thread, in the order they were made.
+
+    :meth:`write` hands over a function that fills the file; :meth:`open`
+    fills it on the calling thread. Either way a worker thread then fsyncs the
+    temporary file, renames it over its target and runs the optional ``then``
+    callable: a file appears only complete and durable, and never before one
+    written earlier. The caller waits for the disk only in :meth:`wait` or when
+    ``depth`` files are already pending. A kill loses the files still pending
+    (their temporaries are removed by :func:`remove_stale_temporaries`); an
+    error of the worker is raised by the next call.
+
+    The worker runs Python code, so while the caller sits in a numba kernel
+    (which holds the GIL) it only gets on inside the GIL-free parts (zlib's
+    CRC, the ``write`` and ``fsync`` system calls): enough to overlap a frame's
+    writing with the next frame's simulation.
+    """
+
+    def __init__(self, depth=1):
+        self._pending = queue.Queue(maxsize=depth)
+        self._error = None
+        self._serial = itertools.count()  # two pending writes of one path need two temporaries
+        self._thread = threading.Thread(target=self._work, name="foamfx-sync", daemon=True)
+        self._thread.start()
+
+    def _temporary(self, path):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path, path.with_name(f".{path.stem}.{os.getpid()}-{next(self._serial)}.tmp{path.suffix}")
+
+    def write(self, path, fill, mode="wb", then=None):
+        """Write ``path`` in the background: ``fill(f)`` writes the content into the open file.
+
+        Whatever ``fill`` reads must not change until the file is written.
+        Returns a :class:`threading.Event` set once the worker is done with it
+        (written, or failed: the next call raises the error).
+        """
+        self._raise()
+        path, tmp = self._temporary(path)
+        done = threading.Event()
+        self._pending.put((tmp, path, fill, mode, then, done))
+        return done
+
+    @contextlib.contextmanager
+    def open(self, path, mode="wb", then=None):
+        """Fill the file here (``with sync.open(path) as f``); fsync and rename in the background."""
+        self._raise()
+        path, tmp = self._temporary(path)
+        try:
+            with open(tmp, mode) as f:
+                yield f
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        self._pending.put((tmp, path, None, mode, then, None))
+
+    def wait(self):
+        """Block until every file handed over so far is durable and in place."""
+        self._pending.join()
+        self._raise()
+
+    def _raise(self):
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _work(self):
+        while True:
+            tmp, path, fill, mode, then, done = self._pending.get()
+            try:
+                if self._error is None:
+                    if fill is not None:
+                        with open(tmp, mode) as f:
+                            fill(f)
+                    _fsync_file(tmp)
+                    os.replace(tmp, path)
+                    if then is not None:
+                        then()
+            except Exception as e:  # noqa: BLE001 - handed to the writing thread by _raise
+                self._error = e
+            finally:
+                if tmp.exists():
+                    with contextlib.suppress(OSError):
+                        tmp.unlink()
+                if done is not None:
+                    done.set()
+                # drop the arrays ``fill`` holds now, not when the next file arrives
+                del tmp, path, fill, mode, then, done
+                self._pending.task_done()
 
 
 def write_text(path, text):

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open, remove_stale_temporaries, write_text
+from foamfx.atomic import atomic_open, remove_stale_temporaries
 from foamfx.errors import CacheError, NumericalError
 
 FORMAT_VERSION = 1
@@ -118,7 +118,8 @@ class CacheWriter:
         self.folder.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(self.folder)
 
-    def write_manifest(self, manifest):
+    def write_manifest(self, manifest, sync=None):
+        """Write manifest.json atomically (``sync``: as for :meth:`write_frame`)."""
         manifest = dict(manifest)
         manifest.setdefault("format_version", FORMAT_VERSION)
         manifest["attributes"] = {
@@ -126,13 +127,23 @@ class CacheWriter:
                      "description": a.description}
             for a in self.attributes.values()
         }
-        write_text(self.folder / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+        if sync is None:
+            with atomic_open(self.folder / MANIFEST, "w") as f:
+                f.write(text)
+        else:
+            sync.write(self.folder / MANIFEST, lambda f: f.write(text), mode="w")
 
-    def write_frame(self, frame, arrays, meta=None):
+    def write_frame(self, frame, arrays, meta=None, sync=None):
         """Write ``frame`` atomically. ``arrays`` holds every declared attribute.
 
         Arrays are cast to the declared dtype (float32 for exports); a missing
-        or extra attribute, a wrong length or a NaN/Inf is refused.
+        or extra attribute, a wrong length or a NaN/Inf is refused. With a
+        :class:`foamfx.atomic.BackgroundSync` (the solver's) the file is written
+        and fsynced on its thread, overlapping the next frame's simulation; the
+        arrays handed over must then not change in place until it is written
+        (the casts are copies; pass an array already of its dtype as a copy), and
+        the return value is the :class:`threading.Event` set once it is (else the path).
         """
         path = self.folder / frame_filename(frame)
         missing = set(self.attributes) - set(arrays)
@@ -152,9 +163,11 @@ class CacheWriter:
         meta["frame"] = int(frame)
         meta["count"] = int(n or 0)
         out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
-        with atomic_open(path) as f:
-            np.savez(f, **out)
-        return path
+        if sync is None:
+            with atomic_open(path) as f:
+                np.savez(f, **out)
+            return path
+        return sync.write(path, lambda f: np.savez(f, **out))
 
 
 class Frame:

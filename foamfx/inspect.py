@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from foamfx import cache as cache_io
+from foamfx import failures
 from foamfx.atomic import atomic_path
 from foamfx.errors import FoamfxError
 
@@ -102,9 +103,14 @@ def _cache_report(c, frame=None):
     per_frame = []
     for f in chosen:
         fr = c[f]
-        per_frame.append({"frame": f, "time": _number(fr.time), "count": fr.count,
-                          "counts_by_type": _counts_by_type(c, fr)})
+        entry = {"frame": f, "time": _number(fr.time), "count": fr.count,
+                 "counts_by_type": _counts_by_type(c, fr)}
+        if "failures" in fr.meta:  # a simulated water frame
+            entry["failures"] = failures.frame_failures(fr.meta)
+        per_frame.append(entry)
     report["per_frame"] = per_frame
+    if c.kind == "water":
+        report["failures"] = failures.totals(c.manifest.get("failures"))
     counts = [p["count"] for p in per_frame]
     report["count"] = {"min": min(counts), "max": max(counts), "total": int(sum(counts))} if counts else {}
     report["stats_frame"] = chosen[-1] if chosen else None
@@ -124,7 +130,9 @@ def inspect_cache(path, frame=None):
 
     Returns ``{"type": "cache", "path", "caches": {kind: report}}``; each
     report has the frame range, per-frame particle counts by type and the
-    statistics of every attribute of ``frame`` (default: the last frame).
+    statistics of every attribute of ``frame`` (default: the last frame). A
+    water report also has the solver failures: ``failures`` (the manifest's
+    totals over the cache) and, per simulated frame, ``per_frame[i]["failures"]``.
     """
     path = Path(path)
     m = cache_io.FRAME_PATTERN.match(path.name)
@@ -359,15 +367,20 @@ def format_report(report):
                          f"dx {_fmt(c['dx'])} m")
             lines.append(f"  frames {fr['first']}..{fr['last']} ({fr['count']} frames"
                          + (f", missing {fr['missing']})" if fr["missing"] else ")"))
+            if "failures" in c:
+                lines.append("  " + failures.summary_line(c["failures"]))
             per = c["per_frame"]
-            shown = per if len(per) <= 20 else per[:5] + [None] + per[-5:]
-            for p in shown:
-                if p is None:
-                    lines.append("    ...")
+            # long caches: the first and last five frames, and every frame with a solver failure
+            keep = [len(per) <= 20 or i < 5 or i >= len(per) - 5 or bool(failures.frame_note(p))
+                    for i, p in enumerate(per)]
+            for i, p in enumerate(per):
+                if not keep[i]:
+                    if keep[i - 1]:
+                        lines.append("    ...")
                     continue
                 types = ", ".join(f"{k} {v}" for k, v in p["counts_by_type"].items())
                 lines.append(f"    frame {p['frame']:>6}  t {_fmt(p['time']):>8} s  {p['count']:>9} particles"
-                             f"  ({types})")
+                             f"  ({types}){failures.frame_note(p)}")
             if c["stats"]:
                 lines.append(f"  attributes at frame {c['stats_frame']}:")
                 lines += _stats_lines(c["stats"])
