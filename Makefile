@@ -21,9 +21,10 @@ venv: $(VENV)/.installed
 
 demo: venv
 	$(VENV)/bin/foamfx sim $(SCENE) --preset $(PRESET) --out $(OUT)
+	$(VENV)/bin/foamfx foam $(SCENE) --preset $(PRESET) --water $(OUT) --out $(OUT)
 	$(VENV)/bin/foamfx export $(OUT) --usd --vdb
 	$(VENV)/bin/foamfx render $(OUT) --out $(OUT)/render
-	@echo "demo: cache, USD, VDB and preview images are in $(OUT)"
+	@echo "demo: water and foam caches in $(OUT)/water and $(OUT)/foam; USD in $(OUT)/usd (open $(OUT)/usd/foamfx.usda), VDB in $(OUT)/vdb, preview PNGs and MP4 in $(OUT)/render"
 
 test: venv
 	$(PY) -m pytest $(PYTEST_ARGS)
