@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "foamfx.exporters.cli",     # export, validate-export
     "foamfx.render.cli",        # render
     "foamfx.inspect",           # inspect
+    "foamfx.scenes_cli",        # scenes
     "foamfx.validate.cli",      # validate fig5|fig6
     "foamfx.bench_cli",         # bench
 ]

@@ -296,11 +296,12 @@ def _describe(error):
 class LoadedScene:
     """A validated scene plus where it came from."""
 
-    def __init__(self, model, path, preset, raw):
+    def __init__(self, model, path, preset, raw, presets=()):
         self.model = model
         self.path = Path(path)
         self.preset = preset
         self.raw = raw  # the merged dict that was validated
+        self.presets = tuple(presets)  # names of the file's [presets.NAME] tables
 
     def resolve(self, relative):
         """A path from the scene file, relative to its folder."""
@@ -343,7 +344,7 @@ def load(path, preset=None):
         except ValidationError as e:
             loc, msg = _describe(e.errors()[0])
             raise SceneError(f"{path}: presets.{name}.{loc}: {msg}") from None
-    scene = LoadedScene(model, path, preset, merged)
+    scene = LoadedScene(model, path, preset, merged, sorted(presets))
     for i, collider in enumerate(model.colliders):
         if isinstance(collider.solid, MeshShape) and not scene.resolve(collider.solid.file).is_file():
             raise SceneError(f"{where}: colliders.{i}.solid.file: mesh file "
