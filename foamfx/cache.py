@@ -55,6 +55,11 @@ class Attribute:
         return (n,) if self.components == 1 else (n, self.components)
 
 
+#: Water whose ``acceleration`` stays below this (m/s^2, about g / 100) is still: a tank at rest
+#: reads below it almost everywhere (docs/cache_format.md), water hitting a wall or a pool
+#: reads more than 100 times it.
+STILL_WATER_ACCELERATION = 0.1
+
 #: Attributes of every water frame. The foam pass reads exactly these.
 WATER_ATTRIBUTES = {
     a.name: a
@@ -65,7 +70,10 @@ WATER_ATTRIBUTES = {
         Attribute("omega", "float32", 3, "rad/s", "angular velocity, Eq. (13)"),
         Attribute("angular_momentum", "float32", 3, "kg m^2/s", "angular momentum L, Eq. (12)"),
         Attribute("acceleration", "float32", 1, "m/s^2",
-                  "acceleration magnitude d = |v(n+1) - v(n)| / dt of the last substep (paper §3.1.1)"),
+                  "d = |v(t_f) - v(t_f-1)| / frame dt: the acceleration over the whole frame, after "
+                  "every projection, collision and wall step (paper §3.1.1); still water < 0.1 m/s^2"),
+        Attribute("acceleration_vector", "float32", 3, "m/s^2",
+                  "(v(t_f) - v(t_f-1)) / frame dt, the vector whose length is acceleration"),
     ]
 }
 

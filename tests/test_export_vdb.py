@@ -27,10 +27,10 @@ def _water(tmp_path, positions, velocity=None, omega=None, dx=DX, origin=(0.0, 0
     writer = CacheWriter(tmp_path / "out" / "water", WATER_ATTRIBUTES)
     writer.write_manifest(manifest)
     zeros = np.zeros((n, 3))
-    writer.write_frame(1, {"id": np.arange(n), "position": positions,
-                           "velocity": zeros if velocity is None else np.broadcast_to(velocity, (n, 3)),
-                           "omega": zeros if omega is None else np.broadcast_to(omega, (n, 3)),
-                           "angular_momentum": zeros, "acceleration": np.zeros(n)})
+    arrays = {name: np.zeros(spec.shape(n)) for name, spec in WATER_ATTRIBUTES.items()}
+    writer.write_frame(1, arrays | {"id": np.arange(n), "position": positions,
+                                    "velocity": zeros if velocity is None else np.broadcast_to(velocity, (n, 3)),
+                                    "omega": zeros if omega is None else np.broadcast_to(omega, (n, 3))})
     return tmp_path / "out", manifest
 
 

@@ -243,9 +243,8 @@ def test_overlay_comparison_draws_each_cache_in_its_own_colour(tmp_path):
         writer = CacheWriter(folder, WATER_ATTRIBUTES)
         writer.write_manifest(make_manifest("water", [1]))
         n = 1
-        writer.write_frame(1, {"id": [7], "position": [[x, 0.3, 0.5]], "velocity": np.zeros((n, 3)),
-                               "omega": np.zeros((n, 3)), "angular_momentum": np.zeros((n, 3)),
-                               "acceleration": np.zeros(n)})
+        arrays = {name: np.zeros(spec.shape(n)) for name, spec in WATER_ATTRIBUTES.items()}
+        writer.write_frame(1, arrays | {"id": [7], "position": [[x, 0.3, 0.5]]})
     single_particle_cache(tmp_path / "with", 0.3)
     single_particle_cache(tmp_path / "without", 0.7)
     shots = [open_shot(tmp_path / "with"), open_shot(tmp_path / "without")]

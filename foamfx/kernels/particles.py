@@ -65,6 +65,22 @@ def reflect_into_box(x, vel, lower, upper):
 
 
 @njit_parallel
+def frame_acceleration(v, v_frame, frame_dt, d_out):
+    """The acceleration each particle had over a frame: d = |v - v_frame| / frame_dt (paper §3.1.1).
+
+    v : (n, 3) float64, m/s, velocity at the end of the frame (after every
+    projection, collision and wall step). v_frame : (n, 3) float32, m/s,
+    velocity at its start (or at emission). frame_dt : s. d_out : (n,) float32, m/s^2.
+    """
+    inv = 1.0 / frame_dt
+    for p in prange(v.shape[0]):
+        ax = v[p, 0] - v_frame[p, 0]
+        ay = v[p, 1] - v_frame[p, 1]
+        az = v[p, 2] - v_frame[p, 2]
+        d_out[p] = math.sqrt(ax * ax + ay * ay + az * az) * inv
+
+
+@njit_parallel
 def _count_nonfinite_blocks(flat, partial):
     nblocks = partial.shape[0]
     for b in prange(nblocks):

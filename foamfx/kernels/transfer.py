@@ -144,8 +144,8 @@ def _gather_component(grid, grid_old, a, px, py, pz, ox, oy, oz, dx, want_grad, 
 
 
 @njit_parallel
-def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affine, planar,
-        vel, vel_out, C, accel):
+def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, flip_ratio, update_affine, planar,
+        vel, vel_out, C):
     """Grid to particles: ``vel_out <- r (vel + du) + (1 - r) v_pic``, and ``C <- grad v``.
 
     x : (n, 3) float64, m
@@ -155,13 +155,11 @@ def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affi
     planar : 2D slab run: z velocity and every z derivative are zeroed
     vel : (n, 3) float64, m/s, the particles' velocity before the update
     vel_out : (n, 3) float64 out, m/s; may be ``vel`` itself (in place)
-    accel : (n,) float32 out, d = |v(n+1) - v(n)| / dt, m/s^2 (paper §3.1.1)
     """
     ox, oy, oz = origin[0], origin[1], origin[2]
     want_delta = flip_ratio > 0.0
     for p in prange(x.shape[0]):
         px, py, pz = x[p, 0], x[p, 1], x[p, 2]
-        change = 0.0
         for a in range(3):
             before = vel[p, a]
             grid = u if a == 0 else (v if a == 1 else w)
@@ -183,8 +181,6 @@ def g2p(x, u, v, w, u_old, v_old, w_old, origin, dx, dt, flip_ratio, update_affi
                 C[p, a, 0] = gx
                 C[p, a, 1] = gy
                 C[p, a, 2] = gz
-            change += (after - before) ** 2
-        accel[p] = math.sqrt(change) / dt
 
 
 @njit_parallel

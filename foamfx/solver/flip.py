@@ -9,13 +9,15 @@
     forces        gravity and force fields on faces; solid face velocities
     pressure      ghost-fluid PCG projection
     extrapolate   velocities into air and solids
-    g2p           faces -> particles: FLIP/PIC blend, affine matrices, d
+    g2p           faces -> particles: FLIP/PIC blend, affine matrices
     angular       (optional feedback of omega on the water), torque, angular
                   momentum, omega (paper Eqs. 11-13)
     advect        RK2 through the grid velocity, push out of solids, clamp
 
 Each stage is a call into a numba kernel module; this file only orders them and
-keeps the per-stage timings the benchmark and the progress bar report.
+keeps the per-stage timings the benchmark and the progress bar report. After
+the frame's last substep every particle's acceleration over the whole frame,
+d = |v(t_f) - v(t_f-1)| / frame dt, is what the cache stores for the foam pass.
 """
 
 import math
@@ -130,6 +132,7 @@ class FlipSolver:
                                 inertia_factor=self.scene.model.angular.inertia_factor,
                                 jitter=self.params.seed_jitter)
         self.next_id += len(new)
+        new.v_frame[...] = new.v
         self.particles.append(new)
         self._sort()
 
@@ -146,11 +149,23 @@ class FlipSolver:
         n = self.substeps_for_next_frame()
         frame_dt = 1.0 / self.fps
         t_end = self.time + frame_dt
+        self._start_frame()
         stats = []
         for s in range(n):
             dt = frame_dt / n if s < n - 1 else t_end - self.time
             stats.append(self.substep(dt))
+        self._finish_frame(frame_dt)
         return stats
+
+    def _start_frame(self):
+        """Remember every particle's velocity: the frame's acceleration is measured from it."""
+        p = self.particles
+        p.v_frame[...] = p.v
+
+    def _finish_frame(self, frame_dt):
+        """d = |v(t_f) - v(t_f-1)| / frame_dt, after every stage of every substep (paper §3.1.1)."""
+        p = self.particles
+        pk.frame_acceleration(p.v, p.v_frame, frame_dt, p.d)
 
     # -- one substep ------------------------------------------------------------------------------
 
@@ -171,6 +186,7 @@ class FlipSolver:
             added = self.emitters.emit(t, p, self.cell_start, self.rng, self.next_id)
             if added:
                 self.next_id += added
+                p.v_frame[-added:] = p.v[-added:]  # born mid-frame: accelerates from its emission velocity
                 self._sort()
             p = self.particles
         with self._stage("p2g", sec):
@@ -206,8 +222,8 @@ class FlipSolver:
             v_before = p.v
             if self.angular is not None:  # the stage needs both: write the new v elsewhere
                 p.v = self._spare_velocity(len(p))
-            transfer.g2p(p.x, *self.faces, *self.faces_old, g.origin_array, g.dx, dt, self.flip_ratio,
-                         self.track_affine, self.planar, v_before, p.v, affine_out, p.d)
+            transfer.g2p(p.x, *self.faces, *self.faces_old, g.origin_array, g.dx, self.flip_ratio,
+                         self.track_affine, self.planar, v_before, p.v, affine_out)
             self._check_finite("g2p", "velocity", p.v)
         with self._stage("angular", sec):
             if self.angular is not None:
@@ -342,4 +358,5 @@ class FlipSolver:
         """The cache attributes of the current state (cast to float32 by the writer)."""
         p = self.particles
         return {"id": p.id, "position": p.x, "velocity": p.v, "omega": self.omega(),
-                "angular_momentum": p.L, "acceleration": p.d}
+                "angular_momentum": p.L, "acceleration": p.d,
+                "acceleration_vector": (p.v - p.v_frame) * self.fps}

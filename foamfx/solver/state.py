@@ -25,7 +25,9 @@ class Particles:
     C : (n, 3, 3) float32, 1/s      APIC affine matrix, C[a, b] = d v_a / d x_b
     id : (n,) int64                 persistent id, never reused
     L : (n, 3) float64, kg m^2/s    angular momentum, Eq. (12)
-    d : (n,) float32, m/s^2         |v(n+1) - v(n)| / dt of the last substep
+    d : (n,) float32, m/s^2         |v(t_f) - v(t_f-1)| / frame dt over the last whole frame
+    v_frame : (n, 3) float32, m/s   velocity at the start of the frame being simulated
+                                    (the emission velocity for water born during it)
     """
 
     x: np.ndarray
@@ -34,10 +36,11 @@ class Particles:
     id: np.ndarray
     L: np.ndarray
     d: np.ndarray
+    v_frame: np.ndarray
 
     DTYPES = {"x": np.float64, "v": np.float64, "C": np.float32, "id": np.int64, "L": np.float64,
-              "d": np.float32}
-    TRAILING = {"x": (3,), "v": (3,), "C": (3, 3), "id": (), "L": (3,), "d": ()}
+              "d": np.float32, "v_frame": np.float32}
+    TRAILING = {"x": (3,), "v": (3,), "C": (3, 3), "id": (), "L": (3,), "d": (), "v_frame": (3,)}
 
     @classmethod
     def empty(cls, n=0):
@@ -89,12 +92,18 @@ class Particles:
 
     @classmethod
     def from_arrays(cls, arrays):
-        """Particles from a dict of arrays; without "C" the affine matrices are dropped."""
-        missing = [n for n in cls.DTYPES if n not in arrays and n != "C"]
+        """Particles from a dict of arrays; without "C" the affine matrices are dropped.
+
+        Without "v_frame" (a checkpoint written before it existed) the frame
+        starts from the current velocity.
+        """
+        missing = [n for n in cls.DTYPES if n not in arrays and n not in ("C", "v_frame")]
         if missing:
             raise KeyError(f"particle arrays missing {missing}")
         out = {n: np.ascontiguousarray(arrays[n], dtype=cls.DTYPES[n]) for n in cls.DTYPES
                if n in arrays}
         if "C" not in out:
             out["C"] = _zero_affine(out["x"].shape[0])
+        if "v_frame" not in out:
+            out["v_frame"] = out["v"].astype(np.float32)
         return cls(**out)
