@@ -128,6 +128,9 @@ class SolverSection(_Model):
     density: float = Field(1000.0, gt=0)  # kg/m^3
     advection: Literal["rk2", "euler"] = "rk2"
     separation: bool = True  # spread particles packed into overfull cells (keeps volume)
+    # restore the particle density each substep: "density" moves particles by a second
+    # Poisson solve, "divergence" asks the pressure solve for outflow, "none" leaves it
+    volume_correction: Literal["density", "divergence", "none"] = "density"
     pressure: PressureSection = PressureSection()
 
     @model_validator(mode="after")

@@ -239,3 +239,60 @@ def test_pool_from_particles_is_hydrostatic():
     slope = np.diff(stats.pressure[:, :16].mean(axis=(0, 2))) / grid.dx
     assert np.allclose(slope, -DENSITY * GRAVITY, rtol=1e-3)
     assert np.abs(v[:, 1:17]).max() <= 1e-3 * GRAVITY * dt  # deep water at rest
+
+
+def net_outflow(u, v, w):
+    """Sum over each cell's six faces of (out - in), in the faces' units."""
+    return np.diff(u, axis=0) + np.diff(v, axis=1) + np.diff(w, axis=2)
+
+
+@pytest.mark.parametrize("preconditioner", PRECONDITIONERS)
+def test_outflow_source_gives_each_fluid_cell_that_net_outflow(preconditioner):
+    grid = MacGrid((16, 16, 12), 1.0 / 16)
+    phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.47)
+    cell_type[6:9, 0:3, 4:8] = SOLID
+    u, v, w = random_faces(grid, np.random.default_rng(3))
+    zero_solid_faces(u, v, w, cell_type)
+    outflow = np.random.default_rng(4).normal(0.0, 0.1, grid.shape)  # m/s
+    stats = PressureSolver(grid, tolerance=1e-8, preconditioner=preconditioner).project(
+        u, v, w, cell_type, phi, dt=0.005, density=DENSITY, outflow=outflow)
+    assert stats.converged
+    fluid = cell_type == FLUID
+    np.testing.assert_allclose(net_outflow(u, v, w)[fluid], outflow[fluid], atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", [(16, 16, 12), (24, 16, 1)])
+def test_potential_solve_reuses_the_system_and_its_gradient_has_the_rhs_as_outflow(shape):
+    grid = MacGrid(shape, 1.0 / 16)
+    phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.47)
+    if not grid.is_2d:
+        cell_type[6:9, 0:3, 4:8] = SOLID
+    u, v, w = random_faces(grid, np.random.default_rng(5), grid.is_2d)
+    zero_solid_faces(u, v, w, cell_type)
+    solver = PressureSolver(grid, tolerance=1e-8)
+    projected = solver.project(u, v, w, cell_type, phi, dt=0.01)
+    pressure = projected.pressure.copy()
+    rhs = np.random.default_rng(6).normal(0.0, 0.05, grid.shape)  # a density deviation
+    stats = solver.solve_potential(rhs, tolerance=1e-8, max_iterations=500)
+    assert stats.converged and stats.fluid_cells == projected.fluid_cells
+    np.testing.assert_array_equal(solver.warm_start, pressure)  # the pressure is left alone
+    du, dv, dw = np.empty(grid.u_shape), np.empty(grid.v_shape), np.empty(grid.w_shape)
+    solver.potential_gradient(grid.dx, du, dv, dw)
+    fluid = cell_type == FLUID
+    # the displacement moves (rhs * dx) of each cell's depth out of it: (rho - 1) dx^3 of volume
+    np.testing.assert_allclose(net_outflow(du, dv, dw)[fluid], grid.dx * rhs[fluid], atol=1e-8)
+    # nothing moves through the walls or the solid
+    assert np.all(du[[0, -1]] == 0.0) and np.all(dv[:, [0, -1]] == 0.0) and np.all(dw[:, :, [0, -1]] == 0.0)
+    solid = cell_type == SOLID
+    assert np.all(du[:-1][solid] == 0.0) and np.all(du[1:][solid] == 0.0)
+
+
+def test_potential_solve_respects_its_iteration_cap():
+    grid = MacGrid((16, 16, 16), 1.0 / 16)
+    phi, cell_type = pool(grid, depth_y=0.8)
+    u, v, w = random_faces(grid, np.random.default_rng(7))
+    solver = PressureSolver(grid)
+    solver.project(u, v, w, cell_type, phi, dt=0.01)
+    rhs = np.random.default_rng(8).normal(0.0, 0.05, grid.shape)
+    stats = solver.solve_potential(rhs, tolerance=1e-12, max_iterations=2)
+    assert not stats.converged and stats.iterations == 2

@@ -1,4 +1,4 @@
-"""Physics of the water core: rest, free fall, volume, stirring, 2D, determinism."""
+"""Physics of the water core: rest, free fall, stirring, 2D, determinism (volume: test_water_volume.py)."""
 
 import numpy as np
 import pytest
@@ -16,20 +16,6 @@ def surface_height(solver):
     top = np.full(g.nx * g.nz, -np.inf)
     np.maximum.at(top, cols, x[:, 1])
     return float(top[np.isfinite(top)].mean())
-
-
-def occupancy_volume(solver, block=2):
-    """Water volume (m^3): blocks of block^3 cells x min(particles / nominal, 1).
-
-    Particles packed denser than the seeding density count once, so FLIP's
-    clumping shows as lost volume; blocks of 2 cells keep the +-1 particle
-    noise of single cells from reading as loss.
-    """
-    g = solver.grid
-    idx = np.floor((solver.particles.x - g.origin_array) / (block * g.dx)).astype(np.int64)
-    n = -(-np.asarray(g.shape) // block)
-    counts = np.bincount((idx[:, 0] * n[1] + idx[:, 1]) * n[2] + idx[:, 2], minlength=int(n.prod()))
-    return float(np.minimum(counts / (8.0 * block ** 3), 1.0).sum() * (block * g.dx) ** 3)
 
 
 def test_water_at_rest_stays_at_rest_for_two_seconds():
@@ -75,26 +61,6 @@ def test_free_fall_follows_the_analytic_parabola():
     assert spread < 1e-6 * G  # every particle falls together
     # first-order splitting of gravity and advection: half the step, half the error
     assert err_coarse / err_fine == pytest.approx(2.0, rel=1e-3)
-
-
-@pytest.mark.slow
-def test_dam_break_keeps_its_volume_for_two_seconds():
-    scene = scene_with(SCENES / "dam_break.toml", "tiny", domain={"resolution": 24},
-                       scene={"frames": [1, 61]}, angular={"enabled": False})
-    from foamfx.solver.flip import FlipSolver
-
-    solver = FlipSolver(scene)
-    solver.initialize()
-    v0 = occupancy_volume(solver)
-    assert v0 == pytest.approx(0.25, rel=0.02)
-    volumes = []
-    for _ in range(60):
-        solver.advance_frame()
-        volumes.append(occupancy_volume(solver))
-    volumes = np.array(volumes) / v0
-    assert np.all(np.abs(volumes - 1.0) < 0.05), f"volume ratio range {volumes.min():.3f}..{volumes.max():.3f}"
-    # and the pool the water settles into is as deep as 0.25 m^3 over 1 m^2 makes it
-    assert surface_height(solver) == pytest.approx(0.25, rel=0.05)
 
 
 def test_rotating_box_spins_the_water_its_way():

@@ -198,6 +198,14 @@ def divergence_rhs(u, v, w, cells, scale, b_out):
 
 
 @njit_parallel
+def add_cell_source(grid, cells, scale, b):
+    """b[c] += scale * grid.flat[cells[c]] (a wanted net outflow added to the right-hand side)."""
+    flat = grid.ravel()
+    for c in prange(cells.shape[0]):
+        b[c] += scale * flat[cells[c]]
+
+
+@njit_parallel
 def gather_cells(grid, cells, out):
     """out[c] = grid.flat[cells[c]] (warm start from the previous pressure)."""
     flat = grid.ravel()

@@ -8,6 +8,8 @@
     classify      liquid level set from particles; fluid / air / solid cells
     forces        gravity and force fields on faces; solid face velocities
     pressure      ghost-fluid PCG projection
+    density       (volume correction) particle density from P2G's weights, a second
+                  solve on the pressure system; its gradient joins the advection
     extrapolate   velocities into air and solids
     g2p           faces -> particles: FLIP/PIC blend, affine matrices
     angular       (optional feedback of omega on the water), torque, angular
@@ -22,6 +24,7 @@ d = |v(t_f) - v(t_f-1)| / frame dt, is what the cache stores for the foam pass.
 
 import math
 import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -31,6 +34,7 @@ from foamfx.errors import NumericalError
 from foamfx.grid import SOLID, MacGrid
 from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
+from foamfx.kernels import pressure_density as kpd
 from foamfx.kernels import transfer
 from foamfx.kernels.angular_grid import CellSort
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
@@ -42,6 +46,20 @@ from foamfx.solids.geometry import build_colliders
 from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
 from foamfx.solver.timestep import substep_count
+
+
+#: Cells this close (Chebyshev distance, cells) to an AIR cell are left to the pressure solve:
+#: their density estimate reaches past the surface (kernels/pressure_density.py).
+DENSITY_SURFACE_REACH = 2
+#: Largest density deviation corrected in one substep.
+DENSITY_LIMIT = 1.0
+#: Relative PCG tolerance and iteration cap of the density solve. A looser 1e-3 (9 instead of
+#: 12 iterations at 32^3) leaves the MIC(0) sweep order's asymmetry in the correction: the
+#: stirred tank's sideways angular momentum grew from 0.3 % to 1 % of its spin.
+DENSITY_TOLERANCE = 1e-4
+DENSITY_MAX_ITERATIONS = 200
+#: Share of the density deviation the "divergence" correction removes per substep.
+DIVERGENCE_RATE = 1.0
 
 
 def make_grid(domain):
@@ -86,6 +104,7 @@ class FlipSolver:
         self.pressure = PressureSolver(grid, tolerance=m.solver.pressure.tolerance,
                                        max_iterations=m.solver.pressure.max_iterations,
                                        preconditioner=m.solver.pressure.preconditioner)
+        self.volume_correction = m.solver.volume_correction
         a = m.angular
         self.angular = None
         if a.enabled:
@@ -123,6 +142,11 @@ class FlipSolver:
         self.cell_type = np.zeros(g.shape, dtype=np.int8)
         self.cell_start = np.zeros(g.nx * g.ny * g.nz + 1, dtype=np.int64)
         self._unused_affine = np.zeros((1, 3, 3), dtype=np.float32)
+        # particle density - 1 per cell, the volume correction's input
+        self.density_deviation = None
+        if self.volume_correction != "none":
+            self.density_deviation = np.zeros(g.shape)
+            self._near_air = (np.zeros(g.shape, dtype=np.uint8), np.zeros(g.shape, dtype=np.uint8))
         self._spare = None  # velocity rows g2p writes into when the angular stage keeps the old ones
 
     def initialize(self):
@@ -196,6 +220,12 @@ class FlipSolver:
                                      self.phi)
             self.colliders.cell_phi(t + dt, out=self.solid_phi)
             classify_cells(self.phi, self.solid_phi, self.cell_type)
+        if self.density_deviation is not None:
+            with self._stage("density", sec):  # reads P2G's weight sums before forces reuse them
+                scratch, surface = self._near_air
+                kpd.near_air(self.cell_type, DENSITY_SURFACE_REACH, scratch, surface)
+                kpd.density_deviation(*self.face_den, self.cell_type, surface, DENSITY_LIMIT,
+                                      self.density_deviation)
         with self._stage("forces", sec):
             if self.flip_ratio > 0.0:
                 for cur, old in zip(self.faces, self.faces_old):
@@ -207,8 +237,18 @@ class FlipSolver:
                                                     g.dx, dt)
             self._enforce_solids(t + dt)
         with self._stage("pressure", sec):
+            outflow = None
+            if self.volume_correction == "divergence":  # restore the density within this substep
+                outflow = self.density_deviation * (DIVERGENCE_RATE * g.dx / dt)
             pstats = self.pressure.project(*self.faces, self.cell_type, self.phi, dt,
-                                           density=self.params.density)
+                                           density=self.params.density, outflow=outflow)
+        if self.volume_correction == "density":
+            with self._stage("density", sec):
+                self.density_stats = dstats = self.pressure.solve_potential(
+                    self.density_deviation, DENSITY_TOLERANCE, DENSITY_MAX_ITERATIONS)
+                if not dstats.converged:  # the partial correction is applied; the next substep continues it
+                    warnings.warn(f"solver: density projection stopped after {dstats.iterations} iterations at "
+                                  f"t = {t:.4f} s, residual {dstats.residual:.2e}", RuntimeWarning, stacklevel=2)
         with self._stage("extrapolate", sec):
             layers = int(math.ceil(self.params.cfl)) + 2
             for axis, face in enumerate(self.faces):
@@ -244,6 +284,8 @@ class FlipSolver:
                 self._spare = v_before  # next substep's g2p output: no fresh pages to fault in
                 del dv_ext
             del v_before
+        if self.volume_correction == "density":
+            self._correct_density(dt, sec)
         with self._stage("advect", sec):
             self._advect(dt, t + dt)
             self._check_finite("advect", "position", p.x)
@@ -308,6 +350,27 @@ class FlipSolver:
             self.colliders.face_velocities(t, self.solid_phi, *self.solid_faces)
         for axis, face in enumerate(self.faces):
             force_kernels.enforce_solid_faces(face, axis, self.cell_type, self.solid_faces[axis], SOLID)
+
+    def _correct_density(self, dt, seconds):
+        """Add the density projection's displacement -dx grad psi to this substep's advection.
+
+        psi solves A psi = rho - 1 on this substep's pressure system (fluid cells,
+        ghost-fluid surface where psi = 0, closed walls), so the displacement's net
+        outflow from each cell is (rho - 1) dx^3: packed water spreads, rarefied
+        water is filled in, and the free surface moves to where the volume says.
+        Added to the advection faces as displacement / dt, it moves the particles
+        in the advection pass they make anyway; their velocities (and d) are untouched.
+        """
+        g = self.grid
+        with self._stage("density", seconds):
+            disp = self.face_den  # free again: the solid face velocities were last needed in "extrapolate"
+            self.pressure.potential_gradient(g.dx, *disp)
+            for axis, (face, shift) in enumerate(zip(self.faces, disp)):
+                if self.planar and axis == 2:
+                    continue
+                valid_faces(self.cell_type, axis, self.valid[axis])
+                extrapolate_velocity(shift, self.valid[axis], 1)
+                kpd.add_scaled(shift, 1.0 / dt, face)
 
     def _advect(self, dt, t_new):
         g = self.grid

@@ -2,7 +2,9 @@
 
 :class:`PressureSolver` makes the face velocities discrete-divergence-free in
 every FLUID cell, with Neumann walls/solids and a ghost-fluid free surface
-(``p = 0`` at the ``phi = 0`` crossing). See docs/pressure.md.
+(``p = 0`` at the ``phi = 0`` crossing). :meth:`PressureSolver.solve_potential`
+solves the same system again for another right-hand side (the density
+projection of the volume correction). See docs/pressure.md.
 """
 
 import time
@@ -94,6 +96,8 @@ class PressureSolver:
         self.preconditioner = preconditioner
         self.theta_min = float(theta_min)
         self._pressure = np.zeros(grid.shape, dtype=np.float64)
+        self._potential = np.zeros(grid.shape, dtype=np.float64)
+        self._system = (0, None, None, 0, None, None)
         self._fluid_index = np.empty(grid.shape, dtype=np.int32)
         self._offsets = np.empty(grid.nx + 1, dtype=np.int64)
         self._work = _Compact()
@@ -111,12 +115,16 @@ class PressureSolver:
     def warm_start(self, pressure):
         self._pressure[...] = pressure
 
-    def project(self, u, v, w, cell_type, phi, dt, density=1000.0):
+    def project(self, u, v, w, cell_type, phi, dt, density=1000.0, outflow=None):
         """Make u, v, w (in place) divergence-free in every FLUID cell; returns PressureStats.
 
         u, v, w : face velocities, m/s, shapes grid.u_shape / v_shape / w_shape, float64.
         cell_type : (nx, ny, nz) int8 (AIR / FLUID / SOLID). phi : (nx, ny, nz) float64, m,
         liquid level set (ghost-fluid surface position). dt : s. density : kg/m^3.
+        outflow : optional (nx, ny, nz) float64, m/s: the net outflow (sum over the six
+        faces of u_out - u_in) each FLUID cell gets instead of 0, a volume source.
+        The system stays set up for :meth:`solve_potential` until the next call (which
+        also reads ``cell_type`` and ``phi`` again: leave them unchanged until then).
         """
         t0 = time.perf_counter()
         g = self.grid
@@ -129,6 +137,7 @@ class PressureSolver:
         n = int(kp.fluid_offsets(cell_type, self._offsets))
         if n == 0:
             self._pressure[...] = 0.0
+            self._system = (0, None, None, 0, cell_type, phi)
             return PressureStats(0, 0.0, self._pressure, True, 0, 0, time.perf_counter() - t0)
         work = self._work
         work.ensure(n)
@@ -142,6 +151,8 @@ class PressureSolver:
         n_singular = int(singular.sum())
 
         kp.divergence_rhs(u, v, w, cells, density * g.dx / dt, b)
+        if outflow is not None:
+            kp.add_cell_source(outflow, cells, density * g.dx / dt, b)
         if n_singular:
             kp.remove_singular_mean(label, singular, b)
         kp.gather_cells(self._pressure, cells, x)
@@ -152,7 +163,9 @@ class PressureSolver:
             precon[diag <= 0.0] = 0.0
         t1 = time.perf_counter()
 
-        iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x)
+        self._system = (n, label, singular, n_singular, cell_type, phi)
+        iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x, self.tolerance,
+                                                    self.max_iterations)
         if n_singular:
             kp.remove_singular_mean(label, singular, x)
         if count_nonfinite(x):
@@ -167,7 +180,50 @@ class PressureSolver:
         return PressureStats(iterations, residual, self._pressure, converged, n, n_singular,
                              t1 - t0, t2 - t1, t3 - t2)
 
-    def _pcg(self, n, nbr, diag, precon, b, x):
+    def solve_potential(self, rhs, tolerance, max_iterations):
+        """Solve the last projection's system once more, for ``rhs``; returns PressureStats.
+
+        rhs : (nx, ny, nz) float64, read in the FLUID cells (dimensionless here: the
+        density projection's deviation). The matrix, surface fractions and MIC(0)
+        factor of the last :meth:`project` are reused, so this costs only the CG
+        iterations. The solve starts from 0. The result (``stats.pressure``, a view of
+        the solver's potential array, 0 outside FLUID) satisfies A psi = rhs;
+        :meth:`potential_gradient` turns it into face values.
+        """
+        t0 = time.perf_counter()
+        n, label, singular, n_singular, cell_type, phi = self._system
+        self._potential[...] = 0.0
+        if n == 0:
+            return PressureStats(0, 0.0, self._potential, True, 0, 0)
+        work = self._work
+        cells, nbr, diag, precon = (work.view(k, n) for k in ("cells", "nbr", "diag", "precon"))
+        b, x = work.view("b", n), work.view("x", n)
+        kp.gather_cells(rhs, cells, b)
+        if n_singular:
+            kp.remove_singular_mean(label, singular, b)
+        x[:] = 0.0
+        t1 = time.perf_counter()
+        iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x, tolerance, max_iterations)
+        if n_singular:
+            kp.remove_singular_mean(label, singular, x)
+        if count_nonfinite(x):
+            raise NumericalError("pressure: NaN/Inf in the density potential after the solve")
+        kp.scatter_cells(x, cells, self._potential)
+        t2 = time.perf_counter()
+        return PressureStats(iterations, residual, self._potential, converged, n, n_singular,
+                             t1 - t0, t2 - t1, 0.0)
+
+    def potential_gradient(self, scale, u, v, w):
+        """Set faces to ``-scale * grad psi`` of the last :meth:`solve_potential` (ghost-fluid
+        surface), 0 on every other face; u, v, w face-shaped float64, written."""
+        _, _, _, _, cell_type, phi = self._system
+        for face in (u, v, w):
+            face[...] = 0.0
+        if cell_type is None:  # nothing projected yet
+            return
+        kp.apply_pressure_gradient(self._potential, cell_type, phi, self.theta_min, scale, u, v, w)
+
+    def _pcg(self, n, nbr, diag, precon, b, x, tolerance, max_iterations):
         """Preconditioned CG on A x = b from the warm start x; returns (iterations, rel. residual, converged)."""
         work = self._work
         r, z, s, a_s = (work.view(k, n) for k in ("r", "z", "s", "a_s"))
@@ -175,7 +231,7 @@ class PressureSolver:
         if bmax == 0.0:
             x[:] = 0.0
             return 0, 0.0, True
-        target = self.tolerance * bmax
+        target = tolerance * bmax
         rmax = pcg.residual(nbr, diag, x, b, r)
         if rmax <= target:
             return 0, rmax / bmax, True
@@ -185,7 +241,7 @@ class PressureSolver:
         else:
             sigma = pcg.jacobi_apply_dot(precon, r, z)
         s[:] = z
-        for it in range(1, self.max_iterations + 1):
+        for it in range(1, max_iterations + 1):
             s_as = pcg.matvec_dot(nbr, diag, s, a_s)
             if not s_as > 0.0:  # breakdown (s in the null space, or NaN)
                 return it - 1, rmax / bmax, False
@@ -201,7 +257,7 @@ class PressureSolver:
                 sigma_new = pcg.mic0_backward_dot(nbr, precon, r, z)
             pcg.step_and_update_search(alpha, sigma_new / sigma, z, s, x)
             sigma = sigma_new
-        return self.max_iterations, rmax / bmax, False
+        return max_iterations, rmax / bmax, False
 
     def _check_inputs(self, u, v, w, cell_type, phi, dt, density):
         g = self.grid
