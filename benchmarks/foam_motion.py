@@ -103,6 +103,10 @@ def time_substeps(ctx, prev, next_, foam, repeat):
     h = kernel_support(ctx)
     w_full = types.full_weight(h, ctx.dx, ctx.dim)
     between = WaterBetween(prev, next_, h)
+    # advance() keeps the foam rows in cell order over a frame: do the same
+    from foamfx.foam.motion import permute_rows
+
+    permute_rows(foam, between.field(0.0).visit_order(foam.x))
     out = transfer.Sample.empty(len(foam))
     names = ("interpolate", "grid", "order", "sample", "integrate")
     rows = {k: [] for k in names}
@@ -112,8 +116,9 @@ def time_substeps(ctx, prev, next_, foam, repeat):
         c0 = time.process_time()
         field = between.field(0.5, timings)
         t0 = time.perf_counter()
-        visit = field.visit_order(foam.x)
+        visit = field.visit_order(foam.x)  # the sort's cost, once per frame in advance()
         t1 = time.perf_counter()
+        visit = np.arange(len(foam), dtype=np.int64)
         transfer.sample(foam.x, foam.v, field, ctx.params.motion, w_full, visit=visit, out=out)
         t2 = time.perf_counter()
         types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # dt = 0: same work, foam stays put

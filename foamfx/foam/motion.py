@@ -33,6 +33,7 @@ import numpy as np
 from foamfx.errors import NumericalError
 from foamfx.foam import transfer, types
 from foamfx.foam.advection import WaterBetween, substep_count
+from foamfx.kernels import particles
 
 #: Speed ratios |v_f| / U_loc are taken where U_loc exceeds this (m/s): still water has none.
 RATIO_FLOOR = 1e-3
@@ -58,6 +59,12 @@ def _max_ratio(foam, sample):
         return 0.0
     speed = np.sqrt((foam.v[keep] ** 2).sum(axis=1))
     return float((speed / sample.local_speed[keep]).max())
+
+
+def permute_rows(foam, order):
+    """Rows of every FoamParticles array put in ``order`` (in place)."""
+    for name, array in foam.arrays().items():
+        setattr(foam, name, particles.permute(array, order))
 
 
 def _add(timings, **seconds):
@@ -107,7 +114,13 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
     steps = substeps if dt > 0.0 else 0
     field = between.field(0.0 if steps else 1.0, timings)
     t0 = time.perf_counter()
-    visit = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
+    # rows in grid-cell order for the frame (sequential memory access in every pass);
+    # the caller's order is restored at the end
+    order = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
+    reordered = n > 1 and bool((order[1:] < order[:-1]).any())
+    if reordered:
+        permute_rows(foam, order)
+    visit = np.arange(n, dtype=np.int64)
     t1 = time.perf_counter()
     transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=steps == 0, out=out)
     _add(timings, order=t1 - t0, sample=time.perf_counter() - t1)
@@ -152,6 +165,12 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
     types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
     foam.omega[...] = out.omega
     foam.omega_pf[...] = out.omega_pf
+    if reordered:
+        t0 = time.perf_counter()
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(n, dtype=np.int64)
+        permute_rows(foam, inverse)
+        _add(timings, order=time.perf_counter() - t0)
     foam.L[...] = foam_inertia(ctx) * foam.omega
     _check_finite(foam, "after motion")
     return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": substeps,

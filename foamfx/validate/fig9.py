@@ -187,7 +187,7 @@ def _figure(t, with_rows, without_rows, with_foam, without_foam, water):
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.legend(loc="upper right", fontsize=8)
-    for ax, key, label in ((axes[1, 0], "clumping", "clumping index (Clark-Evans, 1 = random)"),
+    for ax, key, label in ((axes[1, 0], "clumping", "clumping index along the wave (Clark-Evans, 1 = random)"),
                            (axes[1, 1], "rotational_energy_J", "foam rotational energy (J)")):
         ax.plot(t, [r[key] for r in with_rows], color="tab:blue", label="with angular momentum")
         ax.plot(t, [r[key] for r in without_rows], color="tab:red", label="without")
