@@ -12,8 +12,9 @@ the water), ``sample`` (the fused foam-water pass with Eq. 15), ``integrate``
 ``substep_heun`` (plus the predictor's integration: the default; its sample
 is the next substep's start, so it costs no extra sample);
 ``substep_cpu_per_thread_s`` is the process CPU time of a substep divided
-by the thread count: on a shared, loaded machine it is closer to what the
-substep takes on idle cores than the wall time. ``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
+by the thread count (median; ``_min_s`` the least contended repeat): on a
+shared, loaded machine it is closer to what the substep takes on idle cores
+than the wall time; ``load_average`` says how shared the machine was. ``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
 matching, visit order and the end-of-frame attribute pass included) at
 ``--substeps`` substeps.
 
@@ -24,6 +25,7 @@ trilinear interpolation), both against the analytic field the water carries,
 in the bulk and at the free surface, with their costs.
 """
 
+import os
 import statistics
 import time
 
@@ -136,6 +138,9 @@ def time_substeps(ctx, prev, next_, foam, repeat):
     med["substep_s"] = med["interpolate_s"] + med["grid_s"] + med["sample_s"] + med["integrate_s"]
     # CPU seconds of a substep over the threads: the wall time on an idle machine, about
     med["substep_cpu_per_thread_s"] = statistics.median(cpu) / numba.get_num_threads()
+    # the least contended repeat: on a shared machine the closest to idle cores
+    med["substep_cpu_per_thread_min_s"] = min(cpu) / numba.get_num_threads()
+    med["load_average"] = os.getloadavg()[0]
     med["match_s"] = between.match_seconds
     return med
 

@@ -85,6 +85,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
 
     water_prev, water_next : foamfx.foam.water.WaterFrame; ctx : FoamContext;
     rng : unused (the motion is deterministic), accepted for the stage interface.
+    The rows keep their order, but ``foam``'s arrays may be replaced by new
+    ones (the frame works on them in grid-cell order): re-read them afterwards.
     Updates x, v, foam_type, omega, L, omega_pf and age. Returns stats: counts
     by type, substeps, max_speed_ratio (largest |v_f| / U_loc of surface and
     wave foam over the substeps, U_loc = max over the water neighbours of
