@@ -410,3 +410,15 @@ def test_water_frames_out_of_order_or_with_repeated_ids_are_cache_errors():
         motion.advance(foam_at(x), frame(3, x), frame(2, x), ctx)
     with pytest.raises(CacheError, match="not unique"):
         motion.advance(foam_at(x), frame(1, x, ids=[4, 4]), frame(2, x, ids=[4, 5]), ctx)
+
+
+def test_wave_only_restricts_the_transfer_to_wave_foam():
+    water = frame(1, np.zeros((1, 3)), omega=[0.0, 0.0, 4.0])
+    at = [[0.3, 0.0, 0.0]]
+    base = {"spray_fraction": 0.0, "bubble_fraction": 1e9, "support": 2.0, "tangential_surface": False}
+    for wave_speed, wave_only, moved in ((0.0, True, True), (10.0, True, False), (10.0, False, True)):
+        ctx = context(0.25, lower=(-3, -3, -3), upper=(3, 3, 3),
+                      motion={**base, "wave_speed": wave_speed, "wave_only": wave_only})
+        s = sample_at(at, water, ctx)
+        assert s.foam_type[0] == (WAVE if wave_speed == 0.0 else SURFACE)
+        assert (abs(s.u[0, 1]) > 0.1) == moved
