@@ -12,8 +12,9 @@ the water), ``sample`` (the fused foam-water pass with Eq. 15), ``integrate``
 ``substep_heun`` (plus the predictor's integration: the default; its sample
 is the next substep's start, so it costs no extra sample);
 ``substep_cpu_per_thread_s`` is the process CPU time of a substep divided
-by the thread count: on a shared, loaded machine it is closer to what the
-substep takes on idle cores than the wall time. ``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
+by the thread count (median; ``_min_s`` the least contended repeat): on a
+shared, loaded machine it is closer to what the substep takes on idle cores
+than the wall time; ``load_average`` says how shared the machine was. ``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
 matching, visit order and the end-of-frame attribute pass included) at
 ``--substeps`` substeps.
 
@@ -24,6 +25,7 @@ trilinear interpolation), both against the analytic field the water carries,
 in the bulk and at the free surface, with their costs.
 """
 
+import os
 import statistics
 import time
 
@@ -103,6 +105,10 @@ def time_substeps(ctx, prev, next_, foam, repeat):
     h = kernel_support(ctx)
     w_full = types.full_weight(h, ctx.dx, ctx.dim)
     between = WaterBetween(prev, next_, h)
+    # advance() keeps the foam rows in cell order over a frame: do the same
+    from foamfx.foam.motion import permute_rows
+
+    permute_rows(foam, between.field(0.0).visit_order(foam.x))
     out = transfer.Sample.empty(len(foam))
     names = ("interpolate", "grid", "order", "sample", "integrate")
     rows = {k: [] for k in names}
@@ -112,8 +118,9 @@ def time_substeps(ctx, prev, next_, foam, repeat):
         c0 = time.process_time()
         field = between.field(0.5, timings)
         t0 = time.perf_counter()
-        visit = field.visit_order(foam.x)
+        visit = field.visit_order(foam.x)  # the sort's cost, once per frame in advance()
         t1 = time.perf_counter()
+        visit = np.arange(len(foam), dtype=np.int64)
         transfer.sample(foam.x, foam.v, field, ctx.params.motion, w_full, visit=visit, out=out)
         t2 = time.perf_counter()
         types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # dt = 0: same work, foam stays put
@@ -131,6 +138,9 @@ def time_substeps(ctx, prev, next_, foam, repeat):
     med["substep_s"] = med["interpolate_s"] + med["grid_s"] + med["sample_s"] + med["integrate_s"]
     # CPU seconds of a substep over the threads: the wall time on an idle machine, about
     med["substep_cpu_per_thread_s"] = statistics.median(cpu) / numba.get_num_threads()
+    # the least contended repeat: on a shared machine the closest to idle cores
+    med["substep_cpu_per_thread_min_s"] = min(cpu) / numba.get_num_threads()
+    med["load_average"] = os.getloadavg()[0]
     med["match_s"] = between.match_seconds
     return med
 
