@@ -137,15 +137,40 @@ class SolverSection(_Model):
         return self
 
 
+#: The smallest ``angular.inertia_factor`` accepted, per inertia model (k is
+#: dimensionless for "scaled", m^2 for "paper"). Below it omega = L / I of an
+#: ordinary flow is over 10^5 times the flow's rotation rate, of no use to the
+#: foam pass, and the feedback already hands each neighbour pair its whole spin
+#: per substep, so the water stops depending on k. Every accepted value is
+#: stable: the feedback exchange cannot add energy (foamfx/kernels/spin_feedback.py).
+MIN_INERTIA_FACTOR = {"scaled": 1e-6, "paper": 1e-10}
+
+
 class AngularSection(_Model):
     enabled: bool = True
     source: Literal["torque", "apic"] = "torque"
     method: Literal["grid", "exact"] = "grid"
     support: float = Field(2.0, gt=0)  # kernel support in cells (h = support * dx)
-    inertia_factor: float = Field(1.0 / 30.0, gt=0)  # k in I = k m
+    # moment of inertia of a particle: "scaled" I = k m h^2 (omega independent of dx),
+    # "paper" I = k m (the paper's Eq. 13, omega falls as dx^2)
+    inertia: Literal["scaled", "paper"] = "scaled"
+    # k; None: calibrated (scaled: 1/6 for grid, 2/11 for exact, 1/5 for exact in 2D; paper: 1/30 m^2)
+    inertia_factor: Optional[float] = Field(None, gt=0)
     damping: float = Field(0.0, ge=0)  # 1/s
-    feedback: bool = False  # let omega act on the water (paper Fig. 5a)
-    feedback_rate: float = Field(10.0, ge=0)  # 1/s, how fast feedback turns the water toward omega
+    feedback: bool = False  # spin and flow exchange angular momentum (paper Fig. 5a)
+    feedback_rate: float = Field(10.0, ge=0)  # 1/s, how fast neighbours are turned toward their spin
+
+    @model_validator(mode="after")
+    def _inertia_and_feedback(self):
+        floor = MIN_INERTIA_FACTOR[self.inertia]
+        if self.inertia_factor is not None and self.inertia_factor < floor:
+            raise ValueError(f"inertia_factor: must be >= {floor:g} with inertia = "
+                             f"{self.inertia!r} (below it omega is meaningless and the water "
+                             f"no longer depends on it), got {self.inertia_factor:g}")
+        if self.feedback and self.enabled and self.source != "torque":
+            raise ValueError('feedback: needs source = "torque" (with "apic" omega is the '
+                             "flow's own rotation: there is no spin to exchange)")
+        return self
 
 
 class FluidBlock(_Model):

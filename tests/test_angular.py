@@ -276,8 +276,9 @@ def test_angular_momentum_grows_linearly_under_constant_torque():
         v = v + accel * dt
         np.testing.assert_allclose(L[0], [0.0, 0.0, k * tau_z * dt], rtol=1e-12)
     omega = stage.omega(L)
-    np.testing.assert_allclose(omega, L / (MASS / 30.0), rtol=1e-14)
-    assert stage.inertia == pytest.approx(MASS / 30.0)
+    # Eq. (13) with the default scaled inertia of the exact kernel, I = (2/11) m h^2 (3D)
+    np.testing.assert_allclose(omega, L / (2.0 / 11.0 * MASS * H * H), rtol=1e-14)
+    assert stage.inertia == pytest.approx(2.0 / 11.0 * MASS * H * H, rel=1e-14)
     assert set(stage.timings) >= {"force", "torque", "integrate", "total"}
 
 
@@ -338,27 +339,6 @@ def test_rigid_rotation_affine_matrix_gives_its_angular_velocity():
                                    rtol=1e-5)
 
 
-def test_feedback_turns_relative_rotation_toward_omega():
-    # a ring of particles at rest whose omega says they should spin at 3 rad/s about z
-    n = 24
-    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    x = 0.3 * H * np.stack([np.cos(angle), np.sin(angle), np.zeros(n)], 1) + [0.5, 0.5, 0.5]
-    x = np.vstack([x, [[0.5, 0.5, 0.5]]])
-    v = np.zeros_like(x)
-    stage = AngularMomentumStage(DX, MASS, method="exact", feedback=True, feedback_rate=10.0)
-    omega = np.tile([0.0, 0.0, 3.0], (n + 1, 1))
-    L = omega * stage.inertia
-    dv = stage.feedback_velocity(x, v, L, 0.01)
-    # the ring is pushed counter-clockwise about its centre, the centre stays put
-    r = x[:n] - [0.5, 0.5, 0.5]
-    tangential = (np.cross([0.0, 0.0, 1.0], r) * dv[:n]).sum(1)
-    assert np.all(tangential > 0)
-    assert np.abs(dv[n]).max() < 1e-12
-    # a rigid rotation at exactly omega needs no correction
-    rigid = np.cross(omega, x - [0.5, 0.5, 0.5])
-    assert np.abs(stage.feedback_velocity(x, rigid, L, 0.01)).max() < 1e-12
-
-
 def test_feedback_off_leaves_water_untouched():
     rng = np.random.default_rng(14)
     n = 200
@@ -370,7 +350,9 @@ def test_feedback_off_leaves_water_untouched():
     off = AngularMomentumStage(DX, MASS)
     L = np.zeros((n, 3))
     off.step(x, v0, v1, np.zeros(3), 0.01, L, C)
-    assert off.feedback_velocity(x, v1, L, 0.01) is None
+    L_after_step = L.copy()
+    off.exchange(x, v1, L, 0.01)
+    assert np.array_equal(L, L_after_step)
     for a, b in zip((x, v0, v1, C), copies):
         assert np.array_equal(a, b)
 
@@ -405,11 +387,16 @@ def test_nan_or_runaway_position_raises_numerical_error(method):
 
 
 @pytest.mark.parametrize("name, value", [
-    ("support", 0.0), ("support", -1.0), ("inertia_factor", 0.0), ("damping", -0.5),
-    ("source", "vorticity"), ("method", "fft"), ("dx", 0.0), ("particle_mass", -1.0),
-    ("support", "two"), ("feedback", "yes"),
+    ("support", 0.0), ("support", -1.0), ("inertia_factor", 0.0), ("inertia_factor", 1e-7),
+    ("damping", -0.5), ("source", "vorticity"), ("method", "fft"), ("dx", 0.0),
+    ("particle_mass", -1.0), ("support", "two"), ("feedback", "yes"), ("inertia", "sphere"),
 ])
 def test_invalid_parameters_raise_scene_error_naming_them(name, value):
     kwargs = {"dx": DX, "particle_mass": MASS, name: value}
     with pytest.raises(SceneError, match=name):
         AngularMomentumStage(**kwargs)
+
+
+def test_feedback_needs_the_torque_source():
+    with pytest.raises(SceneError, match="feedback: needs source"):
+        AngularMomentumStage(DX, MASS, source="apic", feedback=True)

@@ -1,4 +1,4 @@
-"""The angular-momentum stage inside the solver: one-way coupling, Fig. 5, long runs."""
+"""The angular-momentum stage inside the solver: one-way coupling, long runs (Fig. 5: test_fig5.py)."""
 
 import json
 
@@ -29,20 +29,6 @@ def test_apic_source_reports_the_flow_rotation():
     np.testing.assert_allclose(omega, expected, rtol=1e-5, atol=1e-6 * np.abs(expected).max())
     np.testing.assert_allclose(solver.particles.L, omega * solver.angular.inertia, rtol=1e-12)
     assert np.abs(omega).max() > 0.1
-
-
-def test_validate_fig5_keeps_rotation_only_with_angular_momentum(tmp_path):
-    result = foamfx_cli("validate", "fig5", "--out", tmp_path, "--quiet")
-    assert result.returncode == 0, result.stderr
-    metrics = json.loads((tmp_path / "fig5.json").read_text())
-    assert (tmp_path / "fig5.png").stat().st_size > 10_000
-    final = metrics["final"]
-    assert final["with"] >= 0.9
-    assert final["without"] < final["with"] - 0.1
-    times = np.array(metrics["time_s"])
-    assert times[-1] == pytest.approx(2.0)
-    with_curve = np.array(metrics["normalised_angular_momentum"]["with"])
-    assert with_curve[0] == pytest.approx(1.0) and np.all(with_curve > 0.85)
 
 
 @pytest.mark.slow

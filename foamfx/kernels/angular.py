@@ -209,7 +209,7 @@ def integrate(L, tau, dt, damping):
 
 @njit_parallel
 def angular_velocity(L, inertia, omega_out):
-    """Eq. (13): omega = L / I with the scalar inertia I = k m (kg m^2), rad/s."""
+    """Eq. (13): omega = L / I (rad/s) with the scalar inertia I (kg m^2) of one particle."""
     inv = 1.0 / inertia
     for p in prange(L.shape[0]):
         for a in range(3):

@@ -4,21 +4,27 @@ Each water particle carries an angular momentum ``L`` (kg m^2/s). Once per
 substep the solver hands this stage the velocities before and after the
 substep; the stage turns the velocity change into a force on every particle,
 sums the torque those forces exert on each particle's neighbourhood (Eq. 11)
-and integrates it into ``L`` (Eq. 12). ``omega = L / (k m)`` (Eq. 13) is what
+and integrates it into ``L`` (Eq. 12). ``omega = L / I`` (Eq. 13) is what
 the foam pass reads. With ``source="apic"`` the stage instead reads the spin
 of APIC's affine matrix ``C``.
+
+The moment of inertia I (:func:`moment_of_inertia`): ``inertia="scaled"``
+(default) is I = k m h^2, with k the torque kernel's own second moment over
+h^2, so that a neighbourhood spun up rigidly to Omega reports omega = Omega
+at every resolution; ``inertia="paper"`` is the paper's I = k m (k = 1/30,
+which carries m^2), whose omega falls as dx^2.
 
 Where it sits in a substep::
 
     v_before = v.copy()
     ... P2G, body forces, pressure projection, G2P (v, C updated) ...
-    dv = stage.feedback_velocity(x, v, L, dt)   # None unless feedback is on
-    if dv is not None:
-        v += dv                         # omega acts on the water (paper Fig. 5a)
     stage.step(x, v_before, v, dv_ext, dt, L, C, cells)  # cells: the solver's cell sort
+    stage.exchange(x, v, L, dt, planar)  # only with feedback: spin <-> flow, in place
     omega = stage.omega(L, C)           # when writing a cache frame
 
-With feedback off (the default) the stage never changes x, v or C.
+The exchange runs after the torque, so its own velocity change is never part
+of any substep's v_after - v_before and never comes back as torque. With
+feedback off (the default) the stage never changes x, v or C.
 See docs/angular_momentum.md.
 """
 
@@ -30,9 +36,24 @@ import numpy as np
 from foamfx.errors import NumericalError, SceneError
 from foamfx.kernels import angular as kernels
 from foamfx.kernels import angular_grid
+from foamfx.scene import MIN_INERTIA_FACTOR
 
 SOURCES = ("torque", "apic")
 METHODS = ("grid", "exact")
+INERTIA_MODELS = ("scaled", "paper")
+
+#: k of the scaled inertia I = k m h^2 that makes a rigid spin-up to Omega read
+#: omega = Omega: the second moment of the normalised torque kernel perpendicular
+#: to the spin axis, over h^2 (docs/angular_momentum.md, "Moment of inertia").
+#: grid: tents of spacing h/2, s^2/3 per axis -> 2 (h/2)^2 / 3 = h^2/6 in 2D and
+#: 3D; exact: (1 - r^2/h^2)^3, <r^2> = 3 h^2/11 in a ball (2/3 of it about an
+#: axis) and h^2/5 in a disc (a 2D slab).
+SCALED_FACTORS = {("grid", False): 1.0 / 6.0, ("grid", True): 1.0 / 6.0,
+                  ("exact", False): 2.0 / 11.0, ("exact", True): 1.0 / 5.0}
+
+#: The paper's k in I = k m (kg m^2 per kg: it carries m^2).
+PAPER_FACTOR = 1.0 / 30.0
+
 
 
 def _number(name, value, *, positive=False, non_negative=False):
@@ -67,6 +88,32 @@ def _vectors(name, a, n=None):
     return a
 
 
+def default_inertia_factor(inertia="scaled", method="grid", planar=False):
+    """k of :func:`moment_of_inertia` when the scene gives none (dimensionless, or m^2 for "paper")."""
+    if inertia == "paper":
+        return PAPER_FACTOR
+    return SCALED_FACTORS[(method, bool(planar))]
+
+
+def moment_of_inertia(inertia, inertia_factor, particle_mass, h):
+    """Scalar moment of inertia of one water particle, kg m^2 (Eq. 13).
+
+    inertia : "scaled" (I = k m h^2, k dimensionless) or "paper" (I = k m, k in m^2);
+    inertia_factor : k; particle_mass : kg; h : torque kernel support, m.
+    """
+    if inertia == "paper":
+        return inertia_factor * particle_mass
+    return inertia_factor * particle_mass * h * h
+
+
+def scene_inertia(section, dx, particle_mass, planar=False):
+    """I (kg m^2) of a scene's ``[angular]`` section, the one the stage uses (for seeding omega)."""
+    k = section.inertia_factor
+    if k is None:
+        k = default_inertia_factor(section.inertia, section.method, planar)
+    return moment_of_inertia(section.inertia, k, particle_mass, section.support * dx)
+
+
 class AngularMomentumStage:
     """Per-particle angular momentum L and angular velocity omega of the water.
 
@@ -78,16 +125,20 @@ class AngularMomentumStage:
     support : float, cells -- torque kernel support h = support * dx (default 2)
     method : "grid" (product kernel through a lattice of spacing h/2, O(n),
         default) or "exact" (neighbour sum with (1 - r^2/h^2)^3)
-    inertia_factor : float -- k in I = k m (default 1/30, the paper; carries m^2)
+    inertia : "scaled" (I = k m h^2, default) or "paper" (I = k m, Eq. 13 as printed)
+    inertia_factor : float or None -- k; None: :func:`default_inertia_factor`
+        (scaled: the kernel's second moment, 1/6 for the grid method; paper: 1/30 m^2)
     damping : float, 1/s -- L relaxes as exp(-damping t) (default 0, the paper)
-    feedback : bool -- let omega act on the water through
-        :meth:`feedback_velocity` (default False: one-way, the water is unchanged)
-    feedback_rate : float, 1/s -- how fast feedback turns the water's relative
-        rotation toward omega (default 10)
+    feedback : bool -- let the spin act on the water through :meth:`exchange`
+        (default False: one-way, the water is unchanged); needs source "torque"
+    feedback_rate : float, 1/s -- how fast the exchange turns each pair of
+        neighbours toward co-rotation with their spin (default 10)
+    planar : bool -- a 2D slab (picks the exact kernel's 2D inertia factor)
     """
 
     def __init__(self, dx, particle_mass, source="torque", support=2.0, method="grid",
-                 inertia_factor=1.0 / 30.0, damping=0.0, feedback=False, feedback_rate=10.0):
+                 inertia="scaled", inertia_factor=None, damping=0.0, feedback=False,
+                 feedback_rate=10.0, planar=False):
         self.dx = _number("dx", dx, positive=True)
         self.particle_mass = _number("particle_mass", particle_mass, positive=True)
         if source not in SOURCES:
@@ -96,17 +147,34 @@ class AngularMomentumStage:
         if method not in METHODS:
             raise SceneError(f"angular: method: expected one of {', '.join(METHODS)}, "
                              f"got {method!r}")
+        if inertia not in INERTIA_MODELS:
+            raise SceneError(f"angular: inertia: expected one of {', '.join(INERTIA_MODELS)}, "
+                             f"got {inertia!r}")
         if not isinstance(feedback, (bool, np.bool_)):
             raise SceneError(f"angular: feedback: expected true or false, got {feedback!r}")
+        if feedback and source != "torque":
+            raise SceneError("angular: feedback: needs source \"torque\" (with \"apic\" omega is "
+                             "the flow's own rotation, there is no spin to exchange)")
         self.source = source
         self.method = method
+        self.inertia_model = inertia
+        self.planar = bool(planar)
         self.support = _number("support", support, positive=True)
+        if inertia_factor is None:
+            inertia_factor = default_inertia_factor(inertia, method, self.planar)
         self.inertia_factor = _number("inertia_factor", inertia_factor, positive=True)
+        floor = MIN_INERTIA_FACTOR[inertia]
+        if self.inertia_factor < floor:
+            raise SceneError(f"angular: inertia_factor: must be >= {floor:g} with inertia "
+                             f"{inertia!r}, got {self.inertia_factor:g}")
         self.damping = _number("damping", damping, non_negative=True)
         self.feedback = bool(feedback)
         self.feedback_rate = _number("feedback_rate", feedback_rate, non_negative=True)
-        #: Seconds per sub-stage of the last :meth:`step`.
+        #: Seconds per sub-stage of the last :meth:`step` and :meth:`exchange`.
         self.timings = {}
+        #: Running totals of what :meth:`exchange` moved (kg m^2/s and J), for budgets.
+        self.exchanged = {"orbital": np.zeros(3), "spin": np.zeros(3),
+                          "translational_energy": 0.0, "spin_energy": 0.0}
         self._work = {}
 
     @property
@@ -116,8 +184,8 @@ class AngularMomentumStage:
 
     @property
     def inertia(self):
-        """Scalar moment of inertia I = k m of one particle, kg m^2 (Eq. 13)."""
-        return self.inertia_factor * self.particle_mass
+        """Scalar moment of inertia of one particle, kg m^2 (Eq. 13, :func:`moment_of_inertia`)."""
+        return moment_of_inertia(self.inertia_model, self.inertia_factor, self.particle_mass, self.h)
 
     def step(self, x, v_before, v_after, dv_ext, dt, L, C=None, cells=None):
         """Advance L over one substep of ``dt`` seconds, in place.
@@ -209,31 +277,62 @@ class AngularMomentumStage:
             kernels.angular_velocity(L, self.inertia, out)
         return out
 
-    def feedback_velocity(self, x, v, L, dt):
-        """With feedback on, the velocity change (n, 3) m/s that lets omega act on the water.
+    def exchange(self, x, v, L, dt, planar=None):
+        """With feedback on, let the spin act on the water: v and L change in place.
 
-        Each particle's motion about its neighbours (within h) is turned toward
-        the neighbours' own angular velocity (Eqs. 14-15 applied water to
-        water, :mod:`foamfx.kernels.spin_feedback`) at ``feedback_rate`` 1/s:
-        the fraction 1 - exp(-rate dt) of the mismatch is removed per substep.
-        Cost: a neighbour search, O(n * neighbours); meant for the 2D
-        validation scenes and small shots. Returns None with feedback off.
+        Neighbours within h trade angular momentum through equal and opposite
+        impulses (:mod:`foamfx.kernels.spin_feedback`): each pair is turned
+        toward co-rotation with its particles' mean omega by the fraction
+        1 - exp(-feedback_rate dt), shared so no particle takes more than
+        that in all. What the flow's orbital angular momentum sum m x x v
+        gains, the spins L lose; linear momentum is unchanged; the kinetic
+        energy sum (m |v|^2 + |L|^2 / I) / 2 does not grow, for any I and dt.
+
+        x, v : (n, 3) float64, m and m/s (v updated); L : (n, 3) float64 C-contiguous,
+        kg m^2/s (updated); dt : s; planar : exchange about z only (a 2D slab;
+        default: the stage's ``planar``). Cost: a neighbour search, O(n * neighbours),
+        meant for the 2D validation scenes and small shots. Does nothing with
+        feedback off.
         """
         if not self.feedback:
-            return None
+            return
         from foamfx.kernels import hashgrid
-        from foamfx.kernels.spin_feedback import relative_spin_correction
+        from foamfx.kernels.spin_feedback import spin_orbit_exchange, weight_sums
 
+        t0 = time.perf_counter()
         x = _vectors("x", x)
-        omega = self.omega(L)
+        n = x.shape[0]
+        if not (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.shape == (n, 3)):
+            raise ValueError(f"angular: v must be a ({n}, 3) float64 array")
+        if not (isinstance(L, np.ndarray) and L.dtype == np.float64 and L.shape == (n, 3)):
+            raise ValueError(f"angular: L must be a ({n}, 3) float64 array")
+        planar = self.planar if planar is None else bool(planar)
         grid = hashgrid.build(x, self.h)
         offsets, neighbours = hashgrid.neighbour_pairs(grid, x, self.h)
-        dv = np.empty_like(x)
+        wsum = kernels.scratch(self._work, "wsum", (n,))
+        weight_sums(x, offsets, neighbours, self.h, wsum)
+        dv = kernels.scratch(self._work, "dv", (n, 3))
+        dL = kernels.scratch(self._work, "dL", (n, 3))
         gain = 1.0 - math.exp(-self.feedback_rate * float(dt))
-        relative_spin_correction(x, _vectors("v", v), omega, offsets, neighbours, self.h, gain, dv)
-        return dv
+        spin_orbit_exchange(x, v, L, self.particle_mass, self.inertia, offsets, neighbours,
+                            self.h, gain, wsum, planar, dv, dL)
+        done = self.exchanged
+        m, inertia = self.particle_mass, self.inertia
+        done["orbital"] += m * np.cross(x, dv).sum(axis=0)
+        done["spin"] += dL.sum(axis=0)
+        # energy changes, formed from the increments (no cancellation of large totals)
+        done["translational_energy"] += m * float(np.einsum("ij,ij->", v + 0.5 * dv, dv))
+        done["spin_energy"] += float(np.einsum("ij,ij->", L + 0.5 * dL, dL)) / inertia
+        v += dv
+        L += dL
+        bad = n - int((np.isfinite(v).all(axis=1) & np.isfinite(L).all(axis=1)).sum())
+        self.timings["feedback"] = time.perf_counter() - t0
+        if bad:
+            raise NumericalError(f"angular momentum: feedback: {bad} of {n} particles have a "
+                                 "non-finite velocity or L after the exchange")
 
     def __repr__(self):
         return (f"AngularMomentumStage(source={self.source!r}, method={self.method!r}, "
-                f"h={self.h:.4g} m, k={self.inertia_factor:.4g}, damping={self.damping:g}/s, "
+                f"h={self.h:.4g} m, inertia={self.inertia_model!r}, k={self.inertia_factor:.4g}, "
+                f"damping={self.damping:g}/s, "
                 f"feedback={self.feedback})")

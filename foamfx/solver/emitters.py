@@ -40,11 +40,12 @@ def _keep_clear_of_solids(points, colliders, radius, t=0.0):
     return colliders.phi(points, t) > radius
 
 
-def seed_fluid_blocks(blocks, grid, colliders, rng, radius, mass, first_id, inertia_factor, jitter):
+def seed_fluid_blocks(blocks, grid, colliders, rng, radius, first_id, inertia, jitter):
     """Particles filling each ``[[fluids]]`` volume at t = 0 (outside solids).
 
     Cells are seeded in chunks so the temporaries stay small next to the
-    particles themselves (a 128^3 dam break seeds 4 M particles).
+    particles themselves (a 128^3 dam break seeds 4 M particles). A block's
+    ``omega`` sets L = inertia * omega (inertia: kg m^2, the angular stage's I).
     """
     out = Particles.empty()
     for block in blocks:
@@ -65,7 +66,7 @@ def seed_fluid_blocks(blocks, grid, colliders, rng, radius, mass, first_id, iner
         if grid.is_2d:
             p.v[:, 2] = 0.0
         if block.omega is not None:
-            p.L[...] = inertia_factor * mass * np.asarray(block.omega, dtype=np.float64)
+            p.L[...] = inertia * np.asarray(block.omega, dtype=np.float64)
         out.append(p)
     return out
 

@@ -10,8 +10,8 @@
     pressure      ghost-fluid PCG projection
     extrapolate   velocities into air and solids
     g2p           faces -> particles: FLIP/PIC blend, affine matrices, d
-    angular       (optional feedback of omega on the water), torque, angular
-                  momentum, omega (paper Eqs. 11-13)
+    angular       torque, angular momentum, omega (paper Eqs. 11-13), optional
+                  spin-flow exchange (feedback)
     advect        RK2 through the grid velocity, push out of solids, clamp
 
 Each stage is a call into a numba kernel module; this file only orders them and
@@ -90,9 +90,10 @@ class FlipSolver:
             from foamfx.solver.angular import AngularMomentumStage
 
             self.angular = AngularMomentumStage(grid.dx, self.particle_mass, source=a.source,
-                                                support=a.support, method=a.method,
+                                                support=a.support, method=a.method, inertia=a.inertia,
                                                 inertia_factor=a.inertia_factor, damping=a.damping,
-                                                feedback=a.feedback, feedback_rate=a.feedback_rate)
+                                                feedback=a.feedback, feedback_rate=a.feedback_rate,
+                                                planar=self.planar)
         self.affine = m.solver.transfer == "apic"
         self.track_affine = self.affine or (a.enabled and a.source == "apic")
         # flip_ratio blends FLIP's incremental update into either transfer:
@@ -125,9 +126,12 @@ class FlipSolver:
 
     def initialize(self):
         """Seed the scene's fluid blocks at t = 0."""
+        from foamfx.solver.angular import scene_inertia
+
         new = seed_fluid_blocks(self.scene.model.fluids, self.grid, self.colliders, self.rng,
-                                self.particle_radius, self.particle_mass, self.next_id,
-                                inertia_factor=self.scene.model.angular.inertia_factor,
+                                self.particle_radius, self.next_id,
+                                inertia=scene_inertia(self.scene.model.angular, self.grid.dx,
+                                                      self.particle_mass, self.planar),
                                 jitter=self.params.seed_jitter)
         self.next_id += len(new)
         self.particles.append(new)
@@ -211,11 +215,6 @@ class FlipSolver:
             self._check_finite("g2p", "velocity", p.v)
         with self._stage("angular", sec):
             if self.angular is not None:
-                dv = self.angular.feedback_velocity(p.x, p.v, p.L, dt)
-                if dv is not None:  # omega acts on the water (off by default)
-                    if self.planar:
-                        dv[:, 2] = 0.0
-                    p.v += dv
                 if rows.shape[0]:  # force fields vary in space: per particle
                     dv_ext = np.empty_like(p.v)
                     force_kernels.body_force_velocity_change(p.x, self.forces.gravity, rows, dt,
@@ -225,6 +224,9 @@ class FlipSolver:
                 # p.x is still in this substep's cell order: the grid method reuses it
                 cells = CellSort(self.cell_start, g.origin_array, g.dx, g.shape)
                 self.angular.step(p.x, v_before, p.v, dv_ext, dt, p.L, p.C, cells)
+                # spin and flow trade angular momentum (off by default); after the torque,
+                # so this velocity change is in no substep's force
+                self.angular.exchange(p.x, p.v, p.L, dt, self.planar)
                 self._spare = v_before  # next substep's g2p output: no fresh pages to fault in
                 del dv_ext
             del v_before

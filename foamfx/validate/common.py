@@ -20,6 +20,18 @@ def orbital_angular_momentum(x, v, mass):
     return float(mass * (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0]).sum())
 
 
+def kinetic_energy(v, mass):
+    """sum 1/2 m |v|^2 (J) of equal-mass particles."""
+    return float(0.5 * mass * np.einsum("ij,ij->", v, v))
+
+
+def boundary_gap(x, lower, upper):
+    """Smallest distance (m) from any point of ``x`` (n, d) to the faces of the box [lower, upper]."""
+    if x.shape[0] == 0:
+        return float("inf")
+    return float(min((x - np.asarray(lower)).min(), (np.asarray(upper) - x).min()))
+
+
 def write_results(out, name, metrics, figure):
     """``out/NAME.json`` and ``out/NAME.png``, both atomic; returns their paths."""
     out = Path(out)

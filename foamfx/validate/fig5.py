@@ -3,17 +3,35 @@
 1 000 particles in a 2D normal distribution, no gravity, initial velocity
 v = (x0 - x_p) x omega0 with omega0 = (0, 0, 10) rad/s, i.e. a rigid rotation
 about the centre of mass x0, and every particle's initial omega = omega0. Two
-runs of the same FLIP solver: with angular momentum acting on the water
+runs of the same FLIP solver: with the particles' spin acting on the water
 (``angular.feedback = true``, paper Fig. 5a) and without it (the angular stage
-off, the plain particle fluid of Fig. 5b). The metric is the water's orbital
-angular momentum about its centre of mass, normalised by its initial value.
+off, the plain particle fluid of Fig. 5b). The metric ("retained") is the
+water's orbital angular momentum about its centre of mass, normalised by its
+initial value; with feedback the run also records the spin sum L_p, the
+kinetic energy (translational, and with the spin's |L|^2 / 2I) and what the
+exchange moved between spin and flow.
+
+The experiment uses the paper's inertia I = k m, k = 1/30 (``inertia =
+"paper"``): it reproduces the paper's figure, and it gives the blob a spin
+1.2 times its orbital angular momentum. With foamfx's default scaled inertia
+(I = m h^2 / 6, a spin of 6 % of the orbital) the exchange has too little to
+give back what the FLIP solver itself loses (10 % in 2 s without feedback),
+and the runs with and without feedback differ by about 1 %
+(docs/angular_momentum.md, "Feedback").
+
+Assumptions, checked while it runs: no gravity and no other body force (the
+scene has none), and no particle reaches a domain wall (:class:`WallContact`
+otherwise): a wall, not the solver, would then decide the angular momentum.
 """
 
 import numpy as np
 
+from foamfx.errors import FoamfxError
+from foamfx.solver.angular import scene_inertia
 from foamfx.solver.flip import FlipSolver
 from foamfx.solver.state import Particles
-from foamfx.validate.common import new_figure, orbital_angular_momentum, scene_from_dict, write_results
+from foamfx.validate.common import (boundary_gap, kinetic_energy, new_figure, orbital_angular_momentum,
+                                    scene_from_dict, write_results)
 
 PARTICLES = 1000
 SIGMA = 0.12  # m, standard deviation of the blob
@@ -21,28 +39,39 @@ OMEGA0 = 10.0  # rad/s
 DURATION = 2.0  # s
 FPS = 60.0
 
+#: The blob flies apart (paper: "separated by centrifugal force"): its fastest
+#: particles leave at about 4 m/s (measured: 7.9 m from the centre after 2 s),
+#: so the walls are 10 m away; dx = 5 cm as before.
+DOMAIN = 20.0  # m
+#: The paper's moment of inertia (see the module docstring).
+INERTIA = "paper"
+RESOLUTION = 400  # dx = 5 cm
+#: Closest a particle may come to a wall, in cells: the wall's zero normal
+#: velocity reaches one cell in, the torque kernel two.
+WALL_MARGIN_CELLS = 2.0
 
-#: The blob flies apart (paper: "separated by centrifugal force"); the domain is
-#: wide enough that no particle reaches a wall in 2 s, since wall contact, not
-#: the solver, would then decide the angular momentum.
-DOMAIN = 12.0  # m
-RESOLUTION = 240  # dx = 5 cm
+
+class WallContact(FoamfxError):
+    """A particle came within WALL_MARGIN_CELLS of the domain wall: the run is not free flight."""
 
 
-def scene(feedback, resolution=RESOLUTION):
+def scene(feedback, resolution=RESOLUTION, domain=DOMAIN, inertia=INERTIA, inertia_factor=None):
+    angular = {"enabled": feedback, "feedback": feedback, "source": "torque", "inertia": inertia}
+    if inertia_factor is not None:
+        angular["inertia_factor"] = inertia_factor
     return {
         "scene": {"name": f"fig5_{'with' if feedback else 'without'}", "fps": FPS,
                   "frames": [1, int(DURATION * FPS) + 1], "seed": 5},
-        "domain": {"size": [DOMAIN] * 3, "origin": [-DOMAIN / 2, -DOMAIN / 2, 0.0], "resolution": resolution,
+        "domain": {"size": [domain] * 3, "origin": [-domain / 2, -domain / 2, 0.0], "resolution": resolution,
                    "dim": 2},
         "solver": {"transfer": "flip", "flip_ratio": 0.95, "gravity": [0.0, 0.0, 0.0], "cfl": 2.0,
                    "max_substeps": 8},
-        "angular": {"enabled": feedback, "feedback": feedback, "source": "torque"},
+        "angular": angular,
     }
 
 
 def blob(solver, rng):
-    """The normally distributed, rigidly spinning particles (Particles)."""
+    """The normally distributed, rigidly spinning particles (Particles), each with omega0."""
     g = solver.grid
     x = np.zeros((PARTICLES, 3))
     x[:, :2] = rng.normal(0.0, SIGMA, (PARTICLES, 2))
@@ -53,49 +82,121 @@ def blob(solver, rng):
     p.x[...] = x
     p.v[...] = np.cross(center - x, omega0)  # the paper's v = (x0 - x_p) x omega0
     p.id[...] = np.arange(PARTICLES)
-    p.L[...] = solver.scene.model.angular.inertia_factor * solver.particle_mass * omega0
+    # the inertia the stage divides by, so omega = omega0 exactly
+    p.L[...] = scene_inertia(solver.scene.model.angular, g.dx, solver.particle_mass, True) * omega0
     return p
 
 
-def run_one(feedback, resolution=RESOLUTION, frames=None):
-    solver = FlipSolver(scene_from_dict(scene(feedback, resolution), "fig5"))
+def _state(solver):
+    """(orbital L_z, spin sum L_z, translational energy, spin energy) of the water now."""
+    p = solver.particles
+    m = solver.particle_mass
+    orbital = orbital_angular_momentum(p.x, p.v, m)
+    if solver.angular is None:
+        return orbital, 0.0, kinetic_energy(p.v, m), 0.0
+    return (orbital, float(p.L[:, 2].sum()), kinetic_energy(p.v, m),
+            float(0.5 * np.einsum("ij,ij->", p.L, p.L) / solver.angular.inertia))
+
+
+def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia=INERTIA,
+            inertia_factor=None):
+    """One run; returns a dict of per-frame series (t = 0 first) and the closest wall approach.
+
+    Series: ``time_s``, ``retained`` (orbital L / initial), ``spin`` (sum of L_p
+    over the initial orbital L), ``total`` ((orbital + spin) / its initial
+    value), ``energy`` (translational / initial), ``energy_with_spin``
+    (translational + spin / initial), and with feedback ``exchanged_orbital``,
+    ``exchanged_spin`` (what the exchange moved, over the initial orbital L),
+    ``exchange_work`` (its net work on the flow and on flow + spin, over the
+    initial energy with spin). Raises :class:`WallContact` on wall contact.
+    """
+    solver = FlipSolver(scene_from_dict(scene(feedback, resolution, domain, inertia, inertia_factor), "fig5"))
     solver.particles = blob(solver, np.random.default_rng(5))
     solver.next_id = PARTICLES
     solver.resort()
-    mass = solver.particle_mass
-    times, values = [0.0], [orbital_angular_momentum(solver.particles.x, solver.particles.v, mass)]
+    g = solver.grid
+    margin = WALL_MARGIN_CELLS * g.dx
+    lower, upper = g.origin_array[:2], g.upper[:2]
+    orbital0, spin0, energy0, spin_energy0 = _state(solver)
+    series = {k: [] for k in ("time_s", "retained", "spin", "total", "energy", "energy_with_spin",
+                              "exchanged_orbital", "exchanged_spin", "exchange_work_flow",
+                              "exchange_work")}
+    closest = np.inf
+
+    def record():
+        orbital, spin, energy, spin_energy = _state(solver)
+        series["time_s"].append(solver.time)
+        series["retained"].append(orbital / orbital0)
+        series["spin"].append(spin / orbital0)
+        series["total"].append((orbital + spin) / (orbital0 + spin0))
+        series["energy"].append(energy / energy0)
+        series["energy_with_spin"].append((energy + spin_energy) / (energy0 + spin_energy0))
+        done = solver.angular.exchanged if solver.angular is not None and feedback else None
+        series["exchanged_orbital"].append(done["orbital"][2] / orbital0 if done else 0.0)
+        series["exchanged_spin"].append(done["spin"][2] / orbital0 if done else 0.0)
+        work = (done["translational_energy"], done["spin_energy"]) if done else (0.0, 0.0)
+        series["exchange_work_flow"].append(work[0] / (energy0 + spin_energy0))
+        series["exchange_work"].append((work[0] + work[1]) / (energy0 + spin_energy0))
+
+    record()
     total = frames if frames is not None else int(DURATION * FPS)
     for _ in range(total):
         solver.advance_frame()
-        times.append(solver.time)
-        values.append(orbital_angular_momentum(solver.particles.x, solver.particles.v, mass))
-    values = np.asarray(values) / values[0]
-    return np.asarray(times), values
+        gap = boundary_gap(solver.particles.x[:, :2], lower, upper)
+        closest = min(closest, gap)
+        if gap < margin:
+            raise WallContact(f"validate fig5: a particle came within {gap:.3f} m of the domain wall at "
+                              f"t = {solver.time:.3f} s (limit {margin:.3f} m): the experiment assumes "
+                              "free flight; widen DOMAIN")
+        record()
+    out = {k: np.asarray(v) for k, v in series.items()}
+    out["closest_wall_m"] = float(closest)
+    out["inertia_kg_m2"] = solver.angular.inertia if solver.angular is not None else None
+    out["spin0_over_orbital0"] = spin0 / orbital0
+    return out
 
 
 def run(out, quiet=False, resolution=RESOLUTION):
     """Both runs; writes fig5.json and fig5.png under ``out``; returns the metrics."""
-    t, with_am = run_one(True, resolution)
-    _, without = run_one(False, resolution)
-    at = {f"{s:.1f}s": {"with": float(np.interp(s, t, with_am)), "without": float(np.interp(s, t, without))}
+    with_am = run_one(True, resolution)
+    without = run_one(False, resolution)
+    t = with_am["time_s"]
+    at = {f"{s:.1f}s": {"with": float(np.interp(s, t, with_am["retained"])),
+                        "without": float(np.interp(s, without["time_s"], without["retained"]))}
           for s in (0.5, 1.0, 1.5, 2.0)}
     metrics = {
         "experiment": "paper Fig. 5: spinning 2D blob",
         "particles": PARTICLES, "omega0": OMEGA0, "sigma_m": SIGMA, "resolution": resolution,
+        "domain_m": DOMAIN, "inertia": INERTIA, "inertia_kg_m2": with_am["inertia_kg_m2"],
         "time_s": t.tolist(),
-        "normalised_angular_momentum": {"with": with_am.tolist(), "without": without.tolist()},
+        "normalised_angular_momentum": {"with": with_am["retained"].tolist(),
+                                        "without": without["retained"].tolist()},
+        "with_feedback": {k: v.tolist() for k, v in with_am.items() if isinstance(v, np.ndarray)
+                          and k != "time_s"},
+        "without_feedback": {k: without[k].tolist() for k in ("retained", "energy")},
+        "spin0_over_orbital0": with_am["spin0_over_orbital0"],
+        "closest_wall_m": {"with": with_am["closest_wall_m"], "without": without["closest_wall_m"]},
         "at": at,
-        "final": {"with": float(with_am[-1]), "without": float(without[-1])},
+        "final": {"with": float(with_am["retained"][-1]), "without": float(without["retained"][-1])},
     }
-    fig, (ax,) = new_figure()
-    ax.plot(t, with_am, label="with angular momentum (feedback)", color="tab:blue")
-    ax.plot(t, without, label="without", color="tab:red")
+    fig, (ax, ax_e) = new_figure(ncols=2, width=5.5)
+    ax.plot(t, with_am["retained"], label="with angular momentum (feedback)", color="tab:blue")
+    ax.plot(t, with_am["total"], label="with: orbital + spin", color="tab:blue", ls="--")
+    ax.plot(without["time_s"], without["retained"], label="without", color="tab:red")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("angular momentum / initial")
     ax.set_title("Fig. 5: rotation of a 2D particle blob")
-    ax.set_ylim(0.0, max(1.2, float(with_am.max()) * 1.05))
+    ax.set_ylim(0.0, max(1.2, float(with_am["retained"].max()) * 1.05))
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
+    ax_e.plot(t, with_am["energy"], label="with: translational", color="tab:blue")
+    ax_e.plot(t, with_am["energy_with_spin"], label="with: + spin", color="tab:blue", ls="--")
+    ax_e.plot(without["time_s"], without["energy"], label="without", color="tab:red")
+    ax_e.set_xlabel("time (s)")
+    ax_e.set_ylabel("kinetic energy / initial")
+    ax_e.set_ylim(0.0, 1.1)
+    ax_e.grid(alpha=0.3)
+    ax_e.legend(fontsize=8)
     paths = write_results(out, "fig5", metrics, fig)
     metrics["files"] = [str(p) for p in paths]
     return metrics
