@@ -38,7 +38,8 @@ def _array(attr, t):
 #: except opacity, which is the displayOpacity that Hydra and Houdini (Alpha) read.
 PRIMVARS = {
     "water": {"omega": ("omega", "vector3f[]"), "angular_momentum": ("angularMomentum", "vector3f[]"),
-              "acceleration": ("acceleration", "float[]")},
+              "acceleration": ("acceleration", "float[]"),
+              "acceleration_vector": ("accelerationVector", "vector3f[]")},
     "foam": {"foam_type": ("foamType", "int[]"), "lifespan": ("lifespan", "float[]"), "age": ("age", "float[]"),
              "birth_frame": ("birthFrame", "int[]"), "birth_criterion": ("birthCriterion", "int[]"),
              "omega": ("omega", "vector3f[]"), "angular_momentum": ("angularMomentum", "vector3f[]"),

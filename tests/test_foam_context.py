@@ -53,6 +53,13 @@ def test_context_matches_the_scene_the_water_was_simulated_with(tornado_water):
     assert math.isclose(ctx.frame_dt, 1 / 30)
     m = tornado_water.manifest
     assert ctx.particle_radius == m["particle_radius"] and ctx.particle_mass == m["particle_mass"]
+    # foam particles carry the water particle's moment of inertia (Eq. 13), unless k is given
+    from foamfx.foam.motion import foam_inertia
+
+    assert ctx.particle_inertia == m["particle_inertia"] > 0.0
+    assert foam_inertia(ctx) == ctx.particle_inertia
+    paper = context_from_water(tornado_water, FoamSection(motion={"inertia_factor": 0.05}), ctx.camera)
+    assert foam_inertia(paper) == pytest.approx(0.05 * ctx.particle_mass)
     # the solids layer answers for the sphere: inside negative, outside positive
     phi = ctx.colliders.phi(np.array([[0.75, 0.2, 0.5], [0.2, 0.8, 0.2]]), 0.0)
     assert phi[0] == pytest.approx(-0.1, abs=0.02) and phi[1] > 0.3

@@ -32,6 +32,8 @@ class FoamContext:
     dx : float, m                   water grid spacing
     particle_radius : float, m      water particle radius
     particle_mass : float, kg       water particle mass
+    particle_inertia : float or None, kg m^2   the water particle's moment of inertia (Eq. 13),
+                                    None for a cache without the angular stage
     gravity : (3,) float64, m/s^2   gravity plus uniform force fields
     lower, upper : (3,) float64, m  the domain box (walls)
     dim : int                       2 or 3
@@ -51,6 +53,7 @@ class FoamContext:
     upper: np.ndarray
     dim: int = 3
     colliders: Optional[object] = None
+    particle_inertia: Optional[float] = None
 
     @property
     def frame_dt(self):
@@ -108,6 +111,8 @@ def context_from_water(water, params, camera, with_colliders=True):
     try:
         radius = float(m["particle_radius"])
         mass = float(m["particle_mass"])
+        inertia = m.get("particle_inertia")
+        inertia = None if inertia is None else float(inertia)
     except (KeyError, TypeError, ValueError) as e:
         raise CacheError(f"{where}: particle_radius/particle_mass: missing or malformed ({e})") from None
     width = int(round(params.nodes[0] * params.spacing))
@@ -116,4 +121,4 @@ def context_from_water(water, params, camera, with_colliders=True):
                        dx=grid.dx, particle_radius=radius, particle_mass=mass,
                        gravity=np.asarray(gravity, dtype=np.float64), lower=grid.origin_array.copy(),
                        upper=grid.origin_array + grid.size, dim=2 if planar else 3,
-                       colliders=colliders)
+                       colliders=colliders, particle_inertia=inertia)

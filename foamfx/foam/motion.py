@@ -48,8 +48,17 @@ def kernel_support(ctx):
 
 
 def foam_inertia(ctx):
-    """I_f = k m (kg m^2): a foam particle carries the inertia of one water particle."""
-    return float(ctx.params.motion.inertia_factor) * float(ctx.particle_mass)
+    """I_f, kg m^2: a foam particle carries the moment of inertia of one water particle.
+
+    By default the water cache's own ``particle_inertia`` (the I of Eq. 13 the
+    solver used, resolution-independent with ``angular.inertia = "scaled"``),
+    so L = I_f omega of foam and water are on one scale; ``motion.inertia_factor``
+    k gives the paper's I_f = k m instead (and is used for caches without one).
+    """
+    k = ctx.params.motion.inertia_factor
+    if k is None and ctx.particle_inertia is not None:
+        return float(ctx.particle_inertia)
+    return float(1.0 / 30.0 if k is None else k) * float(ctx.particle_mass)
 
 
 def _max_ratio(foam, sample):

@@ -61,7 +61,8 @@ class MotionSection(_Model):
     wave_only: bool = False  # apply Eq. (15) to wave foam only (paper §6)
     tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
     support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
-    inertia_factor: float = Field(1.0 / 30.0, gt=0)  # k in I_f = k m (L = I_f omega)
+    # k in the paper's I_f = k m (m^2); default None: I_f = the water cache's particle_inertia
+    inertia_factor: Optional[float] = Field(None, gt=0)
     integrator: Literal["heun", "euler"] = "heun"  # heun: 2nd order (orbits keep their radius), 2 passes
     cfl: float = Field(1.0, gt=0, le=10)  # cells a foam or water particle may cross per substep
     min_substeps: int = Field(1, ge=1, le=64)

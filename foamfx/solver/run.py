@@ -102,6 +102,8 @@ def build_manifest(scene, solver, failures=None):
         "particle_radius": solver.particle_radius,
         "particle_volume": solver.particle_volume,
         "particle_mass": solver.particle_mass,
+        # I of Eq. (13), kg m^2: L = I omega; the foam pass gives its particles the same
+        "particle_inertia": solver.angular.inertia if solver.angular is not None else None,
         "up_axis": "Y",
         "meters_per_unit": 1.0,
         "cameras": cameras,
