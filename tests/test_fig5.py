@@ -58,9 +58,9 @@ def test_no_particle_reaches_a_wall(metrics):
 
 
 def test_wall_contact_stops_the_experiment():
-    # the same dx in a 6 m box: the fastest particles reach its walls after about 0.7 s
-    with pytest.raises(fig5.WallContact, match="domain wall at t = 0.[5-9]"):
-        fig5.run_one(True, resolution=120, domain=6.0, frames=60)
+    # the same dx in a 4 m box: the fastest particles (4 m/s) reach its walls after about 0.5 s
+    with pytest.raises(fig5.WallContact, match=r"domain wall at t = 0\.[3-6]"):
+        fig5.run_one(True, resolution=80, domain=4.0, frames=60)
 
 
 def _bounded(run):

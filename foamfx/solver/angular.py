@@ -265,7 +265,7 @@ class AngularMomentumStage:
     def omega(self, L, C=None, out=None):
         """Angular velocity, (n, 3) float64, rad/s.
 
-        Source "torque": Eq. (13), omega = L / (k m). Source "apic": the axial
+        Source "torque": Eq. (13), omega = L / I (:attr:`inertia`). Source "apic": the axial
         vector of skew(C) when C is given (else L / I, which equals it after
         :meth:`step`).
         """

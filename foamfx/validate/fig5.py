@@ -40,7 +40,7 @@ DURATION = 2.0  # s
 FPS = 60.0
 
 #: The blob flies apart (paper: "separated by centrifugal force"): its fastest
-#: particles leave at about 4 m/s (measured: 7.9 m from the centre after 2 s),
+#: particles leave at about 4 m/s (measured: 7.6 m from the centre after 2 s),
 #: so the walls are 10 m away; dx = 5 cm as before.
 DOMAIN = 20.0  # m
 #: The paper's moment of inertia (see the module docstring).
