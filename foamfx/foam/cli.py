@@ -19,6 +19,8 @@ def register(sub):
     p.add_argument("--preset", help="a [presets.NAME] of the scene")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a foam key, e.g. --set foam.birth.gamma=2.0 (repeatable; TOML values)")
+    p.add_argument("--alpha", metavar="X", help="angular-momentum transfer constant alpha of Eq. (15) "
+                                                "(same as --set foam.motion.alpha=X)")
     p.add_argument("--gamma", type=float, help="acceleration threshold gamma of Eq. (6), m/s^2")
     p.add_argument("--beta", type=float, help="curvature threshold beta of Eq. (10), 1/m")
     p.add_argument("--auto", action="store_true", default=None,
@@ -39,7 +41,8 @@ def _run(args):
     from foamfx.frames import parse_frames
 
     frames = parse_frames(args.frames) if args.frames else None
-    summary = run_foam(args.scene, args.water, args.out, preset=args.preset, sets=args.sets, gamma=args.gamma,
+    sets = list(args.sets) + ([f"foam.motion.alpha={args.alpha}"] if args.alpha is not None else [])
+    summary = run_foam(args.scene, args.water, args.out, preset=args.preset, sets=sets, gamma=args.gamma,
                        beta=args.beta, auto=args.auto, mask=args.mask, camera=args.camera, maps=args.maps,
                        frames=frames, force=args.force, quiet=args.quiet)
     if not args.quiet:

@@ -64,8 +64,10 @@ def scene(feedback, resolution=RESOLUTION, domain=DOMAIN, inertia=INERTIA, inert
                   "frames": [1, int(DURATION * FPS) + 1], "seed": 5},
         "domain": {"size": [domain] * 3, "origin": [-domain / 2, -domain / 2, 0.0], "resolution": resolution,
                    "dim": 2},
+        # The blob is a Gaussian cloud of free particles, not a liquid at rest density:
+        # a volume correction towards 8 particles per cell would spread it, so it is off.
         "solver": {"transfer": "flip", "flip_ratio": 0.95, "gravity": [0.0, 0.0, 0.0], "cfl": 2.0,
-                   "max_substeps": 8},
+                   "max_substeps": 8, "volume_correction": "none"},
         "angular": angular,
     }
 
