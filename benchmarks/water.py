@@ -4,7 +4,9 @@
 z in [0, 1], 8 particles per cell, FLIP ratio 0.95, CFL 5 with 1-6 substeps,
 10 frames at 30 fps (houdini_style_scenes/dam_break.toml). Each size runs in
 its own process, once without and once with the angular-momentum stage, after
-a small warm-up that compiles every kernel. Reported per substep: seconds by
+a small warm-up that compiles every kernel; ``--volume-correction none density``
+adds runs without and with the volume correction (``[solver]
+volume_correction``) and reports the substep's ratio within the run. Reported per substep: seconds by
 stage (medians over substeps), PCG iterations, particle-substeps per second,
 and the peak resident memory the run added on top of the warmed-up process.
 """
@@ -26,6 +28,7 @@ GROUPS = {  # benchmark stage -> solver stages
     "forces": ("forces",),
     "pressure": ("classify", "pressure", "extrapolate"),
     "g2p": ("g2p",),
+    "density": ("density",),
     "angular": ("angular",),
     "advection": ("advect",),
 }
@@ -35,6 +38,10 @@ def add_arguments(parser):
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128], help="N of the N^3 grid")
     parser.add_argument("--frames", type=int, default=10, help="frames to simulate (30 fps)")
     parser.add_argument("--no-angular", action="store_true", help="skip the runs with angular momentum")
+    parser.add_argument("--volume-correction", nargs="+", default=["density"],
+                        choices=["density", "divergence", "none"],
+                        help="[solver] volume_correction of the runs (several: one row each, "
+                             "ratios against the first)")
 
 
 def rss_mib():
@@ -45,21 +52,22 @@ def rss_mib():
     return float("nan")
 
 
-def worker(size, frames, angular):
+def worker(size, frames, angular, correction="density"):
     """Run in a child process; prints one JSON line."""
     sys.path.insert(0, str(ROOT / "tests"))
     from helpers import scene_with
 
     from foamfx.solver.flip import FlipSolver
 
-    warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}))
+    solver_keys = {"volume_correction": correction}
+    warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}, solver=solver_keys))
     warm.initialize()
     warm.advance_frame()
     del warm
     base = rss_mib()
     resource_base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     scene = scene_with(SCENE, None, domain={"resolution": size}, scene={"frames": [1, frames + 1]},
-                       angular={"enabled": angular})
+                       angular={"enabled": angular}, solver=solver_keys)
     t0 = time.perf_counter()
     solver = FlipSolver(scene)
     solver.initialize()
@@ -69,7 +77,8 @@ def worker(size, frames, angular):
         substeps += solver.advance_frame()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     n = len(solver.particles)
-    row = {"N": size, "angular": angular, "particles": n, "substeps": len(substeps),
+    row = {"N": size, "angular": angular, "volume_correction": correction, "particles": n,
+           "substeps": len(substeps),
            "setup_s": setup}
     totals = [sum(s.seconds.values()) for s in substeps]
     row["substep_s"] = statistics.median(totals)
@@ -87,20 +96,28 @@ def worker(size, frames, angular):
 def run(args):
     rows = []
     for size in args.sizes:
-        for angular in ([False] if args.no_angular else [False, True]):
-            cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames), str(int(angular))]
-            out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
-            if out.returncode != 0:
-                raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        if not args.no_angular:
-            # issue #3's measure: the stage's cost per substep over the substep without it;
-            # added_share also counts what the stage costs the other stages (cache, memory)
-            without, with_am = rows[-2], rows[-1]
-            with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
-            with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
+        reference = None  # the first correction's run without angular momentum
+        for correction in args.volume_correction:
+            for angular in ([False] if args.no_angular else [False, True]):
+                cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames), str(int(angular)),
+                       correction]
+                out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
+                if out.returncode != 0:
+                    raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
+                rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+            if not args.no_angular:
+                # issue #3's measure: the stage's cost per substep over the substep without it;
+                # added_share also counts what the stage costs the other stages (cache, memory)
+                without, with_am = rows[-2], rows[-1]
+                with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
+                with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
+            without = rows[-2] if not args.no_angular else rows[-1]
+            if reference is None:
+                reference = without
+            else:  # the correction's cost: this substep over the first correction's, same size, same run
+                without["substep_ratio"] = without["substep_s"] / reference["substep_s"]
     return rows
 
 
 if __name__ == "__main__":
-    worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])))
+    worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), *sys.argv[4:5])

@@ -37,35 +37,31 @@ def near_air(cell_type, reach, scratch, out):
     """1 where an AIR cell lies within Chebyshev distance ``reach`` (cells), else 0.
 
     cell_type : (nx, ny, nz) int8. scratch, out : (nx, ny, nz) uint8, written (out is the
-    result). A box dilation done one axis at a time: 3 (2 reach + 1) reads per cell.
+    result). A box dilation done one axis at a time, inner loops along contiguous k.
     """
     nx, ny, nz = cell_type.shape
-    for i in prange(nx):
+    for i in prange(nx):  # along x: out = any AIR in the x-window
         for j in range(ny):
             for k in range(nz):
-                hit = 0
-                for a in range(max(i - reach, 0), min(i + reach + 1, nx)):
+                out[i, j, k] = 0
+        for a in range(max(i - reach, 0), min(i + reach + 1, nx)):
+            for j in range(ny):
+                for k in range(nz):
                     if cell_type[a, j, k] == AIR:
-                        hit = 1
-                        break
-                out[i, j, k] = hit
-    for i in prange(nx):
+                        out[i, j, k] = 1
+    for i in prange(nx):  # along y
         for j in range(ny):
             for k in range(nz):
-                hit = 0
-                for b in range(max(j - reach, 0), min(j + reach + 1, ny)):
-                    if out[i, b, k]:
-                        hit = 1
-                        break
-                scratch[i, j, k] = hit
-    for i in prange(nx):
+                scratch[i, j, k] = 0
+            for b in range(max(j - reach, 0), min(j + reach + 1, ny)):
+                for k in range(nz):
+                    scratch[i, j, k] |= out[i, b, k]
+    for i in prange(nx):  # along z
         for j in range(ny):
             for k in range(nz):
                 hit = 0
                 for d in range(max(k - reach, 0), min(k + reach + 1, nz)):
-                    if scratch[i, j, d]:
-                        hit = 1
-                        break
+                    hit |= scratch[i, j, d]
                 out[i, j, k] = hit
 
 

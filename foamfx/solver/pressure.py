@@ -192,8 +192,8 @@ class PressureSolver:
         """
         t0 = time.perf_counter()
         n, label, singular, n_singular, cell_type, phi = self._system
-        self._potential[...] = 0.0
         if n == 0:
+            self._potential[...] = 0.0
             return PressureStats(0, 0.0, self._potential, True, 0, 0)
         work = self._work
         cells, nbr, diag, precon = (work.view(k, n) for k in ("cells", "nbr", "diag", "precon"))
@@ -201,7 +201,8 @@ class PressureSolver:
         kp.gather_cells(rhs, cells, b)
         if n_singular:
             kp.remove_singular_mean(label, singular, b)
-        x[:] = 0.0
+        x[:] = 0.0  # a warm start from the last substep's psi saves nothing: each correction is new
+        self._potential[...] = 0.0
         t1 = time.perf_counter()
         iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x, tolerance, max_iterations)
         if n_singular:
