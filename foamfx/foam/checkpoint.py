@@ -10,36 +10,18 @@ not import it.)
 """
 
 import json
-import re
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open, remove_stale_temporaries
+from foamfx.atomic import atomic_open
 from foamfx.errors import CacheError
 from foamfx.foam.state import FoamParticles
 
-FOLDER = "checkpoints"
-PATTERN = re.compile(r"^state_(\d{6})\.npz$")
+from foamfx.checkpoints import FOLDER, available, clean, path_for  # noqa: F401 (re-exported)
+
 KEEP = 2
-
-
-def path_for(foam_dir, frame):
-    return Path(foam_dir) / FOLDER / f"state_{int(frame):06d}.npz"
-
-
-def available(foam_dir):
-    """Sorted frames that have a checkpoint."""
-    folder = Path(foam_dir) / FOLDER
-    if not folder.is_dir():
-        return []
-    return sorted(int(m.group(1)) for p in folder.iterdir() if (m := PATTERN.match(p.name)))
-
-
-def clean(foam_dir):
-    """Remove temporaries a killed pass left in the checkpoint folder."""
-    remove_stale_temporaries(Path(foam_dir) / FOLDER)
 
 
 def write(foam_dir, frame, foam, rng, next_id, fingerprint):

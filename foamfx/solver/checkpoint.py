@@ -15,36 +15,19 @@ more than the frame itself, so ``foamfx sim`` writes one on a
 """
 
 import json
-import re
 import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open, remove_stale_temporaries
+from foamfx.atomic import atomic_open
 from foamfx.errors import CacheError
 from foamfx.solver.state import Particles
 
-FOLDER = "checkpoints"
-PATTERN = re.compile(r"^state_(\d{6})\.npz$")
+from foamfx.checkpoints import FOLDER, available, clean, path_for  # noqa: F401 (re-exported)
+
 KEEP = 2
-
-
-def path_for(cache_dir, frame):
-    return Path(cache_dir) / FOLDER / f"state_{int(frame):06d}.npz"
-
-
-def available(cache_dir):
-    folder = Path(cache_dir) / FOLDER
-    if not folder.is_dir():
-        return []
-    return sorted(int(m.group(1)) for p in folder.iterdir() if (m := PATTERN.match(p.name)))
-
-
-def clean(cache_dir):
-    """Remove temporaries a killed run left in the checkpoint folder."""
-    remove_stale_temporaries(Path(cache_dir) / FOLDER)
 
 
 def write(cache_dir, frame, solver, extra=None, sync=None):
