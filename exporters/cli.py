@@ -7,6 +7,8 @@ Heavy imports (pxr, pyopenvdb, numba kernels) happen inside the commands so
 import argparse
 from pathlib import Path
 
+from foamfx import cli_common
+
 
 def _positive_length(text):
     try:
@@ -21,22 +23,26 @@ def _positive_length(text):
 def register(sub):
     p = sub.add_parser(
         "export", help="write USD / OpenVDB / PLY files from the caches in DIR",
-        description="Read DIR/water (and DIR/foam) and write DIR/usd (point instancers, value-clip root "
-                    "DIR/usd/foamfx.usda), DIR/vdb (one .vdb per frame), DIR/ply and DIR/vtu. "
+        description="Read the shot DIR (its water/ and foam/ caches; DIR/water or DIR/foam mean DIR) and "
+                    "write OUT/usd (point instancers, value-clip root OUT/usd/foamfx.usda), OUT/vdb (one "
+                    ".vdb per frame), OUT/ply and OUT/vtu, where OUT is --out or DIR. "
                     "With no format flag: --usd --vdb. Frames whose files exist are skipped.")
-    p.add_argument("dir", type=Path, metavar="DIR", help="simulation output folder (holds water/, foam/)")
+    cli_common.add_shot_dir(p)
+    p.add_argument("--out", type=Path, metavar="DIR", help="folder the usd/, vdb/, ply/, vtu/ files go to "
+                                                           "(default: the shot folder DIR)")
     p.add_argument("--usd", action="store_true", help="USD frame layers and root stage (DIR/usd)")
     p.add_argument("--vdb", action="store_true", help="OpenVDB volumes, one file per frame (DIR/vdb)")
     p.add_argument("--ply", action="store_true", help="binary PLY point clouds per cache and frame (DIR/ply)")
     p.add_argument("--vtu", action="store_true", help="VTK .vtu point clouds per cache and frame (DIR/vtu)")
     p.add_argument("--points", action="store_true",
                    help="also write UsdGeomPoints prims (waterPoints, foamPoints) next to the instancers")
-    p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (A:B, A:, :B or A); default all")
+    cli_common.add_frames(p, "frames to export")
     p.add_argument("--voxel-size", type=_positive_length, metavar="M",
                    help="VDB voxel size in metres (default: the simulation's dx)")
     p.add_argument("--full-float", action="store_true", help="store VDB float grids as 32-bit (default 16-bit)")
-    p.add_argument("--force", action="store_true", help="rewrite frames whose files already exist")
-    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    cli_common.add_force(p, "the frames' existing files")
+    cli_common.add_threads(p)
+    cli_common.add_quiet(p)
     p.set_defaults(func=_export)
 
     v = sub.add_parser(
@@ -44,18 +50,21 @@ def register(sub):
         description="Runs USD's validators on DIR/usd/foamfx.usda and every frame layer, then foamfx's own "
                     "checks (array lengths, extents, volume fields, root metadata, vdb_print -l). "
                     "Prints one finding per line; exit status 1 if there is any.")
-    v.add_argument("dir", type=Path, metavar="DIR", help="simulation output folder that was exported")
-    v.add_argument("--quiet", action="store_true", help="print findings only, no summary line")
+    v.add_argument("dir", type=Path, metavar="DIR", help="the folder `foamfx export` wrote into (its --out; "
+                                                         "by default the shot folder OUT; OUT/water or "
+                                                         "OUT/foam mean OUT)")
+    cli_common.add_quiet(v)
     v.set_defaults(func=_validate)
 
 
 def _export(args):
     from foamfx.exporters.pipeline import export
 
+    cli_common.apply_threads(args)
     usd, vdb = args.usd, args.vdb
     if not (usd or vdb or args.ply or args.vtu):
         usd = vdb = True
-    report = export(args.dir, usd=usd, vdb=vdb, ply=args.ply, vtu=args.vtu, points=args.points,
+    report = export(args.dir, out=args.out, usd=usd, vdb=vdb, ply=args.ply, vtu=args.vtu, points=args.points,
                     frames=args.frames, voxel_size=args.voxel_size, half=not args.full_float,
                     force=args.force, quiet=args.quiet)
     if not args.quiet:
@@ -70,7 +79,7 @@ def _export(args):
 def _validate(args):
     from foamfx.exporters.validate import validate_export
 
-    findings = validate_export(args.dir)
+    findings = validate_export(cli_common.shot_root(args.dir))
     for line in findings:
         print(line)
     if not args.quiet and not findings:

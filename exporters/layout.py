@@ -63,19 +63,14 @@ def list_frames(folder, pattern):
 
 
 def open_caches(out_dir):
-    """``{kind: Cache}`` for the water and foam caches found in ``out_dir``."""
-    out_dir = Path(out_dir)
-    if not out_dir.exists():
-        raise FoamfxError(f"{out_dir}: no such directory")
-    if not out_dir.is_dir():
-        raise FoamfxError(f"{out_dir}: not a directory")
+    """``{kind: Cache}`` for the water and foam caches of the shot ``out_dir`` (OUT, OUT/water or OUT/foam)."""
+    out_dir = fcache.shot_root(out_dir)
     if (out_dir / fcache.MANIFEST).exists():
-        raise FoamfxError(f"{out_dir}: this is a cache folder; pass the simulation folder above it "
-                          f"({out_dir.parent})")
+        raise FoamfxError(f"{out_dir}: a cache folder outside a shot (not named water/ or foam/); pass the "
+                          f"folder that holds water/ and foam/")
     caches = fcache.shot_caches(out_dir)  # a foam pass of its own folder brings its water
     if not caches:
-        raise CacheError(f"{out_dir}: no foamfx cache here (expected water/{fcache.MANIFEST} "
-                         f"or foam/{fcache.MANIFEST})")
+        raise fcache.no_cache_error(out_dir)
     return caches
 
 

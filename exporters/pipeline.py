@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from foamfx.atomic import remove_stale_temporaries
+from foamfx.cache import shot_root
 from foamfx.errors import FoamfxError
 from foamfx.exporters import layout
 from foamfx.frames import parse_frames, select_frames
@@ -45,14 +46,16 @@ def _targets(out_dir, frame, kinds, usd, vdb, point_formats):
     return targets
 
 
-def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
+def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
            voxel_size=None, half=True, force=False, quiet=True):
-    """Export the water and foam caches in ``out_dir``.
+    """Export the water and foam caches of the shot ``shot_dir``.
 
     Parameters
     ----------
-    out_dir : simulation output folder holding ``water/`` and optionally ``foam/``.
-    usd, vdb, ply, vtu : formats to write (DIR/usd, DIR/vdb, DIR/ply, DIR/vtu).
+    shot_dir : simulation output folder holding ``water/`` and optionally ``foam/``
+        (``OUT/water`` or ``OUT/foam`` mean ``OUT``).
+    out : folder the files go to (default: the shot folder).
+    usd, vdb, ply, vtu : formats to write (OUT/usd, OUT/vdb, OUT/ply, OUT/vtu).
     points : also write UsdGeomPoints prims next to the point instancers.
     frames : ``"A:B"`` (inclusive; ``"A:"``, ``":B"``, ``"A"``) or (first, last) or None for all.
     voxel_size : VDB voxel size in m (default: the simulation's dx).
@@ -62,8 +65,8 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
 
     Returns an :class:`ExportReport`. Bad input raises FoamfxError.
     """
-    out_dir = Path(out_dir)
-    caches = layout.open_caches(out_dir)
+    caches = layout.open_caches(shot_dir)
+    out_dir = Path(out) if out is not None else shot_root(shot_dir)
     span = frames if isinstance(frames, tuple) else parse_frames(frames)
     if vdb:
         from foamfx.exporters.vdb import GridSettings, require_pyopenvdb, write_vdb_frame
@@ -83,7 +86,7 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
     selected = select_frames(available, span)
     if not selected:
         have = f"{available[0]}..{available[-1]}" if available else "none"
-        raise FoamfxError(f"{out_dir}: no cache frames in --frames {frames} (frames: {have})")
+        raise FoamfxError(f"{shot_dir}: no cache frames in --frames {frames} (frames: {have})")
     for sub in ("usd/frames", "vdb", "ply", "vtu"):
         remove_stale_temporaries(out_dir / sub)
 

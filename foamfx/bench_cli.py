@@ -1,5 +1,6 @@
 """``foamfx bench NAME``: runs the benchmark runner of a source checkout."""
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -9,7 +10,8 @@ from foamfx.errors import FoamfxError
 def register(sub):
     p = sub.add_parser("bench", help="run benchmarks (from a source checkout)",
                        description="Same as `python -m benchmarks ...` in the repository root.")
-    p.add_argument("rest", nargs="*", help="arguments passed to `python -m benchmarks`")
+    p.add_argument("rest", nargs=argparse.REMAINDER, metavar="ARG", help="arguments passed to `python -m benchmarks`, "
+                                                          "e.g. water --json out.json")
     p.set_defaults(func=_run)
 
 

@@ -332,13 +332,30 @@ def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: 
         return Cache(path)
     if (path / kind / MANIFEST).exists():
         return Cache(path / kind)
-    if not path.exists():
-        raise CacheError(f"{path}: no such file or directory")
-    raise CacheError(f"{path}: not a foamfx cache (no {MANIFEST} here or in {kind}/)")
+    others = [k for k in SHOT_KINDS if k != kind and (path / k / MANIFEST).exists()]
+    if others:
+        raise CacheError(f"{path}: no {kind} cache here (it holds {others[0]}/ only)")
+    raise no_cache_error(path)
 
 
 #: The caches a shot folder can hold, in reading order.
 SHOT_KINDS = ("water", "foam")
+
+
+def shot_root(path):
+    """The shot folder of ``path``: ``OUT/water`` and ``OUT/foam`` (cache folders) mean ``OUT``."""
+    path = Path(path)
+    if path.name in SHOT_KINDS and (path / MANIFEST).exists():
+        return path.parent
+    return path
+
+
+def no_cache_error(path):
+    """The one "no cache here" error every reading command gives for ``path``."""
+    path = Path(path)
+    if not path.exists():
+        return CacheError(f"{path}: no such file or directory")
+    return CacheError(f"{path}: no foamfx cache here (no {MANIFEST} in it, in water/ or in foam/)")
 
 
 def shot_caches(path):
@@ -368,7 +385,9 @@ def open_shot(path):
     if (path / MANIFEST).exists():
         return [Cache(path)]
     caches = list(shot_caches(path).values())
-    return caches or [open(path)]  # open raises the "not a foamfx cache" error
+    if not caches:
+        raise no_cache_error(path)
+    return caches
 
 
 def exists(path, kind="water"):

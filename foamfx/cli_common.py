@@ -64,9 +64,6 @@ def apply_threads(args):
 
 def shot_root(path):
     """The shot folder for a ``DIR`` argument: ``OUT/water`` and ``OUT/foam`` mean ``OUT``."""
-    path = Path(path)
-    from foamfx.cache import MANIFEST, SHOT_KINDS
+    from foamfx.cache import shot_root as root
 
-    if path.name in SHOT_KINDS and (path / MANIFEST).exists():
-        return path.parent
-    return path
+    return root(path)

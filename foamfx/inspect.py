@@ -1,4 +1,4 @@
-"""``foamfx inspect PATH``: what is in a cache, a USD file or a VDB file.
+"""What is in a cache, a USD file or a VDB file (``foamfx inspect PATH``, foamfx/inspect_cli.py).
 
 Scripts use the same functions::
 
@@ -12,8 +12,6 @@ counted per array element. ``pxr`` and ``pyopenvdb`` are imported only for
 USD and VDB files. See docs/inspecting.md.
 """
 
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +20,7 @@ from foamfx import cache as cache_io
 from foamfx import failures
 from foamfx.atomic import atomic_path
 from foamfx.errors import FoamfxError
+from foamfx.frames import parse_frames, select_frames
 
 PERCENTILES = (1, 5, 50, 95, 99)
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
@@ -90,7 +89,31 @@ def _counts_by_type(c, frame):
     return counts
 
 
-def _cache_report(c, frame=None):
+def frame_span(frame=None, frames=None):
+    """(first, last) of a frame number ``frame`` or a ``frames`` range ("A:B", "A:", ":B", "N" or a
+    (first, last) pair, None for an open end); None when both are None (all frames)."""
+    if frame is not None:
+        return int(frame), int(frame)
+    if frames is None or isinstance(frames, tuple):
+        return frames
+    return parse_frames(frames)
+
+
+def _chosen(available, span, where):
+    """The frames of ``available`` in ``span``; FoamfxError when a range was asked and none is there."""
+    chosen = select_frames(available, span)
+    if span is not None and not chosen:
+        have = f"{available[0]}..{available[-1]}" if available else "none"
+        raise FoamfxError(f"{where}: --frames {_span_text(span)}: no frames there (frames: {have})")
+    return chosen
+
+
+def _span_text(span):
+    first, last = ("" if x is None else x for x in span)
+    return str(first) if first == last else f"{first}:{last}"
+
+
+def _cache_report(c, wanted=None):
     frames = c.frames
     report = {"folder": str(c.folder), "kind": c.kind, "format_version": c.manifest.get("format_version"),
               "fps": c.manifest.get("fps"), "dx": c.manifest.get("dx"),
@@ -99,7 +122,7 @@ def _cache_report(c, frame=None):
     span = list(range(frames[0], frames[-1] + 1)) if frames else []
     report["frames"] = {"first": frames[0] if frames else None, "last": frames[-1] if frames else None,
                         "count": len(frames), "missing": sorted(set(span) - set(frames))}
-    chosen = [frame] if frame is not None else frames
+    chosen = select_frames(frames, wanted)
     per_frame = []
     for f in chosen:
         fr = c[f]
@@ -125,22 +148,28 @@ def _cache_report(c, frame=None):
     return report
 
 
-def inspect_cache(path, frame=None):
+def inspect_cache(path, frame=None, *, frames=None):
     """Report on a cache folder (OUT, OUT/water, OUT/foam, or one frame_NNNNNN.npz).
 
     Returns ``{"type": "cache", "path", "caches": {kind: report}}``; each
-    report has the frame range, per-frame particle counts by type and the
-    statistics of every attribute of ``frame`` (default: the last frame). A
+    report has the frame range, the particle counts by type of every frame
+    in ``frames`` (a range, see :func:`frame_span`; default all) or of the
+    one frame ``frame``, and the statistics of every attribute of the last
+    of those frames. A cache with no frame in the range reports none. A
     water report also has the solver failures: ``failures`` (the manifest's
     totals over the cache) and, per simulated frame, ``per_frame[i]["failures"]``.
     """
     path = Path(path)
+    span = frame_span(frame, frames)
     m = cache_io.FRAME_PATTERN.match(path.name)
     if m and path.is_file():
-        path, frame = path.parent, int(m.group(1)) if frame is None else frame
+        path = path.parent
+        span = (int(m.group(1)),) * 2 if span is None else span
     caches = _open_caches(path)
+    if span is not None:
+        _chosen(sorted(set().union(*(c.frames for _, c in caches))), span, path)
     return {"type": "cache", "path": str(path),
-            "caches": {kind: _cache_report(c, frame) for kind, c in caches}}
+            "caches": {kind: _cache_report(c, span) for kind, c in caches}}
 
 
 # --- USD ----------------------------------------------------------------------------------------
@@ -187,15 +216,17 @@ def _usd_arrays(prim, time):
     return {k: (t, i, np.asarray(v)) for k, (t, i, v) in out.items() if v is not None}
 
 
-def inspect_usd(path, frame=None):
+def inspect_usd(path, frame=None, *, frames=None):
     """Report on the point prims (Points, PointInstancer) of a USD file.
 
-    Per prim: the point count at every time sample and, at ``frame`` (default:
-    the last sample), the statistics of points, velocities, ids, widths and
-    every primvar.
+    Per prim: the point count at every time sample in ``frames`` (time codes,
+    a range as for :func:`inspect_cache`; default all) and, at the last of
+    them or at ``frame``, the statistics of points, velocities, ids, widths
+    and every primvar.
     """
     from pxr import Usd, UsdGeom
 
+    span = frame_span(frame, frames)
     stage = _open_stage(path)
     report = {"type": "usd", "path": str(path), "start": stage.GetStartTimeCode(), "end": stage.GetEndTimeCode(),
               "fps": stage.GetFramesPerSecond(), "time_codes_per_second": stage.GetTimeCodesPerSecond(),
@@ -205,11 +236,12 @@ def inspect_usd(path, frame=None):
               "prims": {}}
     for prim, points in _point_prims(stage):
         samples = points.GetTimeSamples()
+        if span is not None and samples:
+            samples = _chosen(samples, span, f"{path}: {prim.GetPath()}")
         counts = [{"time": t, "count": len(points.Get(t) or [])} for t in samples]
         if not samples:
             counts = [{"time": None, "count": len(points.Get() or [])}]
-        time = Usd.TimeCode(frame) if frame is not None else (
-            Usd.TimeCode(samples[-1]) if samples else Usd.TimeCode.Default())
+        time = Usd.TimeCode(samples[-1]) if samples else Usd.TimeCode.Default()
         arrays = _usd_arrays(prim, time)
         stats = {}
         for name, (type_name, interpolation, values) in arrays.items():
@@ -267,23 +299,24 @@ def inspect_vdb(path):
 
 # --- dispatch, histogram, CLI ------------------------------------------------------------------
 
-def inspect_path(path, frame=None):
+def inspect_path(path, frame=None, *, frames=None):
     """:func:`inspect_cache`, :func:`inspect_usd` or :func:`inspect_vdb`, by what ``path`` is."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in USD_SUFFIXES:
-        return inspect_usd(path, frame)
+        return inspect_usd(path, frame, frames=frames)
     if suffix in VDB_SUFFIXES:
+        if frame is not None or frames is not None:
+            raise FoamfxError(f"{path}: --frames: a VDB file holds one frame (pick the file of that frame)")
         return inspect_vdb(path)
-    if not path.exists():
-        raise FoamfxError(f"{path}: no such file or directory")
-    if path.is_dir() or cache_io.FRAME_PATTERN.match(path.name):
-        return inspect_cache(path, frame)
+    if path.is_dir() or cache_io.FRAME_PATTERN.match(path.name) or not path.exists():
+        return inspect_cache(path, frame, frames=frames)
     raise FoamfxError(f"{path}: not a cache folder, USD file ({', '.join(USD_SUFFIXES)}) or VDB file (.vdb)")
 
 
-def _histogram_values(path, attr, frame):
-    """(values, source, units, frame) for a histogram of ``attr`` from a cache or a USD file."""
+def _histogram_values(path, attr, span):
+    """(values, source, units, frame) for a histogram of ``attr`` from a cache or a USD file, at the
+    last frame (time sample) in ``span`` (all frames when None)."""
     path = Path(path)
     if path.suffix.lower() in USD_SUFFIXES:
         stage = _open_stage(path)
@@ -291,25 +324,27 @@ def _histogram_values(path, attr, frame):
 
         for prim, points in _point_prims(stage):
             samples = points.GetTimeSamples()
-            t = frame if frame is not None else (samples[-1] if samples else None)
+            t = _chosen(samples, span, f"{path}: {prim.GetPath()}")[-1] if samples else None
             arrays = _usd_arrays(prim, Usd.TimeCode(t) if t is not None else Usd.TimeCode.Default())
             if attr in arrays:
                 return arrays[attr][2], str(prim.GetPath()), "", t
         raise FoamfxError(f"{path}: {attr}: no point prim has this attribute or primvar")
     m = cache_io.FRAME_PATTERN.match(path.name)
     if m and path.is_file():
-        path, frame = path.parent, int(m.group(1)) if frame is None else frame
+        path = path.parent
+        span = (int(m.group(1)),) * 2 if span is None else span
     caches = _open_caches(path)
     for kind, c in caches:
         if attr in c.attributes and c.frames:
-            f = frame if frame is not None else c.frames[-1]
+            f = _chosen(c.frames, span, c.folder)[-1]
             return c[f][attr], f"{kind} cache", c.attributes[attr].units, f
     c = caches[0][1]
     raise FoamfxError(f"{c.folder / cache_io.MANIFEST}: attributes: no {attr!r} (has {', '.join(c.attributes)})")
 
 
-def histogram(path, attr, out_png, frame=None, bins=64):
-    """Write a PNG histogram of ``attr`` (magnitude for vectors, finite values) of one frame.
+def histogram(path, attr, out_png, frame=None, bins=64, *, frames=None):
+    """Write a PNG histogram of ``attr`` (magnitude for vectors, finite values) of one frame: ``frame``,
+    or the last frame in the range ``frames`` (see :func:`frame_span`), or the last frame.
 
     Returns ``{"attribute", "frame", "count", "out"}``.
     """
@@ -318,7 +353,7 @@ def histogram(path, attr, out_png, frame=None, bins=64):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    values, source, units, f = _histogram_values(path, attr, frame)
+    values, source, units, f = _histogram_values(path, attr, frame_span(frame, frames))
     a = np.asarray(values, dtype=np.float64)
     label = attr
     if a.ndim == 2:
@@ -345,92 +380,3 @@ def _fmt(v):
     if isinstance(v, float) and v.is_integer() and abs(v) < 1e15:
         return str(int(v))
     return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
-def _stats_lines(stats, indent="    "):
-    cols = ["min", "mean", "max"] + [f"p{q}" for q in PERCENTILES] + ["nan", "inf"]
-    rows = [[name + (" |v|" if s.get("of") == "magnitude" else "")] + [_fmt(s.get(c)) for c in cols]
-            for name, s in stats.items() if "min" in s]
-    table = [["attribute"] + cols] + rows
-    widths = [max(len(r[i]) for r in table) for i in range(len(cols) + 1)]
-    return [indent + "  ".join(x.ljust(w) if i == 0 else x.rjust(w) for i, (x, w) in enumerate(zip(r, widths)))
-            for r in table]
-
-
-def format_report(report):
-    """The text ``foamfx inspect`` prints for a report of :func:`inspect_path`."""
-    lines = []
-    if report["type"] == "cache":
-        for kind, c in report["caches"].items():
-            fr = c["frames"]
-            lines.append(f"{c['folder']}: {kind} cache, format {c['format_version']}, {_fmt(c['fps'])} fps, "
-                         f"dx {_fmt(c['dx'])} m")
-            lines.append(f"  frames {fr['first']}..{fr['last']} ({fr['count']} frames"
-                         + (f", missing {fr['missing']})" if fr["missing"] else ")"))
-            if "failures" in c:
-                lines.append("  " + failures.summary_line(c["failures"]))
-            per = c["per_frame"]
-            # long caches: the first and last five frames, and every frame with a solver failure
-            keep = [len(per) <= 20 or i < 5 or i >= len(per) - 5 or bool(failures.frame_note(p))
-                    for i, p in enumerate(per)]
-            for i, p in enumerate(per):
-                if not keep[i]:
-                    if keep[i - 1]:
-                        lines.append("    ...")
-                    continue
-                types = ", ".join(f"{k} {v}" for k, v in p["counts_by_type"].items())
-                lines.append(f"    frame {p['frame']:>6}  t {_fmt(p['time']):>8} s  {p['count']:>9} particles"
-                             f"  ({types}){failures.frame_note(p)}")
-            if c["stats"]:
-                lines.append(f"  attributes at frame {c['stats_frame']}:")
-                lines += _stats_lines(c["stats"])
-            if "foam" in c:
-                from foamfx.inspect_foam import foam_lines
-
-                lines += foam_lines(c["foam"])
-    elif report["type"] == "usd":
-        lines.append(f"{report['path']}: USD, time {_fmt(report['start'])}..{_fmt(report['end'])}, "
-                     f"{_fmt(report['fps'])} fps, upAxis {report['up_axis']}, "
-                     f"metersPerUnit {_fmt(report['meters_per_unit'])}")
-        for path, prim in report["prims"].items():
-            counts = ", ".join(f"{_fmt(c['time'])}: {c['count']}" for c in prim["counts"][:8])
-            more = " ..." if len(prim["counts"]) > 8 else ""
-            lines.append(f"  {path} ({prim['type']}): points per time sample {counts}{more}")
-            lines.append(f"  at time {_fmt(prim['stats_time'])}:")
-            lines += _stats_lines(prim["stats"])
-            if "counts_by_type" in prim:
-                lines.append("    by foamType: " + ", ".join(f"{k} {v}" for k, v in prim["counts_by_type"].items()))
-    else:
-        lines.append(f"{report['path']}: VDB, {len(report['grids'])} grids")
-        for name, g in report["grids"].items():
-            lines.append(f"  {name}: {g['type']} {g['class']}, voxel size {_fmt(g['voxel_size'][0])}, "
-                         f"{g['active_voxels']} active voxels, values {_fmt(g['min'])}..{_fmt(g['max'])}")
-    return "\n".join(lines)
-
-
-def register(sub):
-    p = sub.add_parser("inspect", help="frame range, counts and attribute statistics of a cache, USD or VDB file",
-                       description="Inspect a cache folder (OUT, OUT/water, OUT/foam), a USD file or a VDB file.")
-    p.add_argument("path", type=Path, metavar="PATH")
-    p.add_argument("--frame", type=int, help="one frame (default: counts of all frames, stats of the last)")
-    p.add_argument("--json", action="store_true", help="machine-readable JSON on stdout (nothing else)")
-    p.add_argument("--hist", metavar="ATTR", help="write a histogram of ATTR (needs --out)")
-    p.add_argument("--out", type=Path, metavar="FILE.png", help="histogram PNG path")
-    p.set_defaults(func=_run)
-
-
-def _run(args):
-    if args.hist:
-        if args.out is None:
-            raise FoamfxError("--hist: needs --out FILE.png")
-        result = histogram(args.path, args.hist, args.out, args.frame)
-        print(json.dumps(result) if args.json else f"wrote {result['out']} ({result['count']} values of "
-              f"{result['attribute']}, frame {result['frame']})")
-        return 0
-    report = inspect_path(args.path, args.frame)
-    if args.json:
-        json.dump(report, sys.stdout, indent=2, sort_keys=True)
-        sys.stdout.write("\n")
-    else:
-        print(format_report(report))
-    return 0

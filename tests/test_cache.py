@@ -67,7 +67,7 @@ def test_pickled_arrays_are_refused_not_executed(tmp_path, water_cache):
 def test_missing_and_corrupt_manifest(tmp_path, water_cache):
     with pytest.raises(CacheError, match="no such file"):
         foamfx.cache.open(tmp_path / "nowhere")
-    with pytest.raises(CacheError, match="not a foamfx cache"):
+    with pytest.raises(CacheError, match="no foamfx cache here"):
         foamfx.cache.open(tmp_path)
     out, _ = water_cache
     (out / "water" / "manifest.json").write_text("{ half")

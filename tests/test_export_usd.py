@@ -232,7 +232,7 @@ def _one_line_error(run, *needles):
 
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, water_cache):
     out, _ = water_cache
-    _one_line_error(_cli("export", tmp_path / "nowhere"), "nowhere", "no such directory")
+    _one_line_error(_cli("export", tmp_path / "nowhere"), "nowhere", "no such file or directory")
     (tmp_path / "empty").mkdir()
     _one_line_error(_cli("export", tmp_path / "empty"), "empty", "no foamfx cache")
     _one_line_error(_cli("export", out, "--frames", "5:2"), "--frames")

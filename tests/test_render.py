@@ -420,5 +420,5 @@ def test_render_bad_input_is_one_line_and_exit_2(water_cache, tmp_path, capsys, 
 def test_render_cli_missing_cache_subprocess_exit_status(tmp_path):
     r = subprocess.run([sys.executable, "-m", "foamfx", "render", str(tmp_path), "--out", str(tmp_path / "r")],
                        capture_output=True, text=True)
-    assert r.returncode == 2 and "not a foamfx cache" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert r.returncode == 2 and "no foamfx cache here" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert r.stdout == ""

@@ -3,20 +3,22 @@
 import sys
 from pathlib import Path
 
+from foamfx import cli_common
+
 
 def register(sub):
-    p = sub.add_parser("foam", help="run the foam pass over a water cache into OUT/foam (resumes unless --force)",
+    p = sub.add_parser("foam", help="run the foam pass over a water cache into DIR/foam (resumes unless --force)",
                        description="Foam pass (paper §3): projection maps, curvature flow, candidate regions "
                                    "and Weber-number emission over a finished water cache, which is only "
                                    "read. Settings come from SCENE's [foam] section. Several passes with "
                                    "different settings can share one water cache (different --out). "
                                    "See docs/foam.md.")
-    p.add_argument("scene", type=Path, help="scene file with the [foam] section (and cameras), e.g. the "
+    p.add_argument("scene", type=Path, metavar="SCENE", help="scene file with the [foam] section (and cameras), e.g. the "
                                             "water's own houdini_style_scenes/dam_break.toml")
-    p.add_argument("--water", type=Path, required=True, metavar="DIR", help="water cache: OUT or OUT/water")
+    p.add_argument("--water", type=Path, required=True, metavar="DIR", help="water cache to read: OUT or OUT/water")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (the foam goes to "
-                                                                          "OUT/foam)")
-    p.add_argument("--preset", help="a [presets.NAME] of the scene")
+                                                                          "DIR/foam)")
+    p.add_argument("--preset", metavar="NAME", help="a [presets.NAME] of the scene")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a foam key, e.g. --set foam.birth.gamma=2.0 (repeatable; TOML values)")
     p.add_argument("--alpha", metavar="X", help="angular-momentum transfer constant alpha of Eq. (15) "
@@ -29,14 +31,16 @@ def register(sub):
     p.add_argument("--mask", type=Path, metavar="PNG", help="screen-space mask scaling emission (white 1, black 0)")
     p.add_argument("--camera", metavar="NAME", help="camera of the projective space (default: the first)")
     p.add_argument("--maps", action="store_true", help="also write Z, D, F, C, C* per frame (PNG + .npy) to "
-                                                       "OUT/foam/maps")
-    p.add_argument("--frames", metavar="A:B", help="frame range of the water cache (A:B, A:, :B or N); default all")
-    p.add_argument("--force", action="store_true", help="discard an existing foam pass in OUT/foam and start over")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+                                                       "DIR/foam/maps")
+    cli_common.add_frames(p, "frames of the water cache")
+    cli_common.add_force(p, "an existing foam pass in DIR/foam")
+    cli_common.add_threads(p)
+    cli_common.add_quiet(p)
     p.set_defaults(func=_run)
 
 
 def _run(args):
+    cli_common.apply_threads(args)
     from foamfx.foam.run import run_foam
     from foamfx.frames import parse_frames
 

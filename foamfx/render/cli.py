@@ -1,4 +1,4 @@
-"""``foamfx render DIR --out DIR``: preview PNGs, an MP4 and a contact sheet of a cache.
+"""``foamfx render DIR [--out DIR]``: preview PNGs, an MP4 and a contact sheet of a cache.
 
 See docs/rendering.md. Options are parsed here; the work is in
 :mod:`foamfx.render.render` (layers, splatting) and :mod:`foamfx.render.output`.
@@ -8,7 +8,8 @@ import re
 import sys
 from pathlib import Path
 
-from foamfx.cache import open_shot
+from foamfx import cli_common
+from foamfx.cache import open_shot, shot_root
 from foamfx.errors import FoamfxError
 from foamfx.frames import parse_frames, select_frames
 
@@ -22,9 +23,11 @@ def register(sub):
                        description="Ray-splat preview of a cache (paper §4, Eq. 16). DIR is a simulation "
                                    "output folder (its water/ and foam/ caches are drawn together) or one "
                                    "cache folder.")
-    p.add_argument("dir", type=Path, metavar="DIR", help="OUT, OUT/water or OUT/foam")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the images")
-    p.add_argument("--frames", metavar="A:B", help="inclusive frame range (A:B, A:, :B or N); default all")
+    cli_common.add_shot_dir(p, "shot folder OUT (water and foam drawn together), or OUT/water or OUT/foam "
+                               "(that cache alone)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="folder for the images (default: OUT/render, or "
+                                                           "OUT/render_water / OUT/render_foam for one cache)")
+    cli_common.add_frames(p, "frames to render")
     p.add_argument("--size", default="1280x720", metavar="WxH", help="image size in pixels (default 1280x720)")
     p.add_argument("--camera", metavar="NAME", help="camera from the manifest (default: the first; "
                                                     "automatic framing of the domain if there is none)")
@@ -51,8 +54,16 @@ def register(sub):
     p.add_argument("--fps", type=float, help="MP4 frame rate (default: the cache's fps)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
     p.add_argument("--sheet-max", type=int, default=36, help="most frames on the contact sheet (default 36)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    cli_common.add_threads(p)
+    cli_common.add_quiet(p)
     p.set_defaults(func=run)
+
+
+def default_out(shot_dir):
+    """Where ``render DIR`` writes without ``--out``: OUT/render, or OUT/render_KIND for OUT/KIND alone."""
+    shot_dir = Path(shot_dir)
+    root = shot_root(shot_dir)
+    return root / "render" if root == shot_dir else root / f"render_{shot_dir.name}"
 
 
 def parse_size(text):
@@ -82,6 +93,7 @@ def run(args):
 
     from foamfx.render import colormap, output, render
 
+    cli_common.apply_threads(args)
     width, height = parse_size(args.size)
     if not 0.0 < args.alpha <= 1.0:
         raise FoamfxError(f"--alpha: {args.alpha} is not in (0, 1]")
@@ -117,7 +129,7 @@ def run(args):
     if not fps > 0:
         raise FoamfxError(f"--fps: {fps} is not a positive frame rate")
 
-    out = Path(args.out)
+    out = Path(args.out) if args.out is not None else default_out(args.dir)
     out.mkdir(parents=True, exist_ok=True)
     on_sheet = set(output.sheet_frames(frames, args.sheet_max))
     thumbs, thumb_frames = [], []

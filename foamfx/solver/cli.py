@@ -2,18 +2,20 @@
 
 import sys
 
+from foamfx import cli_common
+
 
 def register(sub):
     p = sub.add_parser("sim", help="simulate water into DIR/water (resumes unless --force)",
                        description="Simulate a scene into DIR/water. An existing cache of the same "
                                    "scene is resumed from its newest checkpoint.")
-    p.add_argument("scene", help="scene file (.toml), e.g. houdini_style_scenes/dam_break.toml")
-    p.add_argument("--out", required=True, help="output folder (the cache goes to OUT/water)")
-    p.add_argument("--preset", help="a [presets.NAME] of the scene, e.g. tiny")
-    p.add_argument("--frames", help="frame range A:B (inclusive), overrides the scene's")
-    p.add_argument("--force", action="store_true", help="discard an existing cache and start over")
-    p.add_argument("--threads", type=int, help="numba threads (default: all cores)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar (warnings still print)")
+    p.add_argument("scene", metavar="SCENE", help="scene file (.toml), e.g. houdini_style_scenes/dam_break.toml")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (the cache goes to DIR/water)")
+    p.add_argument("--preset", metavar="NAME", help="a [presets.NAME] of the scene, e.g. tiny")
+    cli_common.add_frames(p, "frames to simulate instead of the scene's scene.frames (an open end keeps the scene's)")
+    cli_common.add_force(p, "an existing water cache")
+    cli_common.add_threads(p)
+    cli_common.add_quiet(p)
     p.add_argument("--strict", action="store_true",
                    help="exit with status 3 after the first frame whose pressure solve did not converge "
                         "or that needed more than solver.max_substeps substeps (that frame is written)")
@@ -26,17 +28,11 @@ def register(sub):
 
 
 def _run(args):
-    from foamfx.errors import FoamfxError
+    cli_common.apply_threads(args)
+    from foamfx.frames import parse_frames
+    from foamfx.solver.run import simulate
 
-    if args.threads is not None:
-        import numba
-
-        if not 1 <= args.threads <= numba.config.NUMBA_NUM_THREADS:
-            raise FoamfxError(f"--threads: must be 1..{numba.config.NUMBA_NUM_THREADS}, got {args.threads}")
-        numba.set_num_threads(args.threads)
-    from foamfx.solver.run import parse_frames, simulate
-
-    frames = parse_frames(args.frames) if args.frames else None
+    frames = parse_frames(args.frames)
     summary = simulate(args.scene, args.out, preset=args.preset, frames=frames, force=args.force,
                        quiet=args.quiet, strict=args.strict, checkpoint_every=args.checkpoint_every,
                        checkpoint_seconds=args.checkpoint_seconds)

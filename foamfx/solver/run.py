@@ -33,7 +33,6 @@ from foamfx import __version__
 from foamfx import cache as cache_io
 from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
-from foamfx.frames import parse_frames as parse_frame_range
 from foamfx.errors import CacheError, NumericalError, SceneError
 from foamfx.scene import LoadedScene, Scene, deep_merge, load
 from foamfx.solver import checkpoint
@@ -44,18 +43,16 @@ from foamfx.solver.flip import FlipSolver
 RUN_SETTINGS = ("checkpoint_every", "checkpoint_seconds")
 
 
-def parse_frames(text):
-    """``"A:B"`` -> (A, B) inclusive: the shared grammar, both ends required."""
-    span = parse_frame_range(text)
-    if span is None or None in span or ":" not in text:
-        raise SceneError(f"--frames: expected A:B with whole numbers, got {text!r}")
-    return span
-
-
 def load_scene(path, preset=None, frames=None):
+    """The scene at ``path`` with ``preset``; ``frames`` (first, last) overrides ``scene.frames``,
+    an end that is None keeping the scene's (``--frames A:``, ``:B``)."""
     scene = load(path, preset)
     if frames is not None:
-        merged = deep_merge(scene.raw, {"scene": {"frames": list(frames)}})
+        frames = [own if given is None else given for given, own in zip(frames, scene.model.scene.frames)]
+        if frames[1] < frames[0]:
+            raise SceneError(f"--frames: {frames[0]}:{frames[1]} (with {scene.path}'s scene.frames "
+                             f"{list(scene.model.scene.frames)}): the last frame is before the first")
+        merged = deep_merge(scene.raw, {"scene": {"frames": frames}})
         scene = LoadedScene(Scene.model_validate(merged), scene.path, preset, merged)
     return scene
 
