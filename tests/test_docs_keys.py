@@ -183,3 +183,21 @@ def test_grid_table_lists_every_exported_grid(export_dir):
     documented = {r[0].strip("`") for r in rows}
     written = {g.name for g in pyopenvdb.readAllGridMetadata(str(out / "vdb" / "foamfx.0002.vdb"))}
     assert documented == written
+
+
+def test_scene_format_lists_every_camera_key_near_and_far_included():
+    """docs/scene_format.md's [[cameras]] table names exactly the Camera model's keys (near/far among them)."""
+    from foamfx.scene import Camera
+
+    section = (DOCS / "scene_format.md").read_text().split("## [[cameras]]")[1].split("\n## ")[0]
+    (header, rows), = tables(section)
+    documented = {k for r in rows for k in re.findall(r"`([a-z_]+)`", r[0])}
+    assert documented == set(Camera.model_fields)
+    assert resolve("cameras.near").default == 0.01 and resolve("cameras.far").default == 1.0e4
+
+
+def test_every_doc_the_readme_lists_exists():
+    readme = (DOCS.parent / "README.md").read_text()
+    listed = set(re.findall(r"`(docs/[a-z_]+\.md)`", readme))
+    assert {"docs/quickstart.md", "docs/attributes.md", "docs/dcc.md", "docs/paper_parameters.md"} <= listed
+    assert all((DOCS.parent / p).is_file() for p in listed), sorted(p for p in listed if not (DOCS.parent / p).exists())
