@@ -103,7 +103,7 @@ def _chosen(available, span, where):
     """The frames of ``available`` in ``span``; FoamfxError when a range was asked and none is there."""
     chosen = select_frames(available, span)
     if span is not None and not chosen:
-        have = f"{available[0]}..{available[-1]}" if available else "none"
+        have = f"{_fmt(available[0])}..{_fmt(available[-1])}" if available else "none"
         raise FoamfxError(f"{where}: --frames {_span_text(span)}: no frames there (frames: {have})")
     return chosen
 

@@ -273,3 +273,25 @@ def test_render_writes_into_the_shot_without_out(water_cache, capsys):
     assert code == 0, err
     assert (out / "render_water" / "frame_000002.png").is_file() and not (out / "render").exists()
     assert not list((out / "water").glob("*.png"))
+
+
+def test_inspect_frames_on_usd_time_codes_and_refused_on_a_vdb(water_cache, tmp_path, capsys):
+    out, written = water_cache
+    assert _run(capsys, "export", out, "--usd", "--quiet")[0] == 0
+    code, stdout, err = _run(capsys, "inspect", out / "usd" / "foamfx.usda", "--frames", "2:3", "--json")
+    assert code == 0, err
+    prim = json.loads(stdout)["prims"]["/foamfx/water"]
+    assert [c["time"] for c in prim["counts"]] == [2.0, 3.0] and prim["stats_time"] == 3.0
+    assert [c["count"] for c in prim["counts"]] == [len(written[2]["id"]), len(written[3]["id"])]
+    code, _, err = _run(capsys, "inspect", out / "usd" / "foamfx.usda", "--frames", "9")
+    assert "no frames there (frames: 1..3)" in _one_line(code, err)
+
+    import pyopenvdb
+
+    grid = pyopenvdb.FloatGrid()
+    grid.name = "density"
+    vdb_path = tmp_path / "one.vdb"
+    pyopenvdb.write(str(vdb_path), grids=[grid])
+    assert _run(capsys, "inspect", vdb_path)[0] == 0
+    code, _, err = _run(capsys, "inspect", vdb_path, "--frames", "1")
+    assert "--frames: a VDB file holds one frame" in _one_line(code, err)
