@@ -23,7 +23,9 @@ def register(sub):
         "export", help="write USD / OpenVDB / PLY files from the caches in DIR",
         description="Read DIR/water (and DIR/foam) and write DIR/usd (point instancers, value-clip root "
                     "DIR/usd/foamfx.usda), DIR/vdb (one .vdb per frame), DIR/ply and DIR/vtu. "
-                    "With no format flag: --usd --vdb. Frames whose files exist are skipped.")
+                    "Defaults come from the scene's [export] section as recorded in the water manifest "
+                    "(with none: --usd --vdb); the options given here override it. Frames whose files "
+                    "exist are skipped.")
     p.add_argument("dir", type=Path, metavar="DIR", help="simulation output folder (holds water/, foam/)")
     p.add_argument("--usd", action="store_true", help="USD frame layers and root stage (DIR/usd)")
     p.add_argument("--vdb", action="store_true", help="OpenVDB volumes, one file per frame (DIR/vdb)")
@@ -33,7 +35,7 @@ def register(sub):
                    help="also write UsdGeomPoints prims (waterPoints, foamPoints) next to the instancers")
     p.add_argument("--frames", metavar="A:B", help="frame range, inclusive (A:B, A:, :B or A); default all")
     p.add_argument("--voxel-size", type=_positive_length, metavar="M",
-                   help="VDB voxel size in metres (default: the simulation's dx)")
+                   help="VDB voxel size in metres (default: export.voxel_size, else the simulation's dx)")
     p.add_argument("--full-float", action="store_true", help="store VDB float grids as 32-bit (default 16-bit)")
     p.add_argument("--force", action="store_true", help="rewrite frames whose files already exist")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
@@ -50,14 +52,16 @@ def register(sub):
 
 
 def _export(args):
+    from foamfx.exporters.layout import open_caches
     from foamfx.exporters.pipeline import export
+    from foamfx.output_settings import from_manifests
 
-    usd, vdb = args.usd, args.vdb
-    if not (usd or vdb or args.ply or args.vtu):
-        usd = vdb = True
-    report = export(args.dir, usd=usd, vdb=vdb, ply=args.ply, vtu=args.vtu, points=args.points,
-                    frames=args.frames, voxel_size=args.voxel_size, half=not args.full_float,
-                    force=args.force, quiet=args.quiet)
+    scene = from_manifests(open_caches(args.dir).values(), "export")  # the shot's [export]
+    formats = {fmt for fmt in ("usd", "vdb", "ply", "vtu") if getattr(args, fmt)} or set(scene.formats)
+    report = export(args.dir, usd="usd" in formats, vdb="vdb" in formats, ply="ply" in formats,
+                    vtu="vtu" in formats, points=args.points or scene.points, frames=args.frames,
+                    voxel_size=args.voxel_size if args.voxel_size is not None else scene.voxel_size,
+                    half=not (args.full_float or scene.full_float), force=args.force, quiet=args.quiet)
     if not args.quiet:
         parts = [f"{fmt} {report.count(fmt)} written, {report.count(fmt, False)} skipped"
                  for fmt in ("usd", "vdb", "ply", "vtu") if fmt in report.written or fmt in report.skipped]

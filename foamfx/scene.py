@@ -2,9 +2,9 @@
 
 A scene is data, not code: sections ``[scene]``, ``[domain]``, ``[solver]``,
 ``[solver.pressure]``, ``[angular]``, ``[[fluids]]``, ``[[emitters]]``,
-``[[colliders]]``, ``[[forces]]``, ``[[cameras]]``, ``[foam]`` and ``[presets.NAME]`` (partial
-overrides of any of the above, deep-merged; arrays of tables are replaced
-whole). docs/scene_format.md lists every key with its default and unit.
+``[[colliders]]``, ``[[forces]]``, ``[[cameras]]``, ``[foam]``, ``[export]``,
+``[render]`` and ``[presets.NAME]`` (partial overrides of any of the above,
+deep-merged; arrays of tables are replaced whole). docs/scene_format.md lists every key with its default and unit.
 
 Validation is pydantic's (strict types, unknown keys rejected); any problem
 becomes a :class:`foamfx.errors.SceneError` with one line naming the file and
@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from foamfx.errors import SceneError
 from foamfx.foam.params import FoamSection
+from foamfx.output_settings import ExportSection, RenderSection
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 FrameRange = Annotated[list[int], Field(min_length=2, max_length=2)]
@@ -290,6 +291,8 @@ class Scene(_Model):
     forces: list[Force] = []
     cameras: list[Camera] = []
     foam: FoamSection = FoamSection()
+    export: ExportSection = ExportSection()  # run settings of `foamfx export` (foamfx/output_settings.py)
+    render: RenderSection = RenderSection()  # and of `foamfx render`
 
 
 # -- loading --------------------------------------------------------------------------------------

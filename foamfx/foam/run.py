@@ -180,8 +180,11 @@ def _summary_row(diag, born):
 
 
 def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=None, auto=None, mask=None,
-             camera=None, maps=False, frames=None, force=False, quiet=False, stages=None):
-    """Run (or resume) a foam pass; returns a summary dict. See the module docstring."""
+             camera=None, maps=False, frames=None, force=False, quiet=False, stages=None, frame_lines=True):
+    """Run (or resume) a foam pass; returns a summary dict. See the module docstring.
+
+    frame_lines : print one line of counts per frame under the progress bar (unless ``quiet``).
+    """
     settings = load_settings(scene_path, preset, sets, gamma, beta, auto, mask, camera)
     water = open_water(water_dir)
     params = settings.params
@@ -264,7 +267,7 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
         water_prev = water_now
         bar.set_postfix_str(f"frame {f} | {counts['foam']:,} foam | +{len(born):,} born | "
                             f"clumping {_fmt(diag['clumping_screen'])} | {seconds:.2f} s/frame")
-        if not quiet:
+        if frame_lines and not quiet:
             bar.write(f"frame {f}: {counts['foam']:,} foam (+{len(born):,}), clumping "
                       f"{_fmt(diag['clumping_screen'])} screen / {_fmt(diag['clumping_3d'])} 3D, "
                       f"rotational energy {diag['rotational_energy_J']:.3g} J")

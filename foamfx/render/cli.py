@@ -21,11 +21,12 @@ def register(sub):
     p = sub.add_parser("render", help="preview-render a water/foam cache (PNG, MP4, contact sheet)",
                        description="Ray-splat preview of a cache (paper §4, Eq. 16). DIR is a simulation "
                                    "output folder (its water/ and foam/ caches are drawn together) or one "
-                                   "cache folder.")
+                                   "cache folder. Defaults come from the scene's [render] section as recorded "
+                                   "in the water manifest; the options given here override it.")
     p.add_argument("dir", type=Path, metavar="DIR", help="OUT, OUT/water or OUT/foam")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the images")
     p.add_argument("--frames", metavar="A:B", help="inclusive frame range (A:B, A:, :B or N); default all")
-    p.add_argument("--size", default="1280x720", metavar="WxH", help="image size in pixels (default 1280x720)")
+    p.add_argument("--size", metavar="WxH", help="image size in pixels (default render.size, 1280x720)")
     p.add_argument("--camera", metavar="NAME", help="camera from the manifest (default: the first; "
                                                     "automatic framing of the domain if there is none)")
     p.add_argument("--color-by", metavar="ATTR",
@@ -39,9 +40,9 @@ def register(sub):
                    help="overlay: DIR white, DIR2 red in one image (paper Fig. 15); side-by-side: two "
                         "labelled images (default overlay)")
     p.add_argument("--labels", metavar="A,B", help="side-by-side labels (default: the folder names)")
-    p.add_argument("--background", default="0,0,0", metavar="R,G,B", help="background colour, 0..1 (default black)")
-    p.add_argument("--alpha", type=float, default=0.07, help="splat alpha c_a of Eq. (16) (default 0.07)")
-    p.add_argument("--footprint", choices=("fixed", "radius"), default="fixed",
+    p.add_argument("--background", metavar="R,G,B", help="background colour, 0..1 (default black)")
+    p.add_argument("--alpha", type=float, help="splat alpha c_a of Eq. (16) (default 0.07)")
+    p.add_argument("--footprint", choices=("fixed", "radius"),
                    help="fixed: 3x3 pixels (paper); radius: round footprint of the projected particle "
                         "radius (default fixed)")
     p.add_argument("--radius", type=float, metavar="M", help="particle radius in metres for --footprint "
@@ -50,7 +51,7 @@ def register(sub):
                                                        "(default: values written as given)")
     p.add_argument("--fps", type=float, help="MP4 frame rate (default: the cache's fps)")
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
-    p.add_argument("--sheet-max", type=int, default=36, help="most frames on the contact sheet (default 36)")
+    p.add_argument("--sheet-max", type=int, help="most frames on the contact sheet (default 36)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -77,11 +78,37 @@ def _label(path):
     return path.parent.name if path.name in ("water", "foam") else path.name
 
 
+def with_scene_defaults(args, section):
+    """``args`` with every option not given on the command line taken from ``section`` (RenderSection).
+
+    On/off flags (``--srgb``, ``--no-key``, ``--no-video``) can only switch
+    their feature on or off against the section's value, never back.
+    """
+    given = vars(args)
+    values = dict(given)
+    values["size"] = given["size"] or f"{section.size[0]}x{section.size[1]}"
+    values["background"] = given["background"] or ",".join(repr(float(c)) for c in section.background)
+    if given["range"] is None and section.range is not None:
+        values["range"] = f"{section.range[0]!r}:{section.range[1]!r}"
+    for name in ("camera", "color_by", "alpha", "footprint", "radius", "fps", "sheet_max"):
+        if given[name] is None:
+            values[name] = getattr(section, name)
+    values["srgb"] = given["srgb"] or section.srgb
+    values["no_key"] = given["no_key"] or not section.key
+    values["no_video"] = given["no_video"] or not section.video
+    return type(args)(**values)
+
+
 def run(args):
+    """The render command. ``args.scene_render`` (a RenderSection), when set, replaces the shot's
+    recorded [render] section as the source of defaults (``foamfx run`` passes the scene file's)."""
     from tqdm import tqdm
 
+    from foamfx.output_settings import from_manifests
     from foamfx.render import colormap, output, render
 
+    section = getattr(args, "scene_render", None) or from_manifests(open_shot(args.dir), "render")
+    args = with_scene_defaults(args, section)
     width, height = parse_size(args.size)
     if not 0.0 < args.alpha <= 1.0:
         raise FoamfxError(f"--alpha: {args.alpha} is not in (0, 1]")

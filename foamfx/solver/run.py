@@ -42,6 +42,8 @@ from foamfx.solver.flip import FlipSolver
 
 #: [solver] keys that shape the run, not the water: left out of the fingerprint.
 RUN_SETTINGS = ("checkpoint_every", "checkpoint_seconds")
+#: Scene sections that only the output stages read: left out of the fingerprint.
+OUTPUT_SECTIONS = ("export", "render")
 
 
 def parse_frames(text):
@@ -66,6 +68,8 @@ def fingerprint(scene):
     params["scene"]["frames"] = params["scene"]["frames"][0]
     params["cameras"] = None  # cameras do not change the water
     params["foam"] = None  # nor do foam settings: re-tuning foam never re-simulates
+    for section in OUTPUT_SECTIONS:  # nor export / render settings (dropped, not None: caches
+        params.pop(section, None)    # written before these sections existed keep their fingerprint)
     for key in RUN_SETTINGS:  # nor how often the run checkpoints
         params["solver"].pop(key, None)
     text = json.dumps(params, sort_keys=True)
