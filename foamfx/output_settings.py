@@ -16,7 +16,7 @@ Who reads them:
 
 from typing import Annotated, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from foamfx.cache import MANIFEST
 from foamfx.errors import CacheError
@@ -37,11 +37,12 @@ class ExportSection(_Model):
     voxel_size: Optional[float] = Field(None, gt=0)  # m, VDB voxel size; None: the simulation's dx
     full_float: bool = False  # VDB float grids as 32-bit floats (default 16-bit halves)
 
-    @model_validator(mode="after")
-    def _unique(self):
-        if len(set(self.formats)) != len(self.formats):
-            raise ValueError("formats: a format is listed twice")
-        return self
+    @field_validator("formats")
+    @classmethod
+    def _unique(cls, formats):
+        if len(set(formats)) != len(formats):
+            raise ValueError("a format is listed twice")
+        return formats
 
 
 Pixels = Annotated[int, Field(ge=1, le=16384)]
@@ -65,11 +66,12 @@ class RenderSection(_Model):
     video: bool = True  # write preview.mp4
     sheet_max: int = Field(36, ge=1)  # most frames on contact_sheet.png
 
-    @model_validator(mode="after")
-    def _range(self):
-        if self.range is not None and not self.range[0] < self.range[1]:
-            raise ValueError("range: must be [lo, hi] with lo < hi")
-        return self
+    @field_validator("range")
+    @classmethod
+    def _ordered(cls, lo_hi):
+        if lo_hi is not None and not lo_hi[0] < lo_hi[1]:
+            raise ValueError("must be [lo, hi] with lo < hi")
+        return lo_hi
 
 
 SECTIONS = {"export": ExportSection, "render": RenderSection}
