@@ -19,12 +19,9 @@ $(VENV)/.installed: pyproject.toml
 
 venv: $(VENV)/.installed
 
+# sim -> foam -> export -> render; run it again after an interruption and it resumes (docs/run.md)
 demo: venv
-	$(VENV)/bin/foamfx sim $(SCENE) --preset $(PRESET) --out $(OUT)
-	$(VENV)/bin/foamfx foam $(SCENE) --preset $(PRESET) --water $(OUT) --out $(OUT)
-	$(VENV)/bin/foamfx export $(OUT) --usd --vdb
-	$(VENV)/bin/foamfx render $(OUT) --out $(OUT)/render
-	@echo "demo: water and foam caches in $(OUT)/water and $(OUT)/foam; USD in $(OUT)/usd (open $(OUT)/usd/foamfx.usda), VDB in $(OUT)/vdb, preview PNGs and MP4 in $(OUT)/render"
+	$(VENV)/bin/foamfx run $(SCENE) --preset $(PRESET) --out $(OUT)
 
 test: venv
 	$(PY) -m pytest $(PYTEST_ARGS)
