@@ -122,7 +122,11 @@ def render_stage(job):
     fingerprint = _fingerprint(job, settings)
     record = _read_record(job.out).get("render") or {}
     complete = record.get("fingerprint") == fingerprint and record.get("complete")
-    if not (complete and all(p.exists() for p in outputs)) or job.force:
+    if complete and all(p.exists() for p in outputs) and not job.force:
+        if not job.quiet:
+            print(f"render: frames {job.frames[0]}-{job.frames[1]} finished earlier, kept in {folder}",
+                  file=sys.stderr)
+    else:
         stale = [*folder.glob("frame_*.png"), folder / SHEET_NAME, folder / VIDEO_NAME]
         _made_from(job, "render", settings, stale, extra={"complete": False})
         render_frames(job, section)
@@ -235,17 +239,25 @@ def job_frames(scene, span):
 
 
 def check_inputs(job, names):
-    """Before anything runs: the stages after a left-out sim need a water cache holding their frames."""
-    if "sim" in names:
-        return
-    if not (job.water_dir / cache_io.MANIFEST).exists():
-        raise FoamfxError(f"{job.water_dir}: no water cache here for --stages {','.join(names)}; "
-                          "run the sim stage first (--stages sim,...)")
-    have = set(cache_io.open(job.water_dir).frames)
-    missing = [f for f in range(job.frames[0], job.frames[1] + 1) if f not in have]
-    if missing:
-        raise FoamfxError(f"{job.water_dir}: the water cache lacks frame {missing[0]} of "
-                          f"{job.frames[0]}-{job.frames[1]} ({len(missing)} missing); run the sim stage")
+    """Before anything runs: the stages after a left-out sim (or foam) need caches holding their frames.
+
+    A foam cache that stops short would give exports and previews without foam
+    on its missing frames, kept as finished when the foam pass is completed later.
+    """
+    needs = [("water", job.water_dir, "sim")]
+    if {"export", "render"} & set(names) and "foam" not in names and (job.foam_dir / cache_io.MANIFEST).exists():
+        needs.append(("foam", job.foam_dir, "foam"))
+    for kind, folder, stage in needs:
+        if stage in names:
+            continue
+        if not (folder / cache_io.MANIFEST).exists():
+            raise FoamfxError(f"{folder}: no {kind} cache here for --stages {','.join(names)}; "
+                              f"run the {stage} stage first (--stages {stage},...)")
+        have = set(cache_io.open(folder).frames)
+        missing = [f for f in range(job.frames[0], job.frames[1] + 1) if f not in have]
+        if missing:
+            raise FoamfxError(f"{folder}: the {kind} cache lacks frame {missing[0]} of "
+                              f"{job.frames[0]}-{job.frames[1]} ({len(missing)} missing); run the {stage} stage")
 
 
 def run(job, names=None, log=None):

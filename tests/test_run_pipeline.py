@@ -223,6 +223,11 @@ def test_stage_subsets_run_only_those_and_force_redoes_only_those(tmp_path):
     assert_equal_trees(cache_arrays(out / "foam"), foam_before)  # ... to the same foam
     assert run(SCENE, "--out", out, "--stages", "export", *frames) == 0
     assert mtimes(out, "usd/frames/*") == exported  # same foam: the exports stand
+    # a foam cache that stops short of the frames is no input for the export: it would lack the foam
+    assert run(SCENE, "--out", out, "--stages", "sim", "--frames", "1:6", "--quiet") == 0
+    assert run(SCENE, "--out", out, "--stages", "export,render", "--frames", "1:6", "--quiet") == 2
+    assert run(SCENE, "--out", out, "--stages", "foam,export", "--frames", "1:6", "--quiet") == 0
+    assert cache_io.open(out / "foam").frames == list(range(1, 7))
 
 
 @pytest.mark.parametrize("stages, expected", [
