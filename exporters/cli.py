@@ -26,7 +26,9 @@ def register(sub):
         description="Read the shot DIR (its water/ and foam/ caches; DIR/water or DIR/foam mean DIR) and "
                     "write OUT/usd (point instancers, value-clip root OUT/usd/foamfx.usda), OUT/vdb (one "
                     ".vdb per frame), OUT/ply and OUT/vtu, where OUT is --out or DIR. "
-                    "With no format flag: --usd --vdb. Frames whose files exist are skipped.")
+                    "Defaults come from the scene's [export] section as recorded in the water manifest "
+                    "(with none: --usd --vdb); the options given here override it. Frames whose files "
+                    "exist are skipped.")
     cli_common.add_shot_dir(p)
     p.add_argument("--out", type=Path, metavar="DIR", help="folder the usd/, vdb/, ply/, vtu/ files go to "
                                                            "(default: the shot folder DIR)")
@@ -38,7 +40,7 @@ def register(sub):
                    help="also write UsdGeomPoints prims (waterPoints, foamPoints) next to the instancers")
     cli_common.add_frames(p, "frames to export")
     p.add_argument("--voxel-size", type=_positive_length, metavar="M",
-                   help="VDB voxel size in metres (default: the simulation's dx)")
+                   help="VDB voxel size in metres (default: export.voxel_size, else the simulation's dx)")
     p.add_argument("--full-float", action="store_true", help="store VDB float grids as 32-bit (default 16-bit)")
     cli_common.add_force(p, "the frames' existing files")
     cli_common.add_threads(p)
@@ -58,15 +60,17 @@ def register(sub):
 
 
 def _export(args):
+    from foamfx.exporters.layout import open_caches
     from foamfx.exporters.pipeline import export
+    from foamfx.output_settings import from_manifests
 
     cli_common.apply_threads(args)
-    usd, vdb = args.usd, args.vdb
-    if not (usd or vdb or args.ply or args.vtu):
-        usd = vdb = True
-    report = export(args.dir, out=args.out, usd=usd, vdb=vdb, ply=args.ply, vtu=args.vtu, points=args.points,
-                    frames=args.frames, voxel_size=args.voxel_size, half=not args.full_float,
-                    force=args.force, quiet=args.quiet)
+    scene = from_manifests(open_caches(cli_common.shot_root(args.dir)).values(), "export")  # the shot's [export]
+    formats = {fmt for fmt in ("usd", "vdb", "ply", "vtu") if getattr(args, fmt)} or set(scene.formats)
+    report = export(args.dir, out=args.out, usd="usd" in formats, vdb="vdb" in formats, ply="ply" in formats,
+                    vtu="vtu" in formats, points=args.points or scene.points, frames=args.frames,
+                    voxel_size=args.voxel_size if args.voxel_size is not None else scene.voxel_size,
+                    half=not (args.full_float or scene.full_float), force=args.force, quiet=args.quiet)
     if not args.quiet:
         parts = [f"{fmt} {report.count(fmt)} written, {report.count(fmt, False)} skipped"
                  for fmt in ("usd", "vdb", "ply", "vtu") if fmt in report.written or fmt in report.skipped]
