@@ -13,7 +13,7 @@ def register(sub):
                                    "an interruption and every stage resumes from its last complete frame. "
                                    "The scene's [foam], [export] and [render] sections set the stages; "
                                    "see docs/scene_format.md.")
-    p.add_argument("scene", type=Path, help="scene file (.toml), e.g. houdini_style_scenes/dam_break.toml")
+    p.add_argument("scene", type=Path, metavar="SCENE", help="scene file (.toml), e.g. houdini_style_scenes/dam_break.toml")
     p.add_argument("--preset", metavar="NAME", help="a [presets.NAME] of the scene, e.g. tiny or preview")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder of the shot")
     p.add_argument("--stages", metavar="LIST",
