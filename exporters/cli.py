@@ -19,6 +19,8 @@ def _positive_length(text):
 
 
 def register(sub):
+    from foamfx.farm.client import add_farm_options
+
     p = sub.add_parser(
         "export", help="write USD / OpenVDB / PLY files from the caches in DIR",
         description="Read DIR/water (and DIR/foam) and write DIR/usd (point instancers, value-clip root "
@@ -37,6 +39,7 @@ def register(sub):
     p.add_argument("--full-float", action="store_true", help="store VDB float grids as 32-bit (default 16-bit)")
     p.add_argument("--force", action="store_true", help="rewrite frames whose files already exist")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    add_farm_options(p)
     p.set_defaults(func=_export)
 
     v = sub.add_parser(
@@ -51,13 +54,15 @@ def register(sub):
 
 def _export(args):
     from foamfx.exporters.pipeline import export
+    from foamfx.farm.client import farm_client
 
     usd, vdb = args.usd, args.vdb
     if not (usd or vdb or args.ply or args.vtu):
         usd = vdb = True
-    report = export(args.dir, usd=usd, vdb=vdb, ply=args.ply, vtu=args.vtu, points=args.points,
-                    frames=args.frames, voxel_size=args.voxel_size, half=not args.full_float,
-                    force=args.force, quiet=args.quiet)
+    with farm_client(args, paths=[args.dir], outputs=[args.dir]) as client:
+        report = export(args.dir, usd=usd, vdb=vdb, ply=args.ply, vtu=args.vtu, points=args.points,
+                        frames=args.frames, voxel_size=args.voxel_size, half=not args.full_float,
+                        force=args.force, quiet=args.quiet, client=client)
     if not args.quiet:
         parts = [f"{fmt} {report.count(fmt)} written, {report.count(fmt, False)} skipped"
                  for fmt in ("usd", "vdb", "ply", "vtu") if fmt in report.written or fmt in report.skipped]

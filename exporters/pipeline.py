@@ -4,8 +4,19 @@ Each output file is written atomically, so a file that exists is complete:
 re-running skips every frame whose file exists (``force=True`` rewrites).
 The USD root stage is rebuilt at the end of every run from the files on
 disk, also when a bad frame stops the run part-way.
+
+The work is a plan and independent frames, so frames can run anywhere
+(foamfx.farm)::
+
+    plan = plan_export(out_dir, usd=True, vdb=True)   # checks, settings (pickles)
+    for f in plan.frames:
+        export_frame(plan, f)                         # USD layer, VDB, PLY/VTU of frame f
+    finish_export(plan)                               # the clip root, from the files on disk
+
+:func:`export` is the serial path on top and returns an :class:`ExportReport`.
 """
 
+import contextlib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,8 +56,93 @@ def _targets(out_dir, frame, kinds, usd, vdb, point_formats):
     return targets
 
 
+@dataclass
+class ExportPlan:
+    """What every frame of an export shares: paths, formats and settings (plain values; it pickles)."""
+
+    out_dir: Path
+    frames: list
+    kinds: list
+    usd: bool
+    vdb: bool
+    point_formats: list
+    points: bool
+    settings: dict
+    grid_settings: object = None
+
+    def targets(self, frame):
+        return _targets(self.out_dir, frame, self.kinds, self.usd, self.vdb, self.point_formats)
+
+
+def plan_export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
+                voxel_size=None, half=True):
+    """Check the caches and options of an export and fix its frames and settings (see :func:`export`).
+
+    Also removes temporaries a killed writer left behind: call it once, in the
+    process that plans, before any :func:`export_frame`.
+    """
+    out_dir = Path(out_dir)
+    caches = layout.open_caches(out_dir)
+    span = frames if isinstance(frames, tuple) else parse_frames(frames)
+    grid_settings = None
+    if vdb:
+        from foamfx.exporters.vdb import GridSettings, require_pyopenvdb
+
+        require_pyopenvdb()
+        first = next(iter(caches.values())).manifest
+        grid_settings = GridSettings(caches["water"].manifest if "water" in caches else first,
+                                     voxel_size=voxel_size, half=half)
+    point_formats = [fmt for fmt, on in (("ply", ply), ("vtu", vtu)) if on]
+    settings = layout.stage_settings(caches)
+    available = sorted(set().union(*(c.frames for c in caches.values())))
+    selected = select_frames(available, span)
+    if not selected:
+        have = f"{available[0]}..{available[-1]}" if available else "none"
+        raise FoamfxError(f"{out_dir}: no cache frames in --frames {frames} (frames: {have})")
+    for sub in ("usd/frames", "vdb", "ply", "vtu"):
+        remove_stale_temporaries(out_dir / sub)
+    return ExportPlan(out_dir=out_dir.resolve(), frames=selected, kinds=list(caches), usd=usd, vdb=vdb,
+                      point_formats=point_formats, points=points, settings=settings, grid_settings=grid_settings)
+
+
+def export_frame(plan, frame, force=False, caches=None):
+    """Write the files of ``frame`` that are missing (all with ``force``); ``[(format, written)]``.
+
+    Idempotent and atomic: run twice, or again after a killed worker, it
+    leaves the same files. ``caches`` (``{kind: Cache}``) saves re-opening them.
+    """
+    todo, done = [], []
+    for target in plan.targets(frame):
+        (todo if force or not target[1].exists() else done).append(target)
+    if not todo:
+        return [(fmt, False) for fmt, _, _ in done]
+    caches = layout.open_caches(plan.out_dir) if caches is None else caches
+    sets = {kind: layout.load_set(caches[kind], frame) for kind in plan.kinds}
+    for fmt, path, which in todo:
+        if fmt == "usd":
+            from foamfx.exporters.usd import write_frame_layer
+
+            write_frame_layer(path, frame, [sets[k] for k in which], plan.settings, points=plan.points)
+        elif fmt == "vdb":
+            from foamfx.exporters.vdb import write_vdb_frame
+
+            write_vdb_frame(path, frame, [sets[k] for k in which], plan.grid_settings)
+        else:
+            from foamfx.exporters.ply import write_point_cloud
+
+            write_point_cloud(path, sets[which[0]], fmt)
+    return [(fmt, False) for fmt, _, _ in done] + [(fmt, True) for fmt, _, _ in todo]
+
+
+def finish_export(plan):
+    """The USD root stage from the frame layers and VDB files on disk (None without USD or VDB)."""
+    if plan.usd or plan.vdb:
+        return _write_root(plan.out_dir, plan.settings)
+    return None
+
+
 def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
-           voxel_size=None, half=True, force=False, quiet=True):
+           voxel_size=None, half=True, force=False, quiet=True, client=None):
     """Export the water and foam caches in ``out_dir``.
 
     Parameters
@@ -59,67 +155,36 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
     half : store VDB float grids as 16-bit floats.
     force : rewrite frames whose files already exist.
     quiet : no progress bar.
+    client : a ``distributed.Client`` to export the frames on (foamfx.farm); None: here, in order.
 
     Returns an :class:`ExportReport`. Bad input raises FoamfxError.
     """
-    out_dir = Path(out_dir)
-    caches = layout.open_caches(out_dir)
-    span = frames if isinstance(frames, tuple) else parse_frames(frames)
-    if vdb:
-        from foamfx.exporters.vdb import GridSettings, require_pyopenvdb, write_vdb_frame
-
-        require_pyopenvdb()
-        first = next(iter(caches.values())).manifest
-        grid_settings = GridSettings(caches["water"].manifest if "water" in caches else first,
-                                     voxel_size=voxel_size, half=half)
-    if usd:
-        from foamfx.exporters.usd import write_frame_layer
-    point_formats = [fmt for fmt, on in (("ply", ply), ("vtu", vtu)) if on]
-    if point_formats:
-        from foamfx.exporters.ply import write_point_cloud
-    settings = layout.stage_settings(caches)
-
-    available = sorted(set().union(*(c.frames for c in caches.values())))
-    selected = select_frames(available, span)
-    if not selected:
-        have = f"{available[0]}..{available[-1]}" if available else "none"
-        raise FoamfxError(f"{out_dir}: no cache frames in --frames {frames} (frames: {have})")
-    for sub in ("usd/frames", "vdb", "ply", "vtu"):
-        remove_stale_temporaries(out_dir / sub)
-
-    report = ExportReport(frames=selected)
-    kinds = list(caches)
-    from tqdm import tqdm
-
+    plan = plan_export(out_dir, usd=usd, vdb=vdb, ply=ply, vtu=vtu, points=points, frames=frames,
+                       voxel_size=voxel_size, half=half)
+    report = ExportReport(frames=plan.frames)
     try:
-        for frame in tqdm(selected, desc="export", unit="frame", disable=quiet, file=sys.stderr):
-            targets = _targets(out_dir, frame, kinds, usd, vdb, point_formats)
-            todo = []
-            for target in targets:
-                if force or not target[1].exists():
-                    todo.append(target)
-                else:
-                    report._add(target[0], False)
-            if not todo:
-                continue
-            sets = {kind: layout.load_set(caches[kind], frame) for kind in kinds}
-            for fmt, path, which in todo:
-                if fmt == "usd":
-                    write_frame_layer(path, frame, [sets[k] for k in which], settings, points=points)
-                elif fmt == "vdb":
-                    write_vdb_frame(path, frame, [sets[k] for k in which], grid_settings)
-                else:
-                    write_point_cloud(path, sets[which[0]], fmt)
-                report._add(fmt, True)
+        if client is None:
+            from tqdm import tqdm
+
+            caches = layout.open_caches(plan.out_dir)
+            for frame in tqdm(plan.frames, desc="export", unit="frame", disable=quiet, file=sys.stderr):
+                for fmt, written in export_frame(plan, frame, force, caches):
+                    report._add(fmt, written)
+        else:
+            from foamfx.farm import tasks
+            from foamfx.farm.run import run_stage
+
+            results = run_stage(client, "export", tasks.export_frame, [(plan, f, force) for f in plan.frames],
+                                names=[f"frame {f}" for f in plan.frames], quiet=quiet)
+            for outcome in results:
+                for fmt, written in outcome:
+                    report._add(fmt, written)
     except BaseException:
-        if usd or vdb:  # keep the root in step with the frames that did get written
-            try:
-                _write_root(out_dir, settings)
-            except Exception:  # noqa: BLE001 - the first error is the one to report
-                pass
+        # keep the root in step with the frames that did get written
+        with contextlib.suppress(Exception):  # the first error is the one to report
+            finish_export(plan)
         raise
-    if usd or vdb:
-        report.root = _write_root(out_dir, settings)
+    report.root = finish_export(plan)
     return report
 
 
