@@ -54,7 +54,7 @@ def local_cluster(workers, threads=None):
         raise FoamfxError(f"--workers: {workers} must be at least 1")
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     _quiet_dask_logs()
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                         silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": str(threads)})
 
 

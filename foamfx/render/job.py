@@ -24,7 +24,7 @@ import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from foamfx.atomic import remove_stale_temporaries, write_text
+from foamfx.atomic import remove_stale_temporaries
 from foamfx.cache import open_shot
 from foamfx.camera import Camera
 from foamfx.errors import FoamfxError
@@ -33,8 +33,8 @@ from foamfx.frames import parse_frames, select_frames
 PNG_PATTERN = "frame_{:06d}.png"
 VIDEO_NAME = "preview.mp4"
 SHEET_NAME = "contact_sheet.png"
-#: What the PNGs in a render folder were made with; a different plan re-renders them.
-RECORD_NAME = ".foamfx_render.json"
+#: PNG text chunk holding the settings fingerprint a frame was rendered with.
+STAMP_KEY = "foamfx:render"
 
 
 @dataclass
@@ -58,6 +58,7 @@ class RenderPlan:
     fps: float = 24.0
     video: bool = True
     sheet_max: int = 36
+    stamp: str = None  # fingerprint() of the plan, set by plan_render
 
     def png(self, frame):
         return self.out / PNG_PATTERN.format(int(frame))
@@ -143,31 +144,31 @@ def plan_render(dir, out, *, frames=None, size="1280x720", camera=None, color_by
     if not fps > 0:
         raise FoamfxError(f"--fps: {fps} is not a positive frame rate")
     plain = {k: v for k, v in asdict(options).items() if k not in ("timings", "workspace")}
-    return RenderPlan(dirs=[d.resolve() for d in dirs], out=Path(out).resolve(), frames=chosen, camera=cam,
+    plan = RenderPlan(dirs=[d.resolve() for d in dirs], out=Path(out).resolve(), frames=chosen, camera=cam,
                       options=plain, overlay=overlay, labels=names, key=key, srgb=srgb, fps=float(fps),
                       video=video, sheet_max=int(sheet_max))
+    plan.stamp = plan.fingerprint()
+    return plan
+
+
+def frame_done(plan, frame):
+    """True when the PNG of ``frame`` is on disk and was rendered with this plan's settings."""
+    from foamfx.render.output import png_text
+
+    return png_text(plan.png(frame)).get(STAMP_KEY) == plan.stamp
 
 
 def start_render(plan, force=False):
     """Prepare ``plan.out`` and return the frames still to render (all with ``force``).
 
-    PNGs made with other settings (another size, camera, colouring or cache)
-    are stale: they are removed and rendered again. Call once, before any
+    A PNG counts as done only when its ``foamfx:render`` text chunk holds this
+    plan's :meth:`RenderPlan.fingerprint`: PNGs made with another size,
+    camera, colouring or cache are rendered again. Call once, before any
     :func:`render_frame`, in the process that plans.
     """
     plan.out.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(plan.out)
-    record = plan.out / RECORD_NAME
-    fingerprint = plan.fingerprint()
-    try:
-        before = json.loads(record.read_text()).get("fingerprint")
-    except (OSError, ValueError, AttributeError):
-        before = None
-    if before != fingerprint:
-        for png in plan.out.glob("frame_*.png"):
-            png.unlink()
-        write_text(record, json.dumps({"fingerprint": fingerprint}) + "\n")
-    return [f for f in plan.frames if force or not plan.png(f).exists()]
+    return [f for f in plan.frames if force or not frame_done(plan, f)]
 
 
 _local = threading.local()
@@ -193,7 +194,7 @@ def render_frame(plan, frame):
     pixels = output.side_by_side(pixels, plan.labels) if len(pixels) > 1 else pixels[0]
     if key is not None and plan.key:
         pixels = output.draw_key(pixels, key)
-    return output.write_png(plan.png(frame), pixels)
+    return output.write_png(plan.png(frame), pixels, {STAMP_KEY: plan.stamp})
 
 
 def read_png(path):

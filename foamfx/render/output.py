@@ -30,13 +30,29 @@ def to_uint8(image, srgb=False):
     return v.astype(np.uint8)  # truncation of v + 0.5 >= 0: rounds to nearest
 
 
-def write_png(path, pixels):
-    """Write a uint8 (h, w, 3) array as PNG, atomically."""
-    from PIL import Image
+def write_png(path, pixels, text=None):
+    """Write a uint8 (h, w, 3) array as PNG, atomically; ``text`` {key: value} goes in tEXt chunks."""
+    from PIL import Image, PngImagePlugin
 
+    info = None
+    if text:
+        info = PngImagePlugin.PngInfo()
+        for key, value in text.items():
+            info.add_text(key, str(value))
     with atomic_path(path) as tmp:
-        Image.fromarray(np.ascontiguousarray(pixels), "RGB").save(tmp, format="PNG")
+        Image.fromarray(np.ascontiguousarray(pixels), "RGB").save(tmp, format="PNG", pnginfo=info)
     return path
+
+
+def png_text(path):
+    """The tEXt chunks of a PNG ({} when it is missing or unreadable)."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as img:
+            return dict(getattr(img, "text", {}) or {})
+    except (OSError, UnidentifiedImageError, ValueError):
+        return {}
 
 
 def _font(size):
