@@ -8,9 +8,12 @@ thread each) is started outside the timing and warmed up on two frames
 a fresh copy of the shot and renders them into a fresh folder through
 :func:`foamfx.exporters.pipeline.export` and :func:`foamfx.render.job.render_shot`,
 the calls behind ``foamfx export/render --workers N``. Reported: median
-seconds per stage and in all, and the speed-up against one worker (a ratio
-within one run), with the 1-minute load average before and after: the
-machine is shared, so read the ratio next to the load.
+seconds of the frame tasks and of the serial ends (USD root; MP4 and contact
+sheet from the PNGs), in all, the speed-up against one worker (in all and of
+the frame tasks alone; ratios within one run), the CPU cores the workers got
+during the frame tasks (their CPU seconds / wall seconds) and the 1-minute
+load average before and after: the machine is shared, so read the ratio
+next to the load and the cores used.
 """
 
 import os
@@ -55,19 +58,43 @@ def _fresh_copy(shot, dest):
     return dest
 
 
+def _worker_cpu(client):
+    return sum(client.run(time.process_time).values())
+
+
 def _one_run(client, shot, scratch, size, frames=None):
-    from foamfx.exporters.pipeline import export
-    from foamfx.render.job import render_shot
+    """Seconds of each stage of ``export(..., client)`` then ``render_shot(..., client)``, piece by piece.
+
+    The same calls as those two functions, split so the parallel part (the
+    frame tasks) and the serial part (USD root; MP4 and contact sheet) are
+    timed apart. Also the worker processes' CPU seconds during the frame tasks.
+    """
+    from foamfx.exporters import pipeline
+    from foamfx.farm import tasks
+    from foamfx.farm.run import run_stage
+    from foamfx.render import job
 
     work = _fresh_copy(shot, scratch / "work")
     images = scratch / "images"
     shutil.rmtree(images, ignore_errors=True)
-    t0 = time.perf_counter()
-    report = export(work, frames=frames, quiet=True, client=client)
-    t1 = time.perf_counter()
-    render_shot(work, images, frames=frames, quiet=True, client=client, size=size)
-    t2 = time.perf_counter()
-    return len(report.frames), t1 - t0, t2 - t1
+    t = [time.perf_counter()]
+    cpu = [_worker_cpu(client)]
+    plan = pipeline.plan_export(work, frames=frames)
+    run_stage(client, "export", tasks.export_frame, [(plan, f) for f in plan.frames], plan.frames, quiet=True)
+    t.append(time.perf_counter())
+    cpu.append(_worker_cpu(client))
+    pipeline.finish_export(plan)
+    t.append(time.perf_counter())
+    rplan = job.plan_render(work, images, frames=frames, size=size)
+    todo = job.start_render(rplan)
+    run_stage(client, "render", tasks.render_frame, [(rplan, f) for f in todo], todo, quiet=True)
+    t.append(time.perf_counter())
+    cpu.append(_worker_cpu(client))
+    job.finish_render(rplan)
+    t.append(time.perf_counter())
+    return {"frames": len(plan.frames), "export_tasks_s": t[1] - t[0], "usd_root_s": t[2] - t[1],
+            "render_tasks_s": t[3] - t[2], "mp4_sheet_s": t[4] - t[3], "total_s": t[4] - t[0],
+            "worker_cores_used": (cpu[1] - cpu[0] + cpu[2] - cpu[1]) / (t[1] - t[0] + t[3] - t[2])}
 
 
 def run(args):
@@ -91,18 +118,18 @@ def run(args):
                 startup = time.perf_counter() - t0
                 _one_run(client, shot, scratch, args.size, frames="1:2")  # warm-up: imports, numba cache
                 runs = [_one_run(client, shot, scratch, args.size) for _ in range(args.repeats)]
-            frames = runs[0][0]
-            export_s = statistics.median(r[1] for r in runs)
-            render_s = statistics.median(r[2] for r in runs)
-            total_s = statistics.median(r[1] + r[2] for r in runs)
-            medians[n] = total_s
-            rows.append({"workers": n, "frames": frames, "size": args.size, "repeats": args.repeats,
-                         "export_s": export_s, "render_s": render_s, "total_s": total_s,
-                         "frames_per_s": frames / total_s, "cluster_start_s": startup,
-                         "load_1m_before": load_before, "load_1m_after": os.getloadavg()[0]})
+            row = {"workers": n, "frames": runs[0]["frames"], "size": args.size, "repeats": args.repeats}
+            for key in ("export_tasks_s", "usd_root_s", "render_tasks_s", "mp4_sheet_s", "total_s",
+                        "worker_cores_used"):
+                row[key] = statistics.median(r[key] for r in runs)
+            medians[n] = row["total_s"]
+            rows.append({**row, "cluster_start_s": startup, "load_1m_before": load_before,
+                         "load_1m_after": os.getloadavg()[0]})
         base = medians.get(1)
+        tasks_1 = next((r["export_tasks_s"] + r["render_tasks_s"] for r in rows if r["workers"] == 1), None)
         for row in rows:
             row["speedup_vs_1"] = base / row["total_s"] if base else None
+            row["tasks_speedup_vs_1"] = tasks_1 / (row["export_tasks_s"] + row["render_tasks_s"]) if tasks_1 else None
         if sim_s is not None:
             for row in rows:
                 row["shot"] = f"dam_break {args.preset} (sim {sim_s:.0f} s, foam {foam_s:.0f} s)"

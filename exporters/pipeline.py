@@ -99,8 +99,7 @@ def plan_export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=Fal
     if not selected:
         have = f"{available[0]}..{available[-1]}" if available else "none"
         raise FoamfxError(f"{out_dir}: no cache frames in --frames {frames} (frames: {have})")
-    for sub in ("usd/frames", "vdb", "ply", "vtu"):
-        remove_stale_temporaries(out_dir / sub)
+    _remove_temporaries(out_dir)
     return ExportPlan(out_dir=out_dir.resolve(), frames=selected, kinds=list(caches), usd=usd, vdb=vdb,
                       point_formats=point_formats, points=points, settings=settings, grid_settings=grid_settings)
 
@@ -184,8 +183,15 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
         with contextlib.suppress(Exception):  # the first error is the one to report
             finish_export(plan)
         raise
+    # every task is done: a temporary still here was left by a writer that was killed (a lost worker)
+    _remove_temporaries(plan.out_dir)
     report.root = finish_export(plan)
     return report
+
+
+def _remove_temporaries(out_dir):
+    for sub in ("usd/frames", "vdb", "ply", "vtu"):
+        remove_stale_temporaries(Path(out_dir) / sub)
 
 
 def _write_root(out_dir, settings):

@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-from foamfx.cli_common import add_force, add_frames, add_quiet
+from foamfx.cli_common import add_force, add_frames, add_quiet, add_threads, apply_threads
 from foamfx.farm.client import add_farm_options
 
 
@@ -31,6 +31,7 @@ def register(sub):
     p.add_argument("--sheet-frame", type=int, metavar="N", help="frame on the comparison sheet (default: the last)")
     p.add_argument("--no-video", action="store_true", help="no comparison MP4")
     add_force(p, "the wedges' foam passes and renders")
+    add_threads(p)
     add_quiet(p)
     add_farm_options(p)
     p.set_defaults(func=_run)
@@ -40,6 +41,7 @@ def _run(args):
     from foamfx.farm.client import farm_client
     from foamfx.farm.wedge import SHEET_NAME, TABLE_CSV, run_wedges
 
+    apply_threads(args)
     with farm_client(args, paths=[args.scene, args.water], outputs=[args.out]) as client:
         rows = run_wedges(args.scene, args.water, args.out, args.sets, preset=args.preset, frames=args.frames,
                           base_sets=args.fixed, force=args.force, quiet=args.quiet, client=client,

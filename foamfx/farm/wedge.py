@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open, write_text
+from foamfx.atomic import atomic_open, remove_stale_temporaries, write_text
 from foamfx.errors import SceneError
 
 SHEET_NAME = "comparison_sheet.png"
@@ -302,6 +302,8 @@ def run_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=(
     else:
         run_stage(client, "render", tasks.render_frame, todo,
                   [f"wedge {which[id(p)].name} frame {f}" for p, f in todo], quiet=quiet)
+        for p in plans:
+            remove_stale_temporaries(p.out)  # left by writers on workers that were lost
     for p in plans:
         job.finish_render(p)
 

@@ -58,13 +58,13 @@ def run(args):
     from foamfx.render.job import render_shot
 
     with farm_client(args, paths=[args.dir, args.compare], outputs=[args.out]) as client:
-        render_shot(args.dir, args.out, frames=args.frames, force=getattr(args, "force", False), quiet=args.quiet,
-                    client=client, size=args.size, camera=args.camera, color_by=args.color_by,
-                    key=not args.no_key, range=args.range, compare=args.compare, compare_mode=args.compare_mode,
-                    labels=args.labels, background=args.background, alpha=args.alpha, footprint=args.footprint,
-                    radius=args.radius, srgb=args.srgb, fps=args.fps, video=not args.no_video,
-                    sheet_max=args.sheet_max)
+        plan = render_shot(args.dir, args.out, frames=args.frames, force=getattr(args, "force", False),
+                           quiet=args.quiet, client=client, size=args.size, camera=args.camera,
+                           color_by=args.color_by, key=not args.no_key, range=args.range, compare=args.compare,
+                           compare_mode=args.compare_mode, labels=args.labels, background=args.background,
+                           alpha=args.alpha, footprint=args.footprint, radius=args.radius, srgb=args.srgb,
+                           fps=args.fps, video=not args.no_video, sheet_max=args.sheet_max)
     if not args.quiet:
-        written = f"PNGs, {SHEET_NAME}" + ("" if args.no_video else f", {VIDEO_NAME}")
+        written = f"{len(plan.frames)} PNGs, {SHEET_NAME}" + ("" if args.no_video else f", {VIDEO_NAME}")
         print(f"foamfx render: {written} in {args.out}", file=sys.stderr)
     return 0

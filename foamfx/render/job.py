@@ -262,5 +262,6 @@ def render_shot(dir, out, *, frames=None, force=False, quiet=False, client=None,
 
         run_stage(client, "render", tasks.render_frame, [(plan, f) for f in todo],
                   names=[f"frame {f}" for f in todo], quiet=quiet)
+        remove_stale_temporaries(plan.out)  # left by writers on workers that were lost
     finish_render(plan)
     return plan
