@@ -281,3 +281,12 @@ def test_paths_a_worker_cannot_see_are_named_before_any_task(cluster, tmp_path):
                 check_paths(client, [], [read_only])
         finally:
             read_only.chmod(0o755)
+
+
+@pytest.mark.parametrize("address", ["farm01:http", "tcp://", "ucx://farm01:8786"])
+def test_a_malformed_scheduler_address_is_one_line_exit_2(shot, tmp_path, capsys, address):
+    code = foamfx_main(["export", str(shot), "--scheduler", address])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith(f"foamfx: error: --scheduler {address}: not a scheduler address like tcp://HOST:8786")
+    assert not (shot / "usd").exists()

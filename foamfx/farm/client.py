@@ -61,8 +61,16 @@ def local_cluster(workers, threads=None):
 def connect(address, timeout=CONNECT_TIMEOUT_S):
     """A ``distributed.Client`` of the scheduler at ``address`` (FoamfxError when none answers)."""
     from distributed import Client
+    from distributed.comm.addressing import parse_address, parse_host_port
 
     _quiet_dask_logs()
+    try:  # a malformed address is refused before a Client exists (a half-made one complains at exit)
+        scheme, location = parse_address(str(address))
+        if scheme not in ("tcp", "tls"):
+            raise ValueError(f"protocol {scheme!r}: foamfx connects over tcp:// or tls://")
+        parse_host_port(location)
+    except (ValueError, TypeError) as e:
+        raise FoamfxError(f"--scheduler {address}: not a scheduler address like tcp://HOST:8786 ({e})") from None
     try:
         client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError, TypeError) as e:
