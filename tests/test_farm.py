@@ -211,12 +211,20 @@ def test_unreachable_scheduler_exits_2_with_one_line(shot, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
-def test_two_by_two_wedge_on_the_cluster(shot, cluster, tmp_path):
-    out = tmp_path / "wedge"
-    code = foamfx_main(["wedge", str(SCENE), "--water", str(shot), "--out", str(out), "--set", "foam.alpha=0,10",
-                        "--set", "foam.birth.gamma=1.5,3", "--size", "96x64", "--quiet",
-                        "--scheduler", cluster.scheduler_address])
+WEDGE = ["--size", "96x64", "--quiet", "--set", "foam.alpha=0,10"]
+
+
+@pytest.fixture(scope="module")
+def cluster_wedge(shot, cluster, tmp_path_factory):
+    out = tmp_path_factory.mktemp("wedge") / "wedge"
+    code = foamfx_main(["wedge", str(SCENE), "--water", str(shot), "--out", str(out)] + WEDGE
+                       + ["--set", "foam.birth.gamma=1.5,3", "--scheduler", cluster.scheduler_address])
     assert code == 0
+    return out
+
+
+def test_two_by_two_wedge_on_the_cluster(cluster_wedge):
+    out = cluster_wedge
     table = json.loads((out / wedges.TABLE_JSON).read_text())
     rows = table["wedges"]
     assert [r["settings"] for r in rows] == [
@@ -290,3 +298,23 @@ def test_a_malformed_scheduler_address_is_one_line_exit_2(shot, tmp_path, capsys
     assert code == 2 and len(err) == 1
     assert err[0].startswith(f"foamfx: error: --scheduler {address}: not a scheduler address like tcp://HOST:8786")
     assert not (shot / "usd").exists()
+
+
+def test_wedges_in_process_equal_the_cluster_wedges(shot, cluster_wedge, tmp_path):
+    out = tmp_path / "serial"
+    assert foamfx_main(["wedge", str(SCENE), "--water", str(shot), "--out", str(out)] + WEDGE
+                       + ["--set", "foam.gamma=3", "--no-video"]) == 0
+    serial = json.loads((out / wedges.TABLE_JSON).read_text())["wedges"]
+    farm = {r["label"]: r for r in json.loads((cluster_wedge / wedges.TABLE_JSON).read_text())["wedges"]}
+    assert [r["label"] for r in serial] == ["alpha=0 gamma=3", "alpha=10 gamma=3"]
+    for r in serial:
+        other = farm[r["label"]]
+        for key in wedges.CSV_COLUMNS[2:]:
+            assert r[key] == other[key], key
+        a, b = open_cache(r["foam_dir"]), open_cache(other["foam_dir"])
+        for f in FRAMES:
+            for name in ("id", "position", "omega", "lifespan"):
+                np.testing.assert_array_equal(a[f][name], b[f][name])
+            np.testing.assert_array_equal(read_png(Path(r["render_dir"]) / f"frame_{f:06d}.png"),
+                                          read_png(Path(other["render_dir"]) / f"frame_{f:06d}.png"))
+    assert not (out / wedges.VIDEO_NAME).exists() and (out / wedges.SHEET_NAME).exists()
