@@ -268,27 +268,21 @@ def test_wedge_key_names_are_checked_before_any_pass(shot, tmp_path, capsys):
     assert not (tmp_path / "w").exists()
 
 
-def test_paths_a_worker_cannot_see_are_named_before_any_task(cluster, tmp_path):
+def test_paths_are_checked_on_every_worker(cluster, tmp_path):
     from foamfx.errors import FoamfxError
-    from foamfx.farm.client import check_paths
+    from foamfx.farm.client import check_paths, worker_problems
 
     with distributed.Client(cluster, set_as_default=False) as client:
         check_paths(client, [tmp_path], [tmp_path / "out"])  # seen and writable: no error
         assert (tmp_path / "out").is_dir() and not list((tmp_path / "out").iterdir())  # the probe is gone
-        missing = tmp_path / "only_on_the_client"
-        with pytest.raises(FoamfxError, match=r"^worker tcp://[\d.:]+: .*only_on_the_client: not found "
-                                              r"\(workers need the same paths"):
+        missing = tmp_path / "not_mounted"
+        problems = worker_problems(client, [missing], [tmp_path / "out", missing])
+        assert len(problems) == 2  # every worker answers
+        for found in problems.values():
+            assert found[0] == f"{missing}: not found" and found[1].startswith(f"{missing}: not writable")
+            assert len(found) == 2
+        with pytest.raises(FoamfxError, match=r"not_mounted: no such file or directory$"):
             check_paths(client, [missing])
-        read_only = tmp_path / "ro"
-        read_only.mkdir()
-        read_only.chmod(0o555)
-        try:
-            if os.access(read_only, os.W_OK):  # root ignores permissions
-                return
-            with pytest.raises(FoamfxError, match="ro: not writable"):
-                check_paths(client, [], [read_only])
-        finally:
-            read_only.chmod(0o755)
 
 
 @pytest.mark.parametrize("address", ["farm01:http", "tcp://", "ucx://farm01:8786"])

@@ -101,18 +101,26 @@ def _probe(inputs, outputs):
     return problems
 
 
+def worker_problems(client, inputs=(), outputs=()):
+    """``{worker address: [problem]}``: what each worker cannot see (inputs) or write (outputs folders)."""
+    return client.run(_probe, [str(p) for p in inputs], [str(p) for p in outputs])
+
+
 def check_paths(client, inputs=(), outputs=()):
     """Check on every worker that ``inputs`` exist and the ``outputs`` folders are writable.
 
-    The output folders are made here first. FoamfxError names the worker and
-    the first path it lacks (the workers need a shared file system).
+    Inputs missing here are reported as such; the output folders are made
+    here first. FoamfxError names the worker and the first path it lacks
+    (the workers need a shared file system).
     """
-    inputs = [str(Path(p).resolve()) for p in inputs if p is not None]
+    inputs = [Path(p).resolve() for p in inputs if p is not None]
     outputs = [Path(p).resolve() for p in outputs if p is not None]
+    for p in inputs:  # missing here too: the command's own message, not the workers'
+        if not p.exists():
+            raise FoamfxError(f"{p}: no such file or directory")
     for p in outputs:
         p.mkdir(parents=True, exist_ok=True)
-    answers = client.run(_probe, inputs, [str(p) for p in outputs])
-    for worker, problems in sorted(answers.items()):
+    for worker, problems in sorted(worker_problems(client, inputs, outputs).items()):
         if problems:
             raise FoamfxError(f"worker {worker}: {problems[0]} (workers need the same paths on a shared file "
                               f"system; docs/farm.md)")
