@@ -21,6 +21,8 @@ def _positive_length(text):
 
 
 def register(sub):
+    from foamfx.farm.client import add_farm_options
+
     p = sub.add_parser(
         "export", help="write USD / OpenVDB / PLY files from the caches in DIR",
         description="Read the shot DIR (its water/ and foam/ caches; DIR/water or DIR/foam mean DIR) and "
@@ -45,6 +47,7 @@ def register(sub):
     cli_common.add_force(p, "the frames' existing files")
     cli_common.add_threads(p)
     cli_common.add_quiet(p)
+    add_farm_options(p)
     p.set_defaults(func=_export)
 
     v = sub.add_parser(
@@ -62,15 +65,21 @@ def register(sub):
 def _export(args):
     from foamfx.exporters.layout import open_caches
     from foamfx.exporters.pipeline import export
+    from foamfx.farm.client import farm_client
     from foamfx.output_settings import from_manifests
 
     cli_common.apply_threads(args)
-    scene = from_manifests(open_caches(cli_common.shot_root(args.dir)).values(), "export")  # the shot's [export]
+    shot = cli_common.shot_root(args.dir)
+    scene = from_manifests(open_caches(shot).values(), "export")  # the shot's [export]
     formats = {fmt for fmt in ("usd", "vdb", "ply", "vtu") if getattr(args, fmt)} or set(scene.formats)
-    report = export(args.dir, out=args.out, usd="usd" in formats, vdb="vdb" in formats, ply="ply" in formats,
-                    vtu="vtu" in formats, points=args.points or scene.points, frames=args.frames,
-                    voxel_size=args.voxel_size if args.voxel_size is not None else scene.voxel_size,
-                    half=not (args.full_float or scene.full_float), force=args.force, quiet=args.quiet)
+    out = args.out if args.out is not None else shot
+    with farm_client(args, paths=[shot], outputs=[out]) as client:
+        report = export(args.dir, out=args.out, usd="usd" in formats, vdb="vdb" in formats,
+                        ply="ply" in formats, vtu="vtu" in formats, points=args.points or scene.points,
+                        frames=args.frames,
+                        voxel_size=args.voxel_size if args.voxel_size is not None else scene.voxel_size,
+                        half=not (args.full_float or scene.full_float), force=args.force, quiet=args.quiet,
+                        client=client)
     if not args.quiet:
         parts = [f"{fmt} {report.count(fmt)} written, {report.count(fmt, False)} skipped"
                  for fmt in ("usd", "vdb", "ply", "vtu") if fmt in report.written or fmt in report.skipped]

@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "foamfx.exporters.cli",     # export, validate-export
     "foamfx.render.cli",        # render
     "foamfx.run_cli",           # run
+    "foamfx.farm.cli",          # wedge
     "foamfx.inspect_cli",       # inspect
     "foamfx.scenes_cli",        # scenes
     "foamfx.validate.cli",      # validate fig5|fig6

@@ -134,22 +134,18 @@ def render_stage(job):
     return {"png": folder, "png_count": len(frames), "mp4": folder / VIDEO_NAME if section.video else None}
 
 
-def render_frames(job, section):
-    """The render adapter: every frame of ``job.frames`` into ``job.render_dir``, with ``section``'s settings.
-
-    TODO(lead, at the merge of branch farm): replace this body with
-    ``foamfx.render.job.render_shot(...)``, which skips the frames whose PNG
-    is finished. Until then an interrupted render stage renders all its frames
-    again on the next run (a finished one is skipped as a whole by
-    :func:`render_stage`).
-    """
-    from foamfx.cli import build_parser
+def render_frames(job, section, client=None):
+    """Every frame of ``job.frames`` into ``job.render_dir`` with ``section``'s settings (the scene
+    file's [render], not the one recorded in the manifest); frames whose PNG was finished with the
+    same settings are kept, so an interrupted render resumes."""
+    from foamfx.render.job import render_shot
 
     a, b = job.frames
-    argv = ["render", str(job.out), "--out", str(job.render_dir), "--frames", f"{a}:{b}"]
-    args = build_parser().parse_args(argv + (["--quiet"] if job.quiet else []))
-    args.scene_render = section  # the scene file's [render], not the one recorded in the manifest
-    args.func(args)
+    render_shot(job.out, job.render_dir, frames=f"{a}:{b}", force=job.force, quiet=job.quiet, client=client,
+                size=f"{section.size[0]}x{section.size[1]}", camera=section.camera, color_by=section.color_by,
+                key=section.key, range=section.range, background=section.background, alpha=section.alpha,
+                footprint=section.footprint, radius=section.radius, srgb=section.srgb, fps=section.fps,
+                video=section.video, sheet_max=section.sheet_max)
 
 
 #: The job, in order. ``--stages`` picks a subset, in this order.
