@@ -42,7 +42,9 @@ class Job:
     scene : LoadedScene (preset merged); frames : (first, last) inclusive, the
     frames the foam, export and render stages cover (the simulation always
     starts at the scene's first frame and runs to ``last``); force : redo the
-    stages that run instead of resuming them.
+    stages that run instead of resuming them; client : a ``distributed.Client``
+    (foamfx.farm) the export and render frames run on, None = in this process
+    (the simulation and the foam pass are sequential in time and always run here).
     """
 
     scene: object
@@ -50,6 +52,7 @@ class Job:
     frames: tuple
     force: bool = False
     quiet: bool = False
+    client: object = None
 
     @property
     def water_dir(self):
@@ -104,7 +107,7 @@ def export_stage(job):
     report = export(job.out, usd="usd" in formats, vdb="vdb" in formats, ply="ply" in formats,
                     vtu="vtu" in formats, points=section.points, frames=job.frames,
                     voxel_size=section.voxel_size, half=not section.full_float, force=job.force,
-                    quiet=job.quiet)
+                    quiet=job.quiet, client=job.client)
     return {"usd": report.root if "usd" in formats else None,
             "vdb": job.out / "vdb" if "vdb" in formats else None,
             **{fmt: job.out / fmt for fmt in ("ply", "vtu") if fmt in formats}}
@@ -129,7 +132,7 @@ def render_stage(job):
     else:
         stale = [*folder.glob("frame_*.png"), folder / SHEET_NAME, folder / VIDEO_NAME]
         _made_from(job, "render", settings, stale, extra={"complete": False})
-        render_frames(job, section)
+        render_frames(job, section, job.client)
         _write_record(job.out, "render", {"fingerprint": fingerprint, "complete": True})
     return {"png": folder, "png_count": len(frames), "mp4": folder / VIDEO_NAME if section.video else None}
 

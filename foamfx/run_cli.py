@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 from foamfx import cli_common
+from foamfx.farm.client import add_farm_options
 
 
 def register(sub):
@@ -23,20 +24,24 @@ def register(sub):
     cli_common.add_threads(p)
     cli_common.add_quiet(p)
     cli_common.add_force(p, "the output of every stage that runs (all, or those named in --stages)")
+    add_farm_options(p)
     p.set_defaults(func=_run)
 
 
 def _run(args):
     cli_common.apply_threads(args)
     from foamfx import pipeline
+    from foamfx.farm.client import farm_client
     from foamfx.frames import parse_frames
     from foamfx.scene import load
 
     names = pipeline.parse_stages(args.stages)
     scene = load(args.scene, args.preset)
     frames = pipeline.job_frames(scene, parse_frames(args.frames))
-    job = pipeline.Job(scene=scene, out=args.out, frames=frames, force=args.force, quiet=args.quiet)
-    pipeline.run(job, names)
+    with farm_client(args, outputs=[args.out]) as client:
+        job = pipeline.Job(scene=scene, out=args.out, frames=frames, force=args.force, quiet=args.quiet,
+                           client=client)
+        pipeline.run(job, names)
     if not args.quiet:
         preset = f" [preset {args.preset}]" if args.preset else ""
         lines = [f"foamfx run: {scene.model.scene.name}{preset}, frames {frames[0]}-{frames[1]}, "

@@ -230,6 +230,22 @@ def test_stage_subsets_run_only_those_and_force_redoes_only_those(tmp_path):
     assert cache_io.open(out / "foam").frames == list(range(1, 7))
 
 
+def test_export_and_render_on_two_local_workers_equal_the_serial_job(shot, tmp_path):
+    """``foamfx run --workers 2``: the frames of export and render run as Dask tasks (foamfx.farm),
+    the simulation and foam pass in this process; the files equal the serial job's."""
+    out = tmp_path / "farm"
+    shutil.copytree(shot / "water", out / "water")
+    shutil.copytree(shot / "foam", out / "foam")
+    assert run(SCENE, "--preset", "short", "--out", out, "--stages", "export,render", "--workers", "2",
+               "--quiet") == 0
+    assert_equal_trees(usd_values(out), usd_values(shot))
+    assert_equal_trees(vdb_grids(out), vdb_grids(shot))
+    pngs = sorted(p.name for p in (shot / "render").glob("frame_*.png"))
+    assert pngs and pngs == sorted(p.name for p in (out / "render").glob("frame_*.png"))
+    for name in pngs:  # same pixels (the PNGs' settings stamp names their own folder)
+        np.testing.assert_array_equal(png(out / "render" / name), png(shot / "render" / name), err_msg=name)
+
+
 @pytest.mark.parametrize("stages, expected", [
     ("sim,bogus", "'bogus': unknown stage"),
     ("foam,sim", "in the order sim,foam,export,render"),
