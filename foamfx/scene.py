@@ -126,7 +126,8 @@ class SolverSection(_Model):
     seed_jitter: float = Field(0.3, ge=0, le=1)  # random offset, as a fraction of a cell octant
     gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2
     density: float = Field(1000.0, gt=0)  # kg/m^3
-    advection: Literal["rk2", "euler"] = "rk2"
+    # "particle": x += dt v_p (keeps sum m x x v; docs/angular_momentum.md, "Fig. 5")
+    advection: Literal["rk2", "euler", "particle"] = "rk2"
     separation: bool = True  # spread particles packed into overfull cells (keeps volume)
     # restore the particle density each substep: "density" moves particles by a second
     # Poisson solve, "divergence" asks the pressure solve for outflow, "none" leaves it

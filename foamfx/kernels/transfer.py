@@ -208,3 +208,24 @@ def advect_particles(x, u, v, w, origin, dx, dt, midpoint, planar):
         x[p, 0] = px + dt * vx
         x[p, 1] = py + dt * vy
         x[p, 2] = pz + dt * vz
+
+
+@njit_parallel
+def advect_with_velocity(x, vel, dt, planar):
+    """Move every particle by its own velocity, in place: x += dt * vel (symplectic Euler).
+
+    x : (n, 3) float64, m; vel : (n, 3) float64, m/s, the velocity the particle
+    carries after every stage of the substep (G2P, the angular stage's exchange);
+    dt : s; ``planar`` keeps z fixed. The displacement is parallel to the
+    velocity, so sum m x x v (about any point) is unchanged by the move: the
+    advection of Jiang et al. 2015's angular-momentum-conserving APIC. Through
+    the grid velocity (``advect_particles``) a path bends ahead of the velocity
+    it carries and the orbital angular momentum of a rotation is lost by
+    about (Omega dt)^2 / 2 per substep (docs/angular_momentum.md, "Fig. 5").
+    """
+    for p in prange(x.shape[0]):
+        x[p, 0] += dt * vel[p, 0]
+        x[p, 1] += dt * vel[p, 1]
+        if not planar:
+            x[p, 2] += dt * vel[p, 2]
+

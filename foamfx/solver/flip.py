@@ -14,7 +14,8 @@
     g2p           faces -> particles: FLIP/PIC blend, affine matrices
     angular       torque, angular momentum, omega (paper Eqs. 11-13), optional
                   spin-flow exchange (feedback)
-    advect        RK2 through the grid velocity, push out of solids, clamp
+    advect        RK2 through the grid velocity (or Euler, or each particle by its own
+                  velocity), push out of solids, clamp
 
 Each stage is a call into a numba kernel module; this file only orders them and
 keeps the per-stage timings the benchmark and the progress bar report. After
@@ -188,6 +189,7 @@ class FlipSolver:
             self.density_deviation = np.zeros(g.shape)
             self._near_air = (np.zeros(g.shape, dtype=np.uint8), np.zeros(g.shape, dtype=np.uint8))
         self._spare = None  # velocity rows g2p writes into when the angular stage keeps the old ones
+        self._density_shift = False  # particle advection: face_den holds this substep's density displacement
 
     def initialize(self):
         """Seed the scene's fluid blocks at t = 0."""
@@ -416,13 +418,23 @@ class FlipSolver:
                     continue
                 valid_faces(self.cell_type, axis, self.valid[axis])
                 extrapolate_velocity(shift, self.valid[axis], 1)
-                kpd.add_scaled(shift, 1.0 / dt, face)
+                if self.params.advection != "particle":
+                    kpd.add_scaled(shift, 1.0 / dt, face)
+            # particle advection does not read the faces: it moves by ``disp`` itself
+            self._density_shift = self.params.advection == "particle"
 
     def _advect(self, dt, t_new):
         g = self.grid
         p = self.particles
-        transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
-                                  self.params.advection == "rk2", self.planar)
+        if self.params.advection == "particle":
+            transfer.advect_with_velocity(p.x, p.v, dt, self.planar)
+            if self._density_shift:  # the volume correction's displacement field, sampled once
+                transfer.advect_particles(p.x, *self.face_den, g.origin_array, g.dx, 1.0, False,
+                                          self.planar)
+                self._density_shift = False
+        else:
+            transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
+                                      self.params.advection == "rk2", self.planar)
         if self.params.separation:
             self._separate_clumps()
         if len(self.colliders):
