@@ -114,6 +114,10 @@ class PressureSection(_Model):
     tolerance: float = Field(1e-6, gt=0, lt=1)  # max|residual| / max|rhs|
     max_iterations: int = Field(500, gt=0)
     preconditioner: Literal["mic0", "jacobi"] = "mic0"
+    # "particles": each face has the density of the particles P2G put on it (rho * weight / 8),
+    # so the pressure force neither makes momentum nor angular momentum where the particle
+    # density varies (clouds, Fig. 5); Jacobi-preconditioned; docs/pressure.md, "Face density"
+    face_density: Literal["uniform", "particles"] = "uniform"
 
 
 class SolverSection(_Model):
@@ -141,6 +145,9 @@ class SolverSection(_Model):
     def _substeps(self):
         if self.max_substeps < self.min_substeps:
             raise ValueError("max_substeps: smaller than min_substeps")
+        if self.pressure.face_density == "particles" and self.volume_correction == "density":
+            raise ValueError('pressure.face_density: "particles" needs volume_correction "none" or '
+                             '"divergence" (the density projection reuses the uniform system)')
         return self
 
 

@@ -296,3 +296,63 @@ def test_potential_solve_respects_its_iteration_cap():
     rhs = np.random.default_rng(8).normal(0.0, 0.05, grid.shape)
     stats = solver.solve_potential(rhs, tolerance=1e-12, max_iterations=2)
     assert not stats.converged and stats.iterations == 2
+
+
+# -- face density from the particles (solver.pressure.face_density = "particles") --------------
+
+def _grid_momenta(u, v, den_u, den_v, grid):
+    """(x momentum, y momentum, z angular momentum about the origin) of faces carrying mass den."""
+    yu = (np.arange(u.shape[1]) + 0.5) * grid.dx
+    xv = (np.arange(v.shape[0]) + 0.5) * grid.dx
+    return np.array([(den_u * u).sum(), (den_v * v).sum(),
+                     (den_v * v * xv[:, None, None]).sum() - (den_u * u * yu[None, :, None]).sum()])
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_face_weighted_projection_moves_no_momentum_where_the_density_varies(weighted):
+    # a free 2D block of fluid in air whose faces carry uneven particle mass (0.5 to 20 per
+    # face, the range of the Fig. 5 cloud): pressure is internal, so the mass's momentum and
+    # angular momentum must not change. Only the weighted projection keeps them; both are
+    # divergence-free. (The surface sits on the air cells' centres, theta = 1: the ghost-fluid
+    # fraction's own surface force is left out.)
+    grid = MacGrid((24, 20, 1), 1.0 / 24)
+    rng = np.random.default_rng(7)
+    u, v, w = random_faces(grid, rng, two_d=True)
+    dens = [rng.uniform(0.5, 20.0, size=s) for s in (grid.u_shape, grid.v_shape, grid.w_shape)]
+    cell_type = np.full(grid.shape, AIR, dtype=np.int8)
+    cell_type[4:19, 3:16] = FLUID
+    phi = np.where(cell_type == FLUID, -grid.dx, 0.0)
+    before = _grid_momenta(u, v, dens[0], dens[1], grid)
+    stats = PressureSolver(grid, tolerance=1e-10).project(u, v, w, cell_type, phi, dt=0.01,
+                                                          face_weights=dens if weighted else None)
+    assert stats.converged
+    scale = max(np.abs(a).max() for a in (u, v)) / grid.dx
+    assert np.abs(divergence(u, v, w, grid.dx)[cell_type == FLUID]).max() <= 1e-6 * scale
+    change = np.abs(_grid_momenta(u, v, dens[0], dens[1], grid) - before)
+    size = np.array([(dens[0] * np.abs(u)).sum(), (dens[1] * np.abs(v)).sum(),
+                     (dens[0] * np.abs(u)).sum() + (dens[1] * np.abs(v)).sum()])
+    if weighted:
+        assert np.all(change <= 1e-8 * size)
+    else:  # uniform density: the pressure force on the uneven mass is not balanced
+        assert np.all(change[:2] > 1e-3 * size[:2])
+
+
+@pytest.mark.parametrize("preconditioner", PRECONDITIONERS)
+def test_face_weights_at_rest_density_are_the_uniform_projection(preconditioner):
+    # 8 particles' weight on every face is water at rest density: the same solution (Jacobi)
+    grid = MacGrid((16, 16, 12), 1.0 / 16)
+    phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.47)
+    faces = random_faces(grid, np.random.default_rng(2))
+    plain = [a.copy() for a in faces]
+    weighted = [a.copy() for a in faces]
+    PressureSolver(grid, tolerance=1e-10, preconditioner=preconditioner).project(
+        *plain, cell_type, phi, dt=0.005, density=DENSITY)
+    rest = [np.full(a.shape, 8.0) for a in faces]
+    solver = PressureSolver(grid, tolerance=1e-10, preconditioner=preconditioner)
+    stats = solver.project(*weighted, cell_type, phi, dt=0.005, density=DENSITY, face_weights=rest)
+    assert stats.converged
+    for a, b in zip(plain, weighted):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-7 * np.abs(a).max())
+    # the density projection reuses the uniform system: refused after a weighted solve
+    with pytest.raises(ValueError, match="face weights"):
+        solver.solve_potential(np.zeros(grid.shape), 1e-4, 5)

@@ -241,20 +241,80 @@ def max_abs(vec):
     return m
 
 
-def apply_pressure_gradient(pressure, cell_type, phi, theta_min, scale, u, v, w):
-    """Subtract ``scale * grad p`` on every non-Neumann face touching FLUID, scale = dt / (rho dx).
+def apply_pressure_gradient(pressure, cell_type, phi, theta_min, scale, u, v, w, betas=None):
+    """Subtract ``scale * beta * grad p`` on every non-Neumann face touching FLUID, scale = dt / (rho dx).
 
     pressure : (nx, ny, nz) float64, Pa (FLUID cells used). phi : (nx, ny, nz)
     float64, m. u, v, w : face velocities, m/s, updated in place. Ghost-fluid
-    faces use the same theta as the matrix.
+    faces use the same theta as the matrix. betas : optional (u, v, w)-shaped
+    float64 arrays, rho over each face's density (:func:`face_beta`); None: 1.
     """
+    unit = np.ones((1, 1, 1))
     for axis, face in enumerate((u, v, w)):
-        subtract_gradient_axis(pressure, cell_type, phi, theta_min, scale, axis, face)
+        beta = unit if betas is None else betas[axis]
+        subtract_gradient_axis(pressure, cell_type, phi, theta_min, scale, axis, face, beta,
+                               betas is not None)
 
 
 @njit_parallel
-def subtract_gradient_axis(pressure, cell_type, phi, theta_min, scale, axis, face):
-    """One face array of :func:`apply_pressure_gradient` (faces normal to ``axis``)."""
+def face_beta(den, den_ref, den_min, out):
+    """rho / rho_f of each face: ``den_ref / max(den, den_min)``, all face-shaped float64.
+
+    den : P2G's weight sum (particles on the face, weighted); den_ref : the weight sum
+    of water at rest density (8 particles per cell); den_min : the floor (dimensionless).
+    """
+    nx, ny, nz = den.shape
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                out[i, j, k] = den_ref / max(den[i, j, k], den_min)
+
+
+@njit_parallel
+def weighted_coefficients(cell_type, phi, cells, theta_min, beta_u, beta_v, beta_w, coef_out, diag_out):
+    """Face coefficients of the variable-density ghost-fluid Laplacian.
+
+    coef_out : (n, 6) float64, written: beta of the face towards each FLUID
+    neighbour (0 elsewhere), in :func:`build_fluid_system`'s neighbour order.
+    diag_out : (n,) float64, written: the sum of beta over FLUID neighbours plus
+    beta / theta over AIR neighbours. beta_* : face-shaped, :func:`face_beta`.
+    """
+    nx, ny, nz = cell_type.shape
+    for c in prange(cells.shape[0]):
+        flat = cells[c]
+        i = flat // (ny * nz)
+        j = (flat // nz) % ny
+        k = flat % nz
+        diag = 0.0
+        for d in range(6):
+            axis = d // 2
+            up = d % 2
+            step = 2 * up - 1
+            ii = i + step if axis == 0 else i
+            jj = j + step if axis == 1 else j
+            kk = k + step if axis == 2 else k
+            coef_out[c, d] = 0.0
+            if ii < 0 or ii >= nx or jj < 0 or jj >= ny or kk < 0 or kk >= nz:
+                continue
+            # the face between the cell and its neighbour: index of the upper cell
+            fi = i + up if axis == 0 else i
+            fj = j + up if axis == 1 else j
+            fk = k + up if axis == 2 else k
+            beta = beta_u[fi, fj, fk] if axis == 0 else (beta_v[fi, fj, fk] if axis == 1
+                                                          else beta_w[fi, fj, fk])
+            t = cell_type[ii, jj, kk]
+            if t == FLUID:
+                coef_out[c, d] = beta
+                diag += beta
+            elif t == AIR:
+                diag += beta / ghost_theta(phi[i, j, k], phi[ii, jj, kk], theta_min)
+        diag_out[c] = diag
+
+
+@njit_parallel
+def subtract_gradient_axis(pressure, cell_type, phi, theta_min, scale, axis, face, beta, weighted):
+    """One face array of :func:`apply_pressure_gradient` (faces normal to ``axis``);
+    ``beta`` is read only when ``weighted``."""
     nx, ny, nz = cell_type.shape
     di = 1 if axis == 0 else 0
     dj = 1 if axis == 1 else 0
@@ -273,12 +333,13 @@ def subtract_gradient_axis(pressure, cell_type, phi, theta_min, scale, axis, fac
                 tb = cell_type[i, j, k]
                 if ta == SOLID or tb == SOLID:
                     continue
+                f = scale * beta[i, j, k] if weighted else scale
                 if ta == FLUID and tb == FLUID:
-                    face[i, j, k] -= scale * (pressure[i, j, k] - pressure[ia, ja, ka])
+                    face[i, j, k] -= f * (pressure[i, j, k] - pressure[ia, ja, ka])
                 elif ta == FLUID and tb == AIR:
                     theta = ghost_theta(phi[ia, ja, ka], phi[i, j, k], theta_min)
-                    face[i, j, k] += scale * pressure[ia, ja, ka] / theta
+                    face[i, j, k] += f * pressure[ia, ja, ka] / theta
                 elif ta == AIR and tb == FLUID:
                     theta = ghost_theta(phi[i, j, k], phi[ia, ja, ka], theta_min)
-                    face[i, j, k] -= scale * pressure[i, j, k] / theta
+                    face[i, j, k] -= f * pressure[i, j, k] / theta
 

@@ -214,3 +214,55 @@ def axpy(alpha, s, x):
     """``x += alpha * s``."""
     for c in prange(s.shape[0]):
         x[c] += alpha * s[c]
+
+
+# -- face-weighted system (solver.pressure.face_density = "particles") ---------------------------
+# The same 7-point graph as above, each face with its own coefficient beta (coef[c, d], the
+# diagonal their sum), so the unit-coefficient kernels above stay as fast as they are.
+
+@njit_parallel
+def weighted_matvec_dot(nbr, coef, diag, s, a_s):
+    """``a_s = A s`` with off-diagonals ``-coef[c, d]``; returns s . a_s (blocked)."""
+    n = s.shape[0]
+    nblock = (n + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK
+    partial = np.zeros(nblock)
+    for b in prange(nblock):
+        acc = 0.0
+        for c in range(b * REDUCTION_BLOCK, min(n, (b + 1) * REDUCTION_BLOCK)):
+            t = diag[c] * s[c]
+            for d in range(6):
+                m = nbr[c, d]
+                if m >= 0:
+                    t -= coef[c, d] * s[m]
+            a_s[c] = t
+            acc += s[c] * t
+        partial[b] = acc
+    total = 0.0
+    for b in range(nblock):
+        total += partial[b]
+    return total
+
+
+@njit_parallel
+def weighted_residual(nbr, coef, diag, x, b, r):
+    """``r = b - A x`` with off-diagonals ``-coef[c, d]``; returns max |r|."""
+    n = x.shape[0]
+    nblock = (n + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK
+    pmax = np.zeros(nblock)
+    for blk in prange(nblock):
+        m = 0.0
+        for c in range(blk * REDUCTION_BLOCK, min(n, (blk + 1) * REDUCTION_BLOCK)):
+            t = b[c] - diag[c] * x[c]
+            for d in range(6):
+                q = nbr[c, d]
+                if q >= 0:
+                    t += coef[c, d] * x[q]
+            r[c] = t
+            if abs(t) > m:
+                m = abs(t)
+        pmax[blk] = m
+    rmax = 0.0
+    for blk in range(nblock):
+        if pmax[blk] > rmax:
+            rmax = pmax[blk]
+    return rmax

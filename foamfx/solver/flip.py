@@ -145,6 +145,8 @@ class FlipSolver:
                                        max_iterations=m.solver.pressure.max_iterations,
                                        preconditioner=m.solver.pressure.preconditioner)
         self.volume_correction = m.solver.volume_correction
+        # the projection weights each face by the particles on it (P2G's weight sums)
+        self.mass_weighted = m.solver.pressure.face_density == "particles"
         a = m.angular
         self.angular = None
         if a.enabled:
@@ -174,9 +176,11 @@ class FlipSolver:
         # the pre-force velocities are only needed for FLIP's increment
         self.faces_old = ([np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)] if self.flip_ratio > 0
                           else self.faces)
-        # P2G weights and solid face velocities are never needed at the same time
+        # P2G weights and solid face velocities are never needed at the same time,
+        # unless the projection reads the weights
         self.face_den = [np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)]
-        self.solid_faces = self.face_den
+        self.solid_faces = ([np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)] if self.mass_weighted
+                            else self.face_den)
         self.valid = [np.zeros(s, dtype=np.uint8) for s in (g.u_shape, g.v_shape, g.w_shape)]
         self.phi = np.zeros(g.shape)
         self.solid_phi = np.full(g.shape, np.inf)
@@ -289,7 +293,8 @@ class FlipSolver:
             if self.volume_correction == "divergence":  # restore the density within this substep
                 outflow = self.density_deviation * (DIVERGENCE_RATE * g.dx / dt)
             pstats = self.pressure.project(*self.faces, self.cell_type, self.phi, dt,
-                                           density=self.params.density, outflow=outflow)
+                                           density=self.params.density, outflow=outflow,
+                                           face_weights=self.face_den if self.mass_weighted else None)
         if self.volume_correction == "density":
             with self._stage("density", sec):
                 self.density_stats = dstats = self.pressure.solve_potential(
@@ -303,6 +308,8 @@ class FlipSolver:
             layers = int(math.ceil(self.params.cfl)) + 2
             for axis, face in enumerate(self.faces):
                 valid_faces(self.cell_type, axis, self.valid[axis])
+                if self.mass_weighted:  # a face holding particle mass keeps its own velocity
+                    self.valid[axis] |= self.face_den[axis] > 0.0
                 extrapolate_velocity(face, self.valid[axis], layers)
             # the solid face velocities of the forces stage still hold: re-impose them only
             self._enforce_solids(t + dt, refresh=False)

@@ -23,6 +23,11 @@ MIC_TUNING = 0.97
 MIC_SAFETY = 0.25
 #: Smallest ghost-fluid fraction; caps the surface diagonal at 1/THETA_MIN.
 THETA_MIN = 1e-2
+#: P2G weight sum of a face in water at rest density (8 particles per cell).
+REST_FACE_WEIGHT = 8.0
+#: Face density floor of face_density = "particles", in P2G weight (rho / 16): a face
+#: one particle barely reaches would otherwise take an unbounded pressure impulse.
+FACE_WEIGHT_MIN = 0.5
 
 
 @dataclass
@@ -70,9 +75,12 @@ class _Compact:
         self.label = np.empty(cap, dtype=np.int32)
         for name in ("diag", "precon", "b", "x", "r", "z", "s", "a_s"):
             setattr(self, name, np.empty(cap, dtype=np.float64))
+        self.coef = None  # (cap, 6) face coefficients, only for face-weighted solves
         self.capacity = cap
 
     def view(self, name, n):
+        if name == "coef" and self.coef is None:
+            self.coef = np.empty((self.capacity, 6), dtype=np.float64)
         return getattr(self, name)[:n]
 
 
@@ -101,6 +109,8 @@ class PressureSolver:
         self._fluid_index = np.empty(grid.shape, dtype=np.int32)
         self._offsets = np.empty(grid.nx + 1, dtype=np.int64)
         self._work = _Compact()
+        self._betas = None
+        self._weighted = False
 
     def reset(self):
         """Forget the warm start (next solve starts from p = 0)."""
@@ -115,7 +125,7 @@ class PressureSolver:
     def warm_start(self, pressure):
         self._pressure[...] = pressure
 
-    def project(self, u, v, w, cell_type, phi, dt, density=1000.0, outflow=None):
+    def project(self, u, v, w, cell_type, phi, dt, density=1000.0, outflow=None, face_weights=None):
         """Make u, v, w (in place) divergence-free in every FLUID cell; returns PressureStats.
 
         u, v, w : face velocities, m/s, shapes grid.u_shape / v_shape / w_shape, float64.
@@ -123,6 +133,11 @@ class PressureSolver:
         liquid level set (ghost-fluid surface position). dt : s. density : kg/m^3.
         outflow : optional (nx, ny, nz) float64, m/s: the net outflow (sum over the six
         faces of u_out - u_in) each FLUID cell gets instead of 0, a volume source.
+        face_weights : optional (u, v, w)-shaped float64 P2G weight sums: each face then
+        has the density of the particles on it, rho * weight / 8, floored at
+        rho * FACE_WEIGHT_MIN / 8 (``solver.pressure.face_density = "particles"``), and
+        the pressure force on the particles' mass adds no momentum or angular momentum
+        inside the water (docs/pressure.md, "Face density"). Jacobi-preconditioned.
         The system stays set up for :meth:`solve_potential` until the next call (which
         also reads ``cell_type`` and ``phi`` again: leave them unchanged until then).
         """
@@ -146,6 +161,11 @@ class PressureSolver:
         kp.index_fluid_cells(cell_type, self._offsets, self._fluid_index, cells)
         kp.build_fluid_system(cell_type, phi, self._fluid_index, cells, self.theta_min,
                               nbr, diag, has_air)
+        coef = betas = None
+        if face_weights is not None:
+            betas = self._face_betas(face_weights)
+            coef = work.view("coef", n)
+            kp.weighted_coefficients(cell_type, phi, cells, self.theta_min, *betas, coef, diag)
         label = work.view("label", n)
         singular = kp.label_components(nbr, has_air, label)
         n_singular = int(singular.sum())
@@ -156,7 +176,7 @@ class PressureSolver:
         if n_singular:
             kp.remove_singular_mean(label, singular, b)
         kp.gather_cells(self._pressure, cells, x)
-        if self.preconditioner == "mic0":
+        if self.preconditioner == "mic0" and coef is None:
             pcg.mic0_factor(nbr, diag, MIC_TUNING, MIC_SAFETY, precon)
         else:
             np.divide(1.0, diag, out=precon, where=diag > 0.0)
@@ -164,8 +184,9 @@ class PressureSolver:
         t1 = time.perf_counter()
 
         self._system = (n, label, singular, n_singular, cell_type, phi)
+        self._weighted = coef is not None
         iterations, residual, converged = self._pcg(n, nbr, diag, precon, b, x, self.tolerance,
-                                                    self.max_iterations)
+                                                    self.max_iterations, coef)
         if n_singular:
             kp.remove_singular_mean(label, singular, x)
         if count_nonfinite(x):
@@ -175,7 +196,7 @@ class PressureSolver:
         self._pressure[...] = 0.0
         kp.scatter_cells(x, cells, self._pressure)
         kp.apply_pressure_gradient(self._pressure, cell_type, phi, self.theta_min,
-                                   dt / (density * g.dx), u, v, w)
+                                   dt / (density * g.dx), u, v, w, betas)
         t3 = time.perf_counter()
         return PressureStats(iterations, residual, self._pressure, converged, n, n_singular,
                              t1 - t0, t2 - t1, t3 - t2)
@@ -192,6 +213,9 @@ class PressureSolver:
         """
         t0 = time.perf_counter()
         n, label, singular, n_singular, cell_type, phi = self._system
+        if self._weighted:
+            raise ValueError("pressure: solve_potential reuses the uniform-density system; the last "
+                             "projection had face weights")
         if n == 0:
             self._potential[...] = 0.0
             return PressureStats(0, 0.0, self._potential, True, 0, 0)
@@ -224,8 +248,19 @@ class PressureSolver:
             return
         kp.apply_pressure_gradient(self._potential, cell_type, phi, self.theta_min, scale, u, v, w)
 
-    def _pcg(self, n, nbr, diag, precon, b, x, tolerance, max_iterations):
-        """Preconditioned CG on A x = b from the warm start x; returns (iterations, rel. residual, converged)."""
+    def _face_betas(self, weights):
+        """rho / rho_f per face (three face-shaped arrays, reused) from P2G's weight sums."""
+        if self._betas is None:
+            self._betas = [np.empty(a.shape) for a in weights]
+        for den, out in zip(weights, self._betas):
+            kp.face_beta(den, REST_FACE_WEIGHT, FACE_WEIGHT_MIN, out)
+        return self._betas
+
+    def _pcg(self, n, nbr, diag, precon, b, x, tolerance, max_iterations, coef=None):
+        """Preconditioned CG on A x = b from the warm start x; returns (iterations, rel. residual, converged).
+
+        With ``coef`` (n, 6) the off-diagonals are -coef (face-weighted system, Jacobi
+        preconditioner in ``precon``), else -1."""
         work = self._work
         r, z, s, a_s = (work.view(k, n) for k in ("r", "z", "s", "a_s"))
         bmax = kp.max_abs(b)
@@ -233,17 +268,23 @@ class PressureSolver:
             x[:] = 0.0
             return 0, 0.0, True
         target = tolerance * bmax
-        rmax = pcg.residual(nbr, diag, x, b, r)
+        if coef is None:
+            rmax = pcg.residual(nbr, diag, x, b, r)
+        else:
+            rmax = pcg.weighted_residual(nbr, coef, diag, x, b, r)
         if rmax <= target:
             return 0, rmax / bmax, True
-        mic = self.preconditioner == "mic0"
+        mic = self.preconditioner == "mic0" and coef is None
         if mic:
             sigma = pcg.mic0_apply_dot(nbr, precon, r, z)
         else:
             sigma = pcg.jacobi_apply_dot(precon, r, z)
         s[:] = z
         for it in range(1, max_iterations + 1):
-            s_as = pcg.matvec_dot(nbr, diag, s, a_s)
+            if coef is None:
+                s_as = pcg.matvec_dot(nbr, diag, s, a_s)
+            else:
+                s_as = pcg.weighted_matvec_dot(nbr, coef, diag, s, a_s)
             if not s_as > 0.0:  # breakdown (s in the null space, or NaN)
                 return it - 1, rmax / bmax, False
             alpha = sigma / s_as

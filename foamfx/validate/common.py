@@ -20,6 +20,26 @@ def orbital_angular_momentum(x, v, mass):
     return float(mass * (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0]).sum())
 
 
+def affine_angular_momentum(x, C, origin, dx, mass):
+    """z-component of APIC's sub-cell angular momentum (kg m^2/s) of equal-mass particles.
+
+    An APIC particle carries the affine field v_p + C (x - x_p); P2G puts
+    sum m (x_p x v_p) plus, per velocity component a, m (D_a c_a) x e_a on the
+    grid, with D_a the second moment of component a's trilinear stencil about
+    x_p, diag(f (1 - f)) dx^2 (f the particle's fraction in that staggered
+    grid; Jiang et al. 2015, Eq. 23 with B = C D). In the xy plane that is
+    m (D_v,xx C[1, 0] - D_u,yy C[0, 1]). x : (n, 3) m; C : (n, 3, 3) 1/s;
+    origin : (3,) m; dx : m. Zero for a solver that keeps no C.
+    """
+    gx = (x[:, 0] - origin[0]) / dx - 0.5  # v is cell-centred in x
+    gy = (x[:, 1] - origin[1]) / dx - 0.5  # u is cell-centred in y
+    fx = gx - np.floor(gx)
+    fy = gy - np.floor(gy)
+    d_v_xx = fx * (1.0 - fx) * dx * dx
+    d_u_yy = fy * (1.0 - fy) * dx * dx
+    return float(mass * (d_v_xx * C[:, 1, 0] - d_u_yy * C[:, 0, 1]).sum())
+
+
 def kinetic_energy(v, mass):
     """sum 1/2 m |v|^2 (J) of equal-mass particles."""
     return float(0.5 * mass * np.einsum("ij,ij->", v, v))

@@ -13,15 +13,25 @@ exchange moved between spin and flow.
 
 The experiment uses the paper's inertia I = k m, k = 1/30 (``inertia =
 "paper"``): it reproduces the paper's figure, and it gives the blob a spin
-1.2 times its orbital angular momentum. With foamfx's default scaled inertia
-(I = m h^2 / 6, a spin of 6 % of the orbital) the exchange has too little to
-give back what the FLIP solver itself loses (10 % in 2 s without feedback),
-and the runs with and without feedback differ by about 1 %
-(docs/angular_momentum.md, "Feedback").
+1.2 times its orbital angular momentum.
 
-Assumptions, checked while it runs: no gravity and no other body force (the
-scene has none), and no particle reaches a domain wall (:class:`WallContact`
-otherwise): a wall, not the solver, would then decide the angular momentum.
+The solver set-up is part of the experiment, chosen by measurement so that
+the solver itself keeps the blob's angular momentum and the feedback can be
+judged (docs/angular_momentum.md, "Fig. 5: where the solver's angular
+momentum went"): APIC transfers (P2G and G2P move no angular momentum; a
+FLIP 0.95 blend lost 5 % in 2 s, plain PIC 54 %), each particle advected by
+its own velocity (``advection = "particle"``; RK2 through the grid velocity
+lost 11-23 %) and a projection whose faces have the density of the particles
+on them (``pressure.face_density = "particles"``; the blob is a Gaussian
+cloud of 0-20 particles per cell, and a uniform-density projection added
+3-11 % of spurious torque). The particles start with C = grad v of the rigid
+rotation, so APIC's sub-cell angular momentum is counted from t = 0.
+
+Assumptions, checked while it runs: no energy source (the scene has no
+gravity and no force field, and the kinetic energy with the spin's never
+rises above its start: :class:`EnergySource` otherwise), and no particle
+reaches a domain wall (:class:`WallContact` otherwise): a wall, not the
+solver, would then decide the angular momentum.
 """
 
 import numpy as np
@@ -30,8 +40,8 @@ from foamfx.errors import FoamfxError
 from foamfx.solver.angular import scene_inertia
 from foamfx.solver.flip import FlipSolver
 from foamfx.solver.state import Particles
-from foamfx.validate.common import (boundary_gap, kinetic_energy, new_figure, orbital_angular_momentum,
-                                    scene_from_dict, write_results)
+from foamfx.validate.common import (affine_angular_momentum, boundary_gap, kinetic_energy, new_figure,
+                                    orbital_angular_momentum, scene_from_dict, write_results)
 
 PARTICLES = 1000
 SIGMA = 0.12  # m, standard deviation of the blob
@@ -51,8 +61,16 @@ RESOLUTION = 400  # dx = 5 cm
 WALL_MARGIN_CELLS = 2.0
 
 
+#: Round-off allowed above the starting energy before :class:`EnergySource` is raised.
+ENERGY_ROUNDOFF = 1e-9
+
+
 class WallContact(FoamfxError):
     """A particle came within WALL_MARGIN_CELLS of the domain wall: the run is not free flight."""
+
+
+class EnergySource(FoamfxError):
+    """The blob's kinetic energy rose above its start, or the scene has a body force."""
 
 
 def scene(feedback, resolution=RESOLUTION, domain=DOMAIN, inertia=INERTIA, inertia_factor=None):
@@ -66,7 +84,10 @@ def scene(feedback, resolution=RESOLUTION, domain=DOMAIN, inertia=INERTIA, inert
                    "dim": 2},
         # The blob is a Gaussian cloud of free particles, not a liquid at rest density:
         # a volume correction towards 8 particles per cell would spread it, so it is off.
-        "solver": {"transfer": "flip", "flip_ratio": 0.95, "gravity": [0.0, 0.0, 0.0], "cfl": 2.0,
+        # APIC, particle advection and particle face density keep the blob's angular
+        # momentum (module docstring; docs/angular_momentum.md, "Fig. 5")
+        "solver": {"transfer": "apic", "flip_ratio": 0.0, "advection": "particle",
+                   "pressure": {"face_density": "particles"}, "gravity": [0.0, 0.0, 0.0], "cfl": 2.0,
                    "max_substeps": 8, "volume_correction": "none"},
         "angular": angular,
     }
@@ -83,6 +104,10 @@ def blob(solver, rng):
     p = Particles.empty(PARTICLES)
     p.x[...] = x
     p.v[...] = np.cross(center - x, omega0)  # the paper's v = (x0 - x_p) x omega0
+    if not p.affine_dropped:  # APIC: the rotation's velocity gradient, C[a, b] = d v_a / d x_b
+        p.C[...] = 0.0
+        p.C[:, 0, 1] = -OMEGA0
+        p.C[:, 1, 0] = OMEGA0
     p.id[...] = np.arange(PARTICLES)
     # the inertia the stage divides by, so omega = omega0 exactly
     p.L[...] = scene_inertia(solver.scene.model.angular, g.dx, solver.particle_mass, True) * omega0
@@ -90,47 +115,59 @@ def blob(solver, rng):
 
 
 def _state(solver):
-    """(orbital L_z, spin sum L_z, translational energy, spin energy) of the water now."""
+    """(orbital L_z, APIC sub-cell L_z, spin sum L_z, translational energy, spin energy) now."""
     p = solver.particles
     m = solver.particle_mass
+    g = solver.grid
     orbital = orbital_angular_momentum(p.x, p.v, m)
+    affine = affine_angular_momentum(p.x, p.C, g.origin_array, g.dx, m) if solver.track_affine else 0.0
     if solver.angular is None:
-        return orbital, 0.0, kinetic_energy(p.v, m), 0.0
-    return (orbital, float(p.L[:, 2].sum()), kinetic_energy(p.v, m),
+        return orbital, affine, 0.0, kinetic_energy(p.v, m), 0.0
+    return (orbital, affine, float(p.L[:, 2].sum()), kinetic_energy(p.v, m),
             float(0.5 * np.einsum("ij,ij->", p.L, p.L) / solver.angular.inertia))
+
+
+def _check_no_body_force(solver):
+    if np.any(solver.forces.gravity != 0.0) or solver.forces.tornado_rows(0.0).shape[0]:
+        raise EnergySource("validate fig5: the scene has a body force; the experiment assumes none")
 
 
 def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia=INERTIA,
             inertia_factor=None):
     """One run; returns a dict of per-frame series (t = 0 first) and the closest wall approach.
 
-    Series: ``time_s``, ``retained`` (orbital L / initial), ``spin`` (sum of L_p
-    over the initial orbital L), ``total`` ((orbital + spin) / its initial
-    value), ``energy`` (translational / initial), ``energy_with_spin``
+    Series: ``time_s``, ``retained`` (orbital L = sum m (x - x_cm) x v over its
+    initial value, the paper's metric), ``affine`` (APIC's sub-cell angular
+    momentum over the initial orbital L), ``spin`` (sum of L_p over the initial
+    orbital L), ``total`` ((orbital + sub-cell + spin) / its initial value, what
+    the solver and the exchange conserve), ``energy`` (translational / initial), ``energy_with_spin``
     (translational + spin / initial), and with feedback ``exchanged_orbital``,
     ``exchanged_spin`` (what the exchange moved, over the initial orbital L),
     ``exchange_work`` (its net work on the flow and on flow + spin, over the
-    initial energy with spin). Raises :class:`WallContact` on wall contact.
+    initial energy with spin). Raises :class:`WallContact` on wall contact and
+    :class:`EnergySource` when the energy with spin rises above its start.
     """
     solver = FlipSolver(scene_from_dict(scene(feedback, resolution, domain, inertia, inertia_factor), "fig5"))
     solver.particles = blob(solver, np.random.default_rng(5))
     solver.next_id = PARTICLES
     solver.resort()
+    _check_no_body_force(solver)
     g = solver.grid
     margin = WALL_MARGIN_CELLS * g.dx
     lower, upper = g.origin_array[:2], g.upper[:2]
-    orbital0, spin0, energy0, spin_energy0 = _state(solver)
-    series = {k: [] for k in ("time_s", "retained", "spin", "total", "energy", "energy_with_spin",
+    orbital0, affine0, spin0, energy0, spin_energy0 = _state(solver)
+    series = {k: [] for k in ("time_s", "retained", "affine", "spin", "total", "energy", "energy_with_spin",
                               "exchanged_orbital", "exchanged_spin", "exchange_work_flow",
                               "exchange_work")}
     closest = np.inf
 
     def record():
-        orbital, spin, energy, spin_energy = _state(solver)
+        orbital, affine, spin, energy, spin_energy = _state(solver)
         series["time_s"].append(solver.time)
         series["retained"].append(orbital / orbital0)
+        series["affine"].append(affine / orbital0)
         series["spin"].append(spin / orbital0)
-        series["total"].append((orbital + spin) / (orbital0 + spin0))
+        series["total"].append((orbital + affine + spin) / (orbital0 + affine0 + spin0))
         series["energy"].append(energy / energy0)
         series["energy_with_spin"].append((energy + spin_energy) / (energy0 + spin_energy0))
         done = solver.angular.exchanged if solver.angular is not None and feedback else None
@@ -151,10 +188,15 @@ def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia
                               f"t = {solver.time:.3f} s (limit {margin:.3f} m): the experiment assumes "
                               "free flight; widen DOMAIN")
         record()
+        if series["energy_with_spin"][-1] > 1.0 + ENERGY_ROUNDOFF:
+            raise EnergySource(f"validate fig5: the kinetic energy rose to {series['energy_with_spin'][-1]:.6f} "
+                               f"of its start at t = {solver.time:.3f} s: the experiment assumes no "
+                               "energy source")
     out = {k: np.asarray(v) for k, v in series.items()}
     out["closest_wall_m"] = float(closest)
     out["inertia_kg_m2"] = solver.angular.inertia if solver.angular is not None else None
     out["spin0_over_orbital0"] = spin0 / orbital0
+    out["affine0_over_orbital0"] = affine0 / orbital0
     return out
 
 
@@ -175,7 +217,7 @@ def run(out, quiet=False, resolution=RESOLUTION):
                                         "without": without["retained"].tolist()},
         "with_feedback": {k: v.tolist() for k, v in with_am.items() if isinstance(v, np.ndarray)
                           and k != "time_s"},
-        "without_feedback": {k: without[k].tolist() for k in ("retained", "energy")},
+        "without_feedback": {k: without[k].tolist() for k in ("retained", "affine", "total", "energy")},
         "spin0_over_orbital0": with_am["spin0_over_orbital0"],
         "closest_wall_m": {"with": with_am["closest_wall_m"], "without": without["closest_wall_m"]},
         "at": at,
@@ -183,7 +225,7 @@ def run(out, quiet=False, resolution=RESOLUTION):
     }
     fig, (ax, ax_e) = new_figure(ncols=2, width=5.5)
     ax.plot(t, with_am["retained"], label="with angular momentum (feedback)", color="tab:blue")
-    ax.plot(t, with_am["total"], label="with: orbital + spin", color="tab:blue", ls="--")
+    ax.plot(t, with_am["total"], label="with: orbital + sub-cell + spin", color="tab:blue", ls="--")
     ax.plot(without["time_s"], without["retained"], label="without", color="tab:red")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("angular momentum / initial")
