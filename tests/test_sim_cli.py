@@ -48,6 +48,8 @@ volume = { shape = "box", center = [0.5, 0.2, 0.5], size = [1.0, 0.4, 1.0] }
     (('shape = "box"', 'shape = "teapot"'), "fluids.0.volume"),
     (("[[fluids]]", '[[colliders]]\nsolid = { shape = "mesh", file = "missing.obj" }\n[[fluids]]'),
      "colliders.0.solid.file"),
+    # the density projection reuses the uniform pressure system: refused with the reason
+    (("[domain]", '[solver]\npressure = { face_density = "particles" }\n[domain]'), "pressure.face_density"),
 ])
 def test_bad_scene_exits_2_naming_file_and_key(tmp_path, edit, key):
     scene = write_scene(tmp_path / "scene.toml", BASE.replace(*edit))
