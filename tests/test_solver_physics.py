@@ -94,3 +94,27 @@ def test_same_scene_and_seed_give_identical_state():
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     other = run_solver(scene_with(SCENES / "dam_break.toml", "tiny", scene={"seed": 99}), 6).particles
     assert not np.array_equal(a.x, other.x)
+
+
+def test_particle_advection_is_the_grid_sample_for_apic_and_keeps_the_volume_correction():
+    # pure APIC without feedback: each particle's velocity is the grid velocity at its
+    # position, so moving it by its own velocity ("particle") is the Euler step through the
+    # grid; the density projection's displacement, sampled separately there, must match the
+    # Euler step's (which reads it from the faces)
+    runs = {}
+    for advection in ("euler", "particle"):
+        scene = scene_with(SCENES / "dam_break.toml", "tiny",
+                           solver={"transfer": "apic", "flip_ratio": 0.0, "advection": advection,
+                                   "volume_correction": "density"})
+        runs[advection] = run_solver(scene, 4)
+    a, b = runs["euler"].particles, runs["particle"].particles
+    ia, ib = np.argsort(a.id), np.argsort(b.id)
+    assert np.array_equal(a.id[ia], b.id[ib])
+    np.testing.assert_allclose(b.x[ib], a.x[ia], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.v[ib], a.v[ia], rtol=0, atol=1e-7)
+    # and the correction did act: without it the particles end elsewhere
+    scene = scene_with(SCENES / "dam_break.toml", "tiny",
+                       solver={"transfer": "apic", "flip_ratio": 0.0, "advection": "particle",
+                               "volume_correction": "none"})
+    plain = run_solver(scene, 4).particles
+    assert np.abs(plain.x[np.argsort(plain.id)] - b.x[ib]).max() > 1e-4

@@ -434,11 +434,11 @@ class FlipSolver:
         g = self.grid
         p = self.particles
         if self.params.advection == "particle":
-            transfer.advect_with_velocity(p.x, p.v, dt, self.planar)
-            if self._density_shift:  # the volume correction's displacement field, sampled once
+            if self._density_shift:  # the volume correction's displacement, sampled where the particle is
                 transfer.advect_particles(p.x, *self.face_den, g.origin_array, g.dx, 1.0, False,
                                           self.planar)
                 self._density_shift = False
+            transfer.advect_with_velocity(p.x, p.v, dt, self.planar)
         else:
             transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
                                       self.params.advection == "rk2", self.planar)
