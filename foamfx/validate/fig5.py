@@ -28,7 +28,7 @@ cloud of 0-20 particles per cell, and a uniform-density projection added
 rotation, so APIC's sub-cell angular momentum is counted from t = 0. With
 it the solver alone keeps orbital + sub-cell angular momentum within 1 % from
 dx = 3.3 cm (RESOLUTION) on, 2 % at 5 cm; the run without feedback then keeps
-its rotation: the paper's Fig. 5b decay was its solver's loss.
+its rotation (the decay of the paper's Fig. 5b is what a FLIP / RK2 solver loses).
 
 Assumptions, checked while it runs: no energy source (the scene has no
 gravity and no force field, and the water's kinetic energy never rises above
