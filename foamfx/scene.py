@@ -115,6 +115,10 @@ class PressureSection(_Model):
     tolerance: float = Field(1e-6, gt=0, lt=1)  # max|residual| / max|rhs|
     max_iterations: int = Field(500, gt=0)
     preconditioner: Literal["mic0", "jacobi"] = "mic0"
+    # "particles": each face has the density of the particles P2G put on it (rho * weight / 8),
+    # so the pressure force neither makes momentum nor angular momentum where the particle
+    # density varies (clouds, Fig. 5); Jacobi-preconditioned; docs/pressure.md, "Face density"
+    face_density: Literal["uniform", "particles"] = "uniform"
 
 
 class SolverSection(_Model):
@@ -127,7 +131,8 @@ class SolverSection(_Model):
     seed_jitter: float = Field(0.3, ge=0, le=1)  # random offset, as a fraction of a cell octant
     gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2
     density: float = Field(1000.0, gt=0)  # kg/m^3
-    advection: Literal["rk2", "euler"] = "rk2"
+    # "particle": x += dt v_p (keeps sum m x x v; docs/angular_momentum.md, "Fig. 5")
+    advection: Literal["rk2", "euler", "particle"] = "rk2"
     separation: bool = True  # spread particles packed into overfull cells (keeps volume)
     # restore the particle density each substep: "density" moves particles by a second
     # Poisson solve, "divergence" asks the pressure solve for outflow, "none" leaves it
@@ -141,6 +146,9 @@ class SolverSection(_Model):
     def _substeps(self):
         if self.max_substeps < self.min_substeps:
             raise ValueError("max_substeps: smaller than min_substeps")
+        if self.pressure.face_density == "particles" and self.volume_correction == "density":
+            raise ValueError('pressure.face_density: "particles" needs volume_correction "none" or '
+                             '"divergence" (the density projection reuses the uniform system)')
         return self
 
 

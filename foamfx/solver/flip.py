@@ -14,7 +14,8 @@
     g2p           faces -> particles: FLIP/PIC blend, affine matrices
     angular       torque, angular momentum, omega (paper Eqs. 11-13), optional
                   spin-flow exchange (feedback)
-    advect        RK2 through the grid velocity, push out of solids, clamp
+    advect        RK2 through the grid velocity (or Euler, or each particle by its own
+                  velocity), push out of solids, clamp
 
 Each stage is a call into a numba kernel module; this file only orders them and
 keeps the per-stage timings the benchmark and the progress bar report. After
@@ -144,6 +145,8 @@ class FlipSolver:
                                        max_iterations=m.solver.pressure.max_iterations,
                                        preconditioner=m.solver.pressure.preconditioner)
         self.volume_correction = m.solver.volume_correction
+        # the projection weights each face by the particles on it (P2G's weight sums)
+        self.mass_weighted = m.solver.pressure.face_density == "particles"
         a = m.angular
         self.angular = None
         if a.enabled:
@@ -173,9 +176,11 @@ class FlipSolver:
         # the pre-force velocities are only needed for FLIP's increment
         self.faces_old = ([np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)] if self.flip_ratio > 0
                           else self.faces)
-        # P2G weights and solid face velocities are never needed at the same time
+        # P2G weights and solid face velocities are never needed at the same time,
+        # unless the projection reads the weights
         self.face_den = [np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)]
-        self.solid_faces = self.face_den
+        self.solid_faces = ([np.zeros(s) for s in (g.u_shape, g.v_shape, g.w_shape)] if self.mass_weighted
+                            else self.face_den)
         self.valid = [np.zeros(s, dtype=np.uint8) for s in (g.u_shape, g.v_shape, g.w_shape)]
         self.phi = np.zeros(g.shape)
         self.solid_phi = np.full(g.shape, np.inf)
@@ -188,6 +193,7 @@ class FlipSolver:
             self.density_deviation = np.zeros(g.shape)
             self._near_air = (np.zeros(g.shape, dtype=np.uint8), np.zeros(g.shape, dtype=np.uint8))
         self._spare = None  # velocity rows g2p writes into when the angular stage keeps the old ones
+        self._density_shift = False  # particle advection: face_den holds this substep's density displacement
 
     def initialize(self):
         """Seed the scene's fluid blocks at t = 0."""
@@ -287,7 +293,8 @@ class FlipSolver:
             if self.volume_correction == "divergence":  # restore the density within this substep
                 outflow = self.density_deviation * (DIVERGENCE_RATE * g.dx / dt)
             pstats = self.pressure.project(*self.faces, self.cell_type, self.phi, dt,
-                                           density=self.params.density, outflow=outflow)
+                                           density=self.params.density, outflow=outflow,
+                                           face_weights=self.face_den if self.mass_weighted else None)
         if self.volume_correction == "density":
             with self._stage("density", sec):
                 self.density_stats = dstats = self.pressure.solve_potential(
@@ -301,6 +308,8 @@ class FlipSolver:
             layers = int(math.ceil(self.params.cfl)) + 2
             for axis, face in enumerate(self.faces):
                 valid_faces(self.cell_type, axis, self.valid[axis])
+                if self.mass_weighted:  # a face holding particle mass keeps its own velocity
+                    self.valid[axis] |= self.face_den[axis] > 0.0
                 extrapolate_velocity(face, self.valid[axis], layers)
             # the solid face velocities of the forces stage still hold: re-impose them only
             self._enforce_solids(t + dt, refresh=False)
@@ -416,13 +425,23 @@ class FlipSolver:
                     continue
                 valid_faces(self.cell_type, axis, self.valid[axis])
                 extrapolate_velocity(shift, self.valid[axis], 1)
-                kpd.add_scaled(shift, 1.0 / dt, face)
+                if self.params.advection != "particle":
+                    kpd.add_scaled(shift, 1.0 / dt, face)
+            # particle advection does not read the faces: it moves by ``disp`` itself
+            self._density_shift = self.params.advection == "particle"
 
     def _advect(self, dt, t_new):
         g = self.grid
         p = self.particles
-        transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
-                                  self.params.advection == "rk2", self.planar)
+        if self.params.advection == "particle":
+            if self._density_shift:  # the volume correction's displacement, sampled where the particle is
+                transfer.advect_particles(p.x, *self.face_den, g.origin_array, g.dx, 1.0, False,
+                                          self.planar)
+                self._density_shift = False
+            transfer.advect_with_velocity(p.x, p.v, dt, self.planar)
+        else:
+            transfer.advect_particles(p.x, *self.faces, g.origin_array, g.dx, dt,
+                                      self.params.advection == "rk2", self.planar)
         if self.params.separation:
             self._separate_clumps()
         if len(self.colliders):
