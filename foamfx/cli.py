@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "foamfx.foam.cli",          # foam
     "foamfx.exporters.cli",     # export, validate-export
     "foamfx.render.cli",        # render
+    "foamfx.importer.cli",      # import
     "foamfx.inspect_cli",       # inspect
     "foamfx.scenes_cli",        # scenes
     "foamfx.validate.cli",      # validate fig5|fig6

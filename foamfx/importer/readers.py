@@ -1,0 +1,332 @@
+"""Reading another solver's particle sequence: USD stages and PLY/VTU file sequences.
+
+A reader yields :class:`SourceFrame` objects in frame order, already in
+foamfx's units and axes (metres, y up), positions and velocities float64
+(read as the source's float32 and converted), ids int64 or None. What a
+source can miss (ids, velocities) is filled in by :mod:`foamfx.importer.derive`.
+
+``--map name=attr`` renames: ``position``, ``velocity`` and ``id`` are looked
+up under the mapped source name (a USD attribute or primvar, a PLY property;
+a PLY vector may be split into ``attr_x, attr_y, attr_z``).
+"""
+
+import glob
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from foamfx.errors import FoamfxError
+
+#: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+MESH_SUFFIXES = (".ply", ".vtu")
+SOURCE_ATTRIBUTES = ("position", "velocity", "id")
+_HASHES = re.compile(r"#+")
+
+
+@dataclass
+class SourceFrame:
+    frame: int
+    position: np.ndarray            # (n, 3) float64, m, y up
+    velocity: Optional[np.ndarray]  # (n, 3) float64, m/s, or None
+    ids: Optional[np.ndarray]       # (n,) int64 or None
+    where: str                      # file (and prim) it came from, for messages
+
+
+def parse_map(items):
+    """``["velocity=v", ...]`` -> {"velocity": "v"}; FoamfxError on a bad item."""
+    out = {}
+    for item in items or []:
+        name, sep, attr = str(item).partition("=")
+        if not sep or not attr or name not in SOURCE_ATTRIBUTES:
+            raise FoamfxError(f"--map: {item!r}: expected NAME=ATTR with NAME one of "
+                              f"{', '.join(SOURCE_ATTRIBUTES)}")
+        out[name] = attr
+    return out
+
+
+def check_frame(sf):
+    """Refuse mismatched lengths and NaN/Inf with one line naming the file and attribute."""
+    n = sf.position.shape[0]
+    if sf.position.ndim != 2 or sf.position.shape[1] != 3:
+        raise FoamfxError(f"{sf.where}: position: shape {sf.position.shape}, expected (n, 3)")
+    for name, a in (("velocity", sf.velocity), ("id", sf.ids)):
+        if a is not None and a.shape[0] != n:
+            raise FoamfxError(f"{sf.where}: {name}: {a.shape[0]} values for {n} points")
+    for name, a in (("position", sf.position), ("velocity", sf.velocity)):
+        if a is not None and not np.isfinite(a).all():
+            bad = int((~np.isfinite(a)).any(axis=1).sum())
+            raise FoamfxError(f"{sf.where}: {name}: {bad} points with NaN/Inf")
+    if sf.ids is not None and np.unique(sf.ids).size != n:
+        raise FoamfxError(f"{sf.where}: id: {n - np.unique(sf.ids).size} repeated ids")
+    return sf
+
+
+def to_foamfx_axes(a, meters_per_unit, z_up):
+    """(n, 3) source vectors -> metres (scaled by meters_per_unit) and y up, float64."""
+    a = np.asarray(a, dtype=np.float64) * float(meters_per_unit)
+    return a @ Z_UP_TO_Y_UP.T if z_up else a
+
+
+def sequence_files(src):
+    """``{frame: path}`` of a file pattern (``frame_####.ply``, ``*.ply``) or a folder."""
+    src = str(src)
+    p = Path(src)
+    if p.is_dir():
+        files = sorted(q for q in p.iterdir() if q.suffix.lower() in MESH_SUFFIXES + USD_SUFFIXES)
+    elif _HASHES.search(p.name) or any(c in p.name for c in "*?["):
+        files = [Path(q) for q in sorted(glob.glob(_HASHES.sub("*", src)))]
+    else:
+        return None
+    frames = {}
+    for q in files:
+        digits = re.findall(r"(\d+)", q.stem)
+        if digits:
+            frames.setdefault(int(digits[-1]), q)
+    if not frames:
+        raise FoamfxError(f"{src}: no files of the sequence found")
+    found = sorted(frames)
+    missing = sorted(set(range(found[0], found[-1] + 1)) - set(found))
+    if missing:
+        raise FoamfxError(f"{src}: frame {missing[0]} missing from the sequence "
+                          f"({found[0]}..{found[-1]}: {len(missing)} missing)")
+    return dict(sorted(frames.items()))
+
+
+def open_source(src, mapping=None, prim=None, fps=None):
+    """The reader for ``src``: a :class:`UsdSource` or a :class:`MeshSequence`."""
+    mapping = mapping or {}
+    files = sequence_files(src)
+    if files is None:
+        path = Path(src)
+        if not path.exists():
+            raise FoamfxError(f"{src}: no such file or directory")
+        if path.suffix.lower() in USD_SUFFIXES:
+            return UsdSource({None: path}, mapping, prim, fps)
+        raise FoamfxError(f"{src}: not a USD file or a PLY/VTU sequence (give a pattern like frame_####.ply)")
+    kinds = {q.suffix.lower() in USD_SUFFIXES for q in files.values()}
+    if kinds == {True}:
+        return UsdSource(files, mapping, prim, fps)
+    if any(q.suffix.lower() not in MESH_SUFFIXES for q in files.values()):
+        raise FoamfxError(f"{src}: mixes USD and PLY/VTU files")
+    return MeshSequence(files, mapping, fps)
+
+
+# -- USD ---------------------------------------------------------------------------------------------
+
+
+def _open_stage(path):
+    from pxr import Tf, Usd
+
+    try:
+        stage = Usd.Stage.Open(str(path))
+    except Tf.ErrorException as e:
+        first = str(e).strip().splitlines()
+        raise FoamfxError(f"{path}: not a readable USD file ({first[-1].strip() if first else 'error'})") from None
+    if stage is None:
+        raise FoamfxError(f"{path}: not a readable USD file")
+    return stage
+
+
+def find_points_prim(stage, path, prim=None):
+    """The UsdGeomPoints / PointInstancer to read: ``prim`` or the only one of its kind."""
+    from pxr import UsdGeom
+
+    if prim is not None:
+        p = stage.GetPrimAtPath(prim)
+        if not p or not (p.IsA(UsdGeom.Points) or p.IsA(UsdGeom.PointInstancer)):
+            raise FoamfxError(f"{path}: --prim {prim}: no UsdGeomPoints or PointInstancer there")
+        return p
+    points, instancers = [], []
+    for p in stage.Traverse():
+        if p.IsA(UsdGeom.Points):
+            points.append(p)
+        elif p.IsA(UsdGeom.PointInstancer):
+            instancers.append(p)
+    for group in (points, instancers):
+        if len(group) == 1:
+            return group[0]
+        if len(group) > 1:
+            # foamfx's own export: its water points (customData foamfx:cache = water)
+            water = [p for p in group if p.GetCustomDataByKey("foamfx:cache") == "water"]
+            if len(water) == 1:
+                return water[0]
+            names = ", ".join(str(p.GetPath()) for p in group[:4])
+            raise FoamfxError(f"{path}: {len(group)} point prims ({names}); choose one with --prim")
+    raise FoamfxError(f"{path}: no UsdGeomPoints or UsdGeomPointInstancer prim")
+
+
+def _usd_array(prim, name, time, dtype):
+    """Attribute ``name`` (or primvar ``name``) of ``prim`` at ``time`` as numpy, None if unset."""
+    from pxr import UsdGeom
+
+    attr = prim.GetAttribute(name)
+    if not attr or not attr.HasAuthoredValue():
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
+        attr = pv.GetAttr() if pv else None
+    if not attr:
+        return None
+    value = attr.Get(time)
+    if value is None:
+        return None
+    return np.asarray(value, dtype=dtype)
+
+
+class UsdSource:
+    """A USD layer with time samples / value clips, or one layer per frame."""
+
+    kind = "usd"
+
+    def __init__(self, files, mapping, prim, fps):
+        from pxr import UsdGeom
+
+        self.files = files
+        self.mapping = mapping
+        first_path = next(iter(files.values()))
+        stage = _open_stage(first_path)
+        self.prim_path = str(find_points_prim(stage, first_path, prim).GetPath())
+        self.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(stage))
+        self.up_axis = str(UsdGeom.GetStageUpAxis(stage))
+        tcps = stage.GetTimeCodesPerSecond()
+        self.fps = float(fps) if fps is not None else float(tcps or stage.GetFramesPerSecond() or 24.0)
+        self.path = first_path
+        if None in files:  # one stage: the frames are the points' time samples
+            p = stage.GetPrimAtPath(self.prim_path)
+            attr = p.GetAttribute(self._points_name(p))
+            times = attr.GetTimeSamples()
+            if not times:
+                self.frames = [int(round(stage.GetStartTimeCode()))]
+            else:
+                self.frames = [int(round(t)) for t in times]
+                if any(abs(t - round(t)) > 1e-6 for t in times):
+                    raise FoamfxError(f"{first_path}: {self.prim_path}: time samples are not whole frames")
+                missing = sorted(set(range(self.frames[0], self.frames[-1] + 1)) - set(self.frames))
+                if missing:
+                    raise FoamfxError(f"{first_path}: {self.prim_path}: frame {missing[0]} has no sample")
+            self._stage = stage
+        else:
+            self.frames = list(files)
+            self._stage = None
+
+    def _points_name(self, p):
+        from pxr import UsdGeom
+
+        if "position" in self.mapping:
+            return self.mapping["position"]
+        return "points" if p.IsA(UsdGeom.Points) else "positions"
+
+    def read(self, frame):
+        from pxr import Usd, UsdGeom
+
+        if self._stage is not None:
+            stage, path, time = self._stage, self.path, Usd.TimeCode(frame)
+        else:
+            path = self.files[frame]
+            stage = _open_stage(path)
+            attr = None
+            p = stage.GetPrimAtPath(self.prim_path)
+            if not p:
+                raise FoamfxError(f"{path}: {self.prim_path}: no such prim in this frame's layer")
+            attr = p.GetAttribute(self._points_name(p))
+            samples = attr.GetTimeSamples() if attr else []
+            time = Usd.TimeCode(samples[0]) if len(samples) == 1 else Usd.TimeCode(frame)
+            if len(samples) > 1 and frame not in samples:
+                time = Usd.TimeCode.Default()
+        p = stage.GetPrimAtPath(self.prim_path)
+        where = f"{path}: {self.prim_path} at frame {frame}"
+        x = _usd_array(p, self._points_name(p), time, np.float64)
+        if x is None:
+            raise FoamfxError(f"{where}: {self._points_name(p)}: no value")
+        v = _usd_array(p, self.mapping.get("velocity", "velocities"), time, np.float64)
+        ids = _usd_array(p, self.mapping.get("id", "ids"), time, np.int64)
+        if x.ndim != 2 or x.shape[-1:] != (3,):
+            raise FoamfxError(f"{where}: positions: not an array of 3-vectors")
+        # the prim's own transform (a Houdini SOP's object transform), then units and axes
+        xf = np.array(UsdGeom.Xformable(p).ComputeLocalToWorldTransform(time), dtype=np.float64)
+        if not np.allclose(xf, np.eye(4)):
+            x = x @ xf[:3, :3] + xf[3, :3]
+            if v is not None and v.ndim == 2 and v.shape[1] == 3:
+                v = v @ xf[:3, :3]
+        z_up = self.up_axis.upper() == "Z"
+        # an authored but empty array on a non-empty frame means "not given"
+        if v is not None and v.size == 0 and x.shape[0]:
+            v = None
+        if ids is not None and ids.size == 0 and x.shape[0]:
+            ids = None
+        sf = SourceFrame(frame, to_foamfx_axes(x, self.meters_per_unit, z_up), v, ids, where)
+        if sf.velocity is not None:
+            if sf.velocity.ndim != 2 or sf.velocity.shape[1] != 3:
+                raise FoamfxError(f"{where}: velocities: not an array of 3-vectors")
+            sf.velocity = to_foamfx_axes(sf.velocity, self.meters_per_unit, z_up)
+        return check_frame(sf)
+
+    def describe(self):
+        return {"format": "usd", "path": str(Path(self.path).resolve()), "prim": self.prim_path,
+                "meters_per_unit": self.meters_per_unit, "up_axis": self.up_axis,
+                "layers": "one per frame" if self._stage is None else "one"}
+
+
+# -- PLY / VTU -----------------------------------------------------------------------------------------
+
+
+def _column(data, name, where, required=False):
+    """A property ``name`` or its ``name_x/_y/_z`` (``name_0/1/2``) parts from meshio point data."""
+    if name in data:
+        return np.asarray(data[name])
+    for suffixes in (("_x", "_y", "_z"), ("_0", "_1", "_2"), ("x", "y", "z")):
+        parts = [f"{name}{s}" for s in suffixes]
+        if all(p in data for p in parts):
+            return np.stack([np.asarray(data[p]) for p in parts], axis=1)
+    if required:
+        raise FoamfxError(f"{where}: {name}: no such property")
+    return None
+
+
+class MeshSequence:
+    """One PLY or VTU point file per frame, read through meshio."""
+
+    kind = "points"
+
+    def __init__(self, files, mapping, fps):
+        self.files = files
+        self.mapping = mapping
+        self.frames = list(files)
+        self.fps = float(fps) if fps is not None else 24.0
+        self.fps_given = fps is not None
+        self.meters_per_unit = 1.0
+        self.up_axis = "Y"
+        self.path = next(iter(files.values()))
+
+    def read(self, frame):
+        import meshio
+
+        path = self.files[frame]
+        where = str(path)
+        try:
+            mesh = meshio.read(str(path))
+        except Exception as e:  # noqa: BLE001 - meshio raises many kinds for a bad file
+            text = str(e).strip().splitlines()
+            raise FoamfxError(f"{path}: unreadable point file ({text[0] if text else type(e).__name__})") from None
+        data = dict(mesh.point_data)
+        if "position" in self.mapping:
+            x = _column(data, self.mapping["position"], where, required=True)
+        else:
+            x = np.asarray(mesh.points)
+        if x.ndim != 2 or x.shape[1] != 3:
+            raise FoamfxError(f"{where}: points: shape {x.shape}, expected (n, 3)")
+        v = _column(data, self.mapping.get("velocity", "velocity"), where, "velocity" in self.mapping)
+        if v is None and "velocity" not in self.mapping:
+            v = _column(data, "v", where)
+        ids = _column(data, self.mapping.get("id", "id"), where, "id" in self.mapping)
+        if ids is not None:
+            ids = np.asarray(ids).reshape(-1).astype(np.int64)
+        v = None if v is None else np.asarray(v, dtype=np.float64)
+        return check_frame(SourceFrame(frame, np.asarray(x, dtype=np.float64), v, ids, where))
+
+    def describe(self):
+        return {"format": self.path.suffix.lower().lstrip("."), "path": str(Path(self.path).resolve()),
+                "frames": len(self.files), "meters_per_unit": 1.0, "up_axis": "Y"}

@@ -1,0 +1,100 @@
+"""Kernels of ``foamfx import``: matching particles between frames, local spacing.
+
+Written on the shared hash grid (:mod:`foamfx.kernels.hashgrid`) rather than a
+k-d tree library: scipy is not a foamfx dependency, and for the near-uniform
+density of a liquid a uniform grid answers "nearest within r" in O(n).
+"""
+
+import math
+
+import numpy as np
+
+from foamfx._jit import njit_parallel, prange
+from foamfx.kernels import hashgrid
+
+
+@njit_parallel
+def best_candidates(prev_x, prev_v, dt, use_target_v, targets_v, taken, radius, rings,
+                    cell_start, order, points_sorted, origin, inv_cell, dims, table_size,
+                    best_out, cost_out):
+    """For every particle of the previous frame, the best untaken particle of this frame.
+
+    The grid is built over this frame's positions. A candidate t is scored by
+    how far it lies from where the previous particle p should be now::
+
+        cost = |x_t - x_p - dt (v_p + v_t) / 2|^2     (use_target_v: trapezoid, O(dt^3))
+        cost = |x_t - x_p - dt v_p|^2                  (otherwise: O(dt^2))
+
+    Only candidates within ``radius`` of the prediction x_p + dt v_p count.
+
+    prev_x, prev_v : (m, 3) float64, m and m/s; dt : s; use_target_v : bool;
+    targets_v : (n, 3) float64, m/s (read only with use_target_v);
+    taken : (n,) bool, candidates already matched (skipped); radius : m;
+    rings, grid arrays: from ``hashgrid.build(x, radius)``;
+    best_out : (m,) int64, index into this frame's particles or -1;
+    cost_out : (m,) float64, m^2 (inf when none).
+    """
+    m = prev_x.shape[0]
+    r2 = radius * radius
+    side = 2 * rings + 1
+    nblocks = (m + hashgrid.QUERY_BLOCK - 1) // hashgrid.QUERY_BLOCK
+    for b in prange(nblocks):
+        keys = np.empty(side * side * side, dtype=np.int64)
+        for p in range(b * hashgrid.QUERY_BLOCK, min(m, (b + 1) * hashgrid.QUERY_BLOCK)):
+            qx = prev_x[p, 0] + dt * prev_v[p, 0]
+            qy = prev_x[p, 1] + dt * prev_v[p, 1]
+            qz = prev_x[p, 2] + dt * prev_v[p, 2]
+            nk = hashgrid.stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys)
+            best = -1
+            best_cost = math.inf
+            for k in range(nk):
+                key = keys[k]
+                for s in range(cell_start[key], cell_start[key + 1]):
+                    t = order[s]
+                    if taken[t]:
+                        continue
+                    dx = points_sorted[s, 0] - qx
+                    dy = points_sorted[s, 1] - qy
+                    dz = points_sorted[s, 2] - qz
+                    if dx * dx + dy * dy + dz * dz >= r2:
+                        continue
+                    if use_target_v:
+                        # the trapezoid prediction moves the query by dt (v_t - v_p) / 2
+                        dx -= 0.5 * dt * (targets_v[t, 0] - prev_v[p, 0])
+                        dy -= 0.5 * dt * (targets_v[t, 1] - prev_v[p, 1])
+                        dz -= 0.5 * dt * (targets_v[t, 2] - prev_v[p, 2])
+                    c = dx * dx + dy * dy + dz * dz
+                    if c < best_cost or (c == best_cost and t < best):
+                        best_cost = c
+                        best = t
+            best_out[p] = best
+            cost_out[p] = best_cost
+
+
+@njit_parallel
+def neighbour_counts(x, radius, rings, cell_start, order, points_sorted, origin, inv_cell, dims,
+                     table_size, count_out):
+    """Number of other points within ``radius`` of each point (number density).
+
+    x : (n, 3) float64, m, the points the grid was built from; radius : m;
+    count_out : (n,) int64.
+    """
+    n = x.shape[0]
+    r2 = radius * radius
+    side = 2 * rings + 1
+    nblocks = (n + hashgrid.QUERY_BLOCK - 1) // hashgrid.QUERY_BLOCK
+    for b in prange(nblocks):
+        keys = np.empty(side * side * side, dtype=np.int64)
+        for p in range(b * hashgrid.QUERY_BLOCK, min(n, (b + 1) * hashgrid.QUERY_BLOCK)):
+            qx, qy, qz = x[p, 0], x[p, 1], x[p, 2]
+            nk = hashgrid.stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys)
+            c = 0
+            for k in range(nk):
+                key = keys[k]
+                for s in range(cell_start[key], cell_start[key + 1]):
+                    dx = points_sorted[s, 0] - qx
+                    dy = points_sorted[s, 1] - qy
+                    dz = points_sorted[s, 2] - qz
+                    if dx * dx + dy * dy + dz * dz < r2:
+                        c += 1
+            count_out[p] = c - 1
