@@ -24,7 +24,7 @@ from foamfx.kernels import angular as angular_kernels
 from foamfx.kernels import hashgrid
 from foamfx.kernels.angular_grid import torque_grid
 from foamfx.kernels.foam_nearest import nearest_distance
-from foamfx.kernels.point_match import best_candidates, neighbour_counts
+from foamfx.kernels.point_match import best_candidates, neighbour_counts, neighbour_mean
 from foamfx.kernels.vorticity import half_curl_lsq
 
 #: Matching rounds: a particle whose best candidate another one took tries again.
@@ -80,38 +80,22 @@ def estimate_spacing(x, rng_seed=0):
             "count_radius": radius, "count_p90": c90, "samples": int(take.shape[0])}
 
 
-def match_ids(prev_x, prev_v, prev_ids, x, v, dt, radius, next_id):
-    """Ids for this frame's particles from the previous frame's, by nearest-neighbour matching.
+def _greedy_match(pred_x, pred_v, dt, use_v, tv, grid, radius, n, prev_ids):
+    """Rounds of best-candidate matching (kernels.point_match.best_candidates); closest claim wins.
 
-    Each previous particle p is predicted to x_p + dt v_p and takes the
-    untaken particle t of this frame within ``radius`` of it with the smallest
-    residual (trapezoid with v_t when ``v`` is given; kernels.point_match). Where
-    two claim one particle the closer wins and the other tries its next best
-    (:data:`MATCH_ROUNDS` rounds). This frame's particles nobody claimed get new
-    ids from ``next_id`` on; previous ones left over have left the sequence.
-
-    prev_x, prev_v : (m, 3) float64, m and m/s; prev_ids : (m,) int64;
-    x : (n, 3) float64, m; v : (n, 3) float64 m/s or None; dt : s; radius : m.
-    Returns (ids (n,) int64, matched count, next_id).
+    Returns (ids (n,) int64 with -1 where unmatched, target row per previous particle or -1).
     """
-    n = x.shape[0]
-    ids = np.full(n, -1, dtype=np.int64)
-    if n == 0 or prev_x.shape[0] == 0:
-        ids[:] = np.arange(next_id, next_id + n)
-        return ids, 0, next_id + n
-    grid = hashgrid.build(x, radius)
     rings = grid.rings(radius)
+    ids = np.full(n, -1, dtype=np.int64)
+    target = np.full(pred_x.shape[0], -1, dtype=np.int64)
     taken = np.zeros(n, dtype=np.bool_)
-    use_v = v is not None
-    tv = np.ascontiguousarray(v, dtype=np.float64) if use_v else np.zeros((1, 3))
-    todo = np.arange(prev_x.shape[0])
-    matched = 0
+    todo = np.arange(pred_x.shape[0])
     for _ in range(MATCH_ROUNDS):
         if todo.size == 0:
             break
         best = np.empty(todo.size, dtype=np.int64)
         cost = np.empty(todo.size)
-        best_candidates(np.ascontiguousarray(prev_x[todo]), np.ascontiguousarray(prev_v[todo]), float(dt),
+        best_candidates(np.ascontiguousarray(pred_x[todo]), np.ascontiguousarray(pred_v[todo]), float(dt),
                         use_v, tv, taken, float(radius), rings, *grid.kernel_args(), best, cost)
         found = np.flatnonzero(best >= 0)
         if found.size == 0:
@@ -120,12 +104,52 @@ def match_ids(prev_x, prev_v, prev_ids, x, v, dt, radius, next_id):
         _, first = np.unique(best[by_cost], return_index=True)
         winners = by_cost[first]
         ids[best[winners]] = prev_ids[todo[winners]]
+        target[todo[winners]] = best[winners]
         taken[best[winners]] = True
-        matched += winners.size
         lost = np.ones(todo.size, dtype=np.bool_)
         lost[winners] = False
         lost[best < 0] = False  # nothing near it: it left
         todo = todo[lost]
+    return ids, target
+
+
+def match_ids(prev_x, prev_v, prev_ids, x, v, dt, radius, next_id):
+    """Ids for this frame's particles from the previous frame's, by nearest-neighbour matching.
+
+    Pass 1: each previous particle p is predicted to x_p + dt v_p and takes the
+    untaken particle t of this frame within ``radius`` of it with the smallest
+    residual (trapezoid with v_t when ``v`` is given; kernels.point_match); where
+    two claim one particle the closer wins and the other tries its next best
+    (:data:`MATCH_ROUNDS` rounds). Pass 2: a FLIP solver moves particles with
+    the smooth grid velocity, not their own noisy one, so each particle's
+    displacement is predicted again as the mean displacement its matched
+    neighbours (within 2 ``radius``) had in pass 1, and the matching is redone
+    with that prediction. This frame's particles nobody claimed get new ids
+    from ``next_id`` on; previous ones left over have left the sequence.
+
+    prev_x, prev_v : (m, 3) float64, m and m/s; prev_ids : (m,) int64;
+    x : (n, 3) float64, m; v : (n, 3) float64 m/s or None; dt : s; radius : m.
+    Returns (ids (n,) int64, matched count, next_id).
+    """
+    n = x.shape[0]
+    if n == 0 or prev_x.shape[0] == 0:
+        return np.arange(next_id, next_id + n, dtype=np.int64), 0, next_id + n
+    prev_x = np.ascontiguousarray(prev_x, dtype=np.float64)
+    grid = hashgrid.build(x, radius)
+    use_v = v is not None
+    tv = np.ascontiguousarray(v, dtype=np.float64) if use_v else np.zeros((1, 3))
+    _, target = _greedy_match(prev_x, np.ascontiguousarray(prev_v, dtype=np.float64), dt, use_v, tv, grid,
+                              radius, n, prev_ids)
+    hit = target >= 0
+    moved = np.zeros_like(prev_x)
+    moved[hit] = x[target[hit]] - prev_x[hit]
+    smooth = np.empty_like(prev_x)
+    h = 2.0 * radius
+    prev_grid = hashgrid.build(prev_x, h)
+    neighbour_mean(prev_x, moved, hit, np.asarray(prev_v, dtype=np.float64) * dt, h, prev_grid.rings(h),
+                   *prev_grid.kernel_args(), smooth)
+    ids, target = _greedy_match(prev_x, smooth / dt, dt, False, np.zeros((1, 3)), grid, radius, n, prev_ids)
+    matched = int((target >= 0).sum())
     new = np.flatnonzero(ids < 0)
     ids[new] = np.arange(next_id, next_id + new.size)
     return ids, matched, next_id + new.size
@@ -148,6 +172,7 @@ def central_velocity(prev, cur, nxt, dt):
     """
     x, ids = cur
     v = np.zeros_like(x)
+    vb = vf = v
     have_back = have_fwd = np.zeros(x.shape[0], dtype=np.bool_)
     if prev is not None:
         vb, have_back = difference_velocity(prev[0], prev[1], x, ids, dt)

@@ -98,3 +98,54 @@ def neighbour_counts(x, radius, rings, cell_start, order, points_sorted, origin,
                     if dx * dx + dy * dy + dz * dz < r2:
                         c += 1
             count_out[p] = c - 1
+
+
+@njit_parallel
+def neighbour_mean(x, values, valid, fallback, h, rings, cell_start, order, points_sorted, origin,
+                   inv_cell, dims, table_size, out):
+    """Weighted mean of ``values`` over each point's valid neighbours within h, itself excluded.
+
+    Weights (1 - r^2/h^2)^3. x : (n, 3) float64, m, the points the grid was built from;
+    values : (n, 3) float64; valid : (n,) bool, which values count; fallback : (n, 3)
+    float64, the result where no valid neighbour is within h; out : (n, 3) float64.
+    """
+    n = x.shape[0]
+    h2 = h * h
+    side = 2 * rings + 1
+    nblocks = (n + hashgrid.QUERY_BLOCK - 1) // hashgrid.QUERY_BLOCK
+    for b in prange(nblocks):
+        keys = np.empty(side * side * side, dtype=np.int64)
+        for j in range(b * hashgrid.QUERY_BLOCK, min(n, (b + 1) * hashgrid.QUERY_BLOCK)):
+            p = order[j]
+            px, py, pz = points_sorted[j, 0], points_sorted[j, 1], points_sorted[j, 2]
+            nk = hashgrid.stencil_keys(px, py, pz, origin, inv_cell, dims, table_size, rings, keys)
+            wsum = 0.0
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            for k in range(nk):
+                key = keys[k]
+                for s in range(cell_start[key], cell_start[key + 1]):
+                    q = order[s]
+                    if q == p or not valid[q]:
+                        continue
+                    rx = points_sorted[s, 0] - px
+                    ry = points_sorted[s, 1] - py
+                    rz = points_sorted[s, 2] - pz
+                    r2 = rx * rx + ry * ry + rz * rz
+                    if r2 >= h2:
+                        continue
+                    u = 1.0 - r2 / h2
+                    w = u * u * u
+                    wsum += w
+                    sx += w * values[q, 0]
+                    sy += w * values[q, 1]
+                    sz += w * values[q, 2]
+            if wsum > 0.0:
+                out[p, 0] = sx / wsum
+                out[p, 1] = sy / wsum
+                out[p, 2] = sz / wsum
+            else:
+                out[p, 0] = fallback[p, 0]
+                out[p, 1] = fallback[p, 1]
+                out[p, 2] = fallback[p, 2]
