@@ -125,8 +125,10 @@ def _open_stage(path):
     try:
         stage = Usd.Stage.Open(str(path))
     except Tf.ErrorException as e:
-        first = str(e).strip().splitlines()
-        raise FoamfxError(f"{path}: not a readable USD file ({first[-1].strip() if first else 'error'})") from None
+        # the last quoted part of USD's message says what failed ('Failed to open layer @x@')
+        parts = str(e).strip().split("'")
+        reason = parts[-2].strip() if len(parts) >= 3 else "error"
+        raise FoamfxError(f"{path}: not a readable USD file ({reason})") from None
     if stage is None:
         raise FoamfxError(f"{path}: not a readable USD file")
     return stage
@@ -306,8 +308,10 @@ class MeshSequence:
 
         path = self.files[frame]
         where = str(path)
+        # the format's own reader: meshio.read prints and calls sys.exit(1) on a file it cannot read
+        reader = meshio.ply.read if path.suffix.lower() == ".ply" else meshio.vtu.read
         try:
-            mesh = meshio.read(str(path))
+            mesh = reader(str(path))
         except Exception as e:  # noqa: BLE001 - meshio raises many kinds for a bad file
             text = str(e).strip().splitlines()
             raise FoamfxError(f"{path}: unreadable point file ({text[0] if text else type(e).__name__})") from None

@@ -72,7 +72,8 @@ class ImportScene:
     def _collider(self, spec, source, i):
         """A scene ``[[colliders]]`` entry for ``--collider FILE`` or ``--collider /usd/prim/path``."""
         spec = str(spec)
-        if spec.startswith("/"):
+        mesh_file = Path(spec).suffix.lower() in (".obj", ".stl", ".ply")
+        if spec.startswith("/") and not mesh_file:
             from foamfx.importer.run import collider_mesh_from_usd
 
             if source.kind != "usd":
@@ -83,7 +84,7 @@ class ImportScene:
         path = Path(spec)
         if not path.is_file():
             raise FoamfxError(f"--collider {spec}: no such mesh file")
-        if path.suffix.lower() not in (".obj", ".stl", ".ply"):
+        if not mesh_file:
             raise FoamfxError(f"--collider {spec}: not an OBJ, STL or PLY mesh")
         # a mesh file is in the source's units and axes
         rotate = [-90.0, 0.0, 0.0] if source.up_axis.upper() == "Z" else [0.0, 0.0, 0.0]
