@@ -235,6 +235,6 @@ def vorticity_omega(x, v, h, inertia):
     v = np.ascontiguousarray(v, dtype=np.float64)
     omega = np.empty_like(x)
     if x.shape[0]:
-        grid = hashgrid.build(x, h)
+        grid = hashgrid.build(x, 0.5 * h)  # cells of h/2, two rings: 40 % fewer candidates than cells of h
         half_curl_lsq(x, v, float(h), LSQ_EPS, grid.rings(h), *grid.kernel_args(), omega)
     return omega * float(inertia), omega

@@ -131,6 +131,8 @@ class _Run:
         self.work = {}
         self.stats = {"matched": 0, "unmatched": 0, "frames_matched": 0, "new_ids": 0}
         self.timings = []
+        #: seconds spent per stage over the whole run (the benchmark's breakdown)
+        self.seconds = {"read": 0.0, "ids": 0.0, "velocity": 0.0, "derive": 0.0, "write": 0.0}
 
     # -- the frame loop --------------------------------------------------------------------------
 
@@ -175,13 +177,17 @@ class _Run:
             bar.close()
         return {"out": str(self.writer.folder), "frames": (frames[0], frames[-1]),
                 "skipped": len(frames) - len(todo), "written": written,
-                "seconds": time.perf_counter() - started, "manifest": self.manifest()}
+                "seconds": time.perf_counter() - started, "stage_seconds": dict(self.seconds),
+                "manifest": self.manifest()}
 
     def _read(self, frame):
         if self.pending is not None and self.pending.frame == frame:
             sf, self.pending = self.pending, None
             return sf
-        return self.source.read(frame)
+        t0 = time.perf_counter()
+        sf = self.source.read(frame)
+        self.seconds["read"] += time.perf_counter() - t0
+        return sf
 
     def _resolved(self, todo, before):
         """(frame, {x, ids, v, pred_v, matched}) with ids and velocities filled in, in order.
@@ -196,6 +202,7 @@ class _Run:
             self.bounds = [np.minimum(self.bounds[0], sf.position.min(axis=0, initial=np.inf)),
                            np.maximum(self.bounds[1], sf.position.max(axis=0, initial=-np.inf))]
             cur = {"frame": frame, "x": sf.position, "v": sf.velocity, "matched": None, "where": sf.where}
+            t0 = time.perf_counter()
             if sf.ids is not None:
                 cur["ids"] = sf.ids
             elif prev is None:
@@ -209,6 +216,7 @@ class _Run:
                 self._count_matches(matched, prev["x"].shape[0], sf.position.shape[0])
             if sf.ids is not None:
                 self.next_id = max(self.next_id, int(sf.ids.max(initial=-1)) + 1)
+            self.seconds["ids"] += time.perf_counter() - t0
             if sf.velocity is not None:
                 cur["pred_v"] = sf.velocity
             elif prev is not None:
@@ -228,8 +236,10 @@ class _Run:
             yield waiting["frame"], self._finish(waiting, waiting.get("before"), None)
 
     def _finish(self, cur, before, nxt):
+        t0 = time.perf_counter()
         pair = (lambda c: None if c is None else (c["x"], c["ids"]))
         cur["v"] = derive.central_velocity(pair(before), (cur["x"], cur["ids"]), pair(nxt), self.dt)
+        self.seconds["velocity"] += time.perf_counter() - t0
         return cur
 
     def _count_matches(self, matched, before, now):
@@ -241,6 +251,7 @@ class _Run:
 
     def _emit(self, frame, cur, track):
         """Derive d, omega, L of one frame and write it; returns the track for the next frame."""
+        t0 = time.perf_counter()
         x, v, ids = cur["x"], np.ascontiguousarray(cur["v"], dtype=np.float64), cur["ids"]
         n = x.shape[0]
         if track is None:
@@ -262,9 +273,12 @@ class _Run:
             L, om = derive.vorticity_omega(x, v, p["h"], p["inertia"])
         meta = {"time": (frame - self.frames[0]) / self.source.fps, "source": cur.get("where"),
                 "ids_matched": cur["matched"]}
+        t1 = time.perf_counter()
+        self.seconds["derive"] += t1 - t0
         self.writer.write_frame(frame, {"id": ids, "position": x, "velocity": v, "omega": om,
                                         "angular_momentum": L, "acceleration": d, "acceleration_vector": a},
                                 meta)
+        self.seconds["write"] += time.perf_counter() - t1
         return {"ids": ids, "x": x, "v": v, "pred_v": cur["pred_v"], "L": L}
 
     # -- manifest --------------------------------------------------------------------------------
