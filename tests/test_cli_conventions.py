@@ -117,6 +117,8 @@ def _sample_args(name, tmp_path, shot):
             args.append(SCENE)
         elif action.metavar in ("DIR", "PATH"):
             args.append(shot)
+        elif action.metavar == "SRC":  # import: a particle sequence (a folder is one)
+            args.append(shot)
         else:
             raise AssertionError(f"{name}: add a sample value for positional {action.metavar}")
     for action in {id(a): a for a in options.values()}.values():
