@@ -424,3 +424,53 @@ def test_foam_births_and_every_command_work_on_the_import(dam_break, imported, t
     code = main(["inspect", str(shot), "--json"])
     report = json.loads(capsys.readouterr().out)
     assert code == 0 and "water" in json.dumps(report)
+
+
+# -- the omega methods on analytic flows --------------------------------------------------------------
+
+
+def test_both_omega_methods_read_a_rigid_spin_as_its_angular_velocity():
+    """A block spun up from rest to v = Omega x r in one frame: omega = Omega inside it (Eq. 13, scaled I)."""
+    from foamfx.importer import derive
+
+    spacing = 0.05
+    dx = 2 * spacing
+    h = 2 * dx
+    mass = 1000.0 * spacing ** 3
+    inertia = mass * h * h / 6.0
+    x = lattice(20, spacing) + np.random.default_rng(0).uniform(-0.1, 0.1, (8000, 3)) * spacing
+    centre = x.mean(axis=0)
+    omega = np.array([0.3, -1.2, 2.0])
+    v = np.cross(omega, x - centre)
+    inside = (np.abs(x - centre) < 0.5 * 20 * spacing - h).all(axis=1)
+    _, om_v = derive.vorticity_omega(x, v, h, inertia)
+    np.testing.assert_allclose(om_v[inside], np.broadcast_to(omega, om_v[inside].shape), rtol=1e-4, atol=1e-5)
+    # the torque method is the solver's angular stage given the frame as one substep: the same L
+    from foamfx.solver.angular import AngularMomentumStage
+
+    dt = 1.0 / 24.0
+    stage = AngularMomentumStage(dx, mass)
+    assert stage.inertia == pytest.approx(inertia, rel=1e-12)
+    L_solver = np.zeros_like(x)
+    stage.step(x, np.zeros_like(v), v, GRAVITY * dt, dt, L_solver)
+    L, om_t = derive.torque_step(x, v, np.zeros_like(v), np.zeros_like(v), GRAVITY, mass, dt, h,
+                                 (0.0, 0.0, 0.0), inertia, {})
+    np.testing.assert_allclose(L, L_solver, rtol=1e-12, atol=1e-18)
+    np.testing.assert_allclose(L, om_t * inertia)
+    # and reads the spin about its axis, at the solver's calibration (within 25 % for this lattice)
+    mean = om_t[inside].mean(axis=0)
+    assert np.dot(mean, omega) / (np.linalg.norm(mean) * np.linalg.norm(omega)) > 0.999
+    assert 0.75 < np.linalg.norm(mean) / np.linalg.norm(omega) < 1.1
+    # gravity alone (a uniform force) adds no spin
+    _, still = derive.torque_step(x, v, v - GRAVITY * dt, np.zeros_like(v), GRAVITY, mass, dt, h,
+                                  (0.0, 0.0, 0.0), inertia, {})
+    assert np.abs(still).max() < 1e-9
+
+
+def test_vorticity_of_a_shear_flow_is_half_its_shear_rate():
+    from foamfx.importer import derive
+
+    x = lattice(12, 0.05)
+    v = np.stack([3.0 * x[:, 1], np.zeros(len(x)), np.zeros(len(x))], axis=1)  # u = 3 y: curl_z = -3
+    _, om = derive.vorticity_omega(x, v, 0.2, 1.0)
+    np.testing.assert_allclose(om, np.broadcast_to([0.0, 0.0, -1.5], om.shape), atol=1e-5)

@@ -31,8 +31,9 @@ from foamfx.kernels.vorticity import half_curl_lsq
 MATCH_ROUNDS = 4
 #: Queries used for the spacing estimate (a random subsample of a large frame).
 SPACING_SAMPLES = 100_000
-#: Regularisation of the least-squares gradient's moment matrix (fraction of its trace).
-LSQ_EPS = 1e-3
+#: Regularisation of the least-squares gradient's moment matrix (fraction of its trace): B lies in
+#: the range of M, so even a one-neighbour M gives a finite gradient; 1e-6 biases omega by 1e-6.
+LSQ_EPS = 1e-6
 
 
 def index_by_id(prev_ids, ids):

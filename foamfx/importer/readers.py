@@ -18,6 +18,7 @@ from typing import Optional
 
 import numpy as np
 
+from foamfx.atomic import atomic_open
 from foamfx.errors import FoamfxError
 
 #: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
@@ -270,6 +271,33 @@ class UsdSource:
         return {"format": "usd", "path": str(Path(self.path).resolve()), "prim": self.prim_path,
                 "meters_per_unit": self.meters_per_unit, "up_axis": self.up_axis,
                 "layers": "one per frame" if self._stage is None else "one"}
+
+
+def collider_mesh_from_usd(stage_path, prim_path, out_obj):
+    """Write the USD mesh ``prim_path`` of ``stage_path`` as an OBJ in foamfx units/axes (world space)."""
+    from pxr import Usd, UsdGeom
+
+    stage = _open_stage(stage_path)
+    prim = stage.GetPrimAtPath(prim_path)
+    if not prim or not prim.IsA(UsdGeom.Mesh):
+        raise FoamfxError(f"{stage_path}: --collider {prim_path}: no UsdGeomMesh there")
+    mesh = UsdGeom.Mesh(prim)
+    t = Usd.TimeCode.EarliestTime()
+    pts = np.asarray(mesh.GetPointsAttr().Get(t), dtype=np.float64)
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(t), dtype=np.int64)
+    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t), dtype=np.int64)
+    xf = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t), dtype=np.float64)
+    pts = pts @ xf[:3, :3] + xf[3, :3]
+    pts = to_foamfx_axes(pts, UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage) == "Z")
+    lines = [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in pts]
+    start = 0
+    for c in counts:  # fan triangulation of each polygon
+        face = index[start:start + c] + 1
+        lines += [f"f {face[0]} {face[k]} {face[k + 1]}" for k in range(1, c - 1)]
+        start += c
+    with atomic_open(out_obj, "w") as f:
+        f.write("\n".join(lines) + "\n")
+    return out_obj
 
 
 # -- PLY / VTU -----------------------------------------------------------------------------------------

@@ -30,7 +30,7 @@ from foamfx.atomic import atomic_open
 from foamfx.errors import CacheError, FoamfxError, SceneError
 from foamfx.failures import FailureLog
 from foamfx.importer import derive
-from foamfx.importer.readers import open_source, to_foamfx_axes
+from foamfx.importer.readers import open_source
 from foamfx.importer.scene import ImportScene
 
 STATE = "import_state.npz"
@@ -302,33 +302,3 @@ class _Run:
                        "id_matching": dict(s_, unmatched_fraction=(s_["unmatched"] / pairs if pairs else 0.0)),
                        "colliders": s.collider_keys},
         }
-
-
-def collider_mesh_from_usd(stage_path, prim_path, out_obj):
-    """Write the USD mesh ``prim_path`` of ``stage_path`` as an OBJ in foamfx units/axes (world space)."""
-    from pxr import Usd, UsdGeom
-
-    from foamfx.importer.readers import _open_stage
-
-    stage = _open_stage(stage_path)
-    prim = stage.GetPrimAtPath(prim_path)
-    if not prim or not prim.IsA(UsdGeom.Mesh):
-        raise FoamfxError(f"{stage_path}: --collider {prim_path}: no UsdGeomMesh there")
-    mesh = UsdGeom.Mesh(prim)
-    t = Usd.TimeCode.EarliestTime()
-    pts = np.asarray(mesh.GetPointsAttr().Get(t), dtype=np.float64)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(t), dtype=np.int64)
-    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t), dtype=np.int64)
-    xf = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t), dtype=np.float64)
-    pts = pts @ xf[:3, :3] + xf[3, :3]
-    pts = to_foamfx_axes(pts, UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage) == "Z")
-    lines = [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in pts]
-    start = 0
-    for c in counts:  # fan triangulation of each polygon
-        face = index[start:start + c] + 1
-        lines += [f"f {face[0]} {face[k]} {face[k + 1]}" for k in range(1, c - 1)]
-        start += c
-    with atomic_open(out_obj, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    return out_obj
-

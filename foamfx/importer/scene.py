@@ -74,7 +74,7 @@ class ImportScene:
         spec = str(spec)
         mesh_file = Path(spec).suffix.lower() in (".obj", ".stl", ".ply")
         if spec.startswith("/") and not mesh_file:
-            from foamfx.importer.run import collider_mesh_from_usd
+            from foamfx.importer.readers import collider_mesh_from_usd
 
             if source.kind != "usd":
                 raise FoamfxError(f"--collider {spec}: a USD prim path needs a USD source")
