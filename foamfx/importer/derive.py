@@ -7,7 +7,7 @@ Per frame, by persistent id (docs/import.md):
   (:func:`match_ids`);
 - velocity: kept, or central differences of positions by id (:func:`central_velocity`);
 - the frame acceleration d = |v(t_f) - v(t_f-1)| / frame dt and its vector, as
-  the solver defines them (paper §3.1.1) (:func:`frame_acceleration`);
+  the solver defines them (paper §3.1.1) (:func:`frame_change`);
 - omega and L (paper Eqs. 11-13), by the torque method on the frame's velocity
   change (:func:`torque_step`) or by half the curl of the velocity field
   (:func:`vorticity_omega`);
@@ -25,6 +25,7 @@ from foamfx.kernels import hashgrid
 from foamfx.kernels.angular_grid import torque_grid
 from foamfx.kernels.foam_nearest import nearest_distance
 from foamfx.kernels.point_match import best_candidates, neighbour_counts, neighbour_mean
+from foamfx.kernels.point_match import frame_change as frame_change_kernel
 from foamfx.kernels.vorticity import half_curl_lsq
 
 #: Matching rounds: a particle whose best candidate another one took tries again.
@@ -191,15 +192,22 @@ def central_velocity(prev, cur, nxt, dt):
     return v
 
 
-def frame_acceleration(v, v_prev_rows, hit, fps):
-    """(acceleration (n,) float64 m/s^2, acceleration_vector (n, 3) float64 m/s^2).
+def frame_change(v, rows, v_prev, L_prev, gravity, dt):
+    """This frame's particles' previous velocity and L by id, and the frame acceleration.
 
-    (v(t_f) - v(t_f-1)) * fps by id, as the solver's frame acceleration
-    (foamfx.kernels.particles.frame_acceleration); 0 for a particle new this frame.
+    (v_before, L_before, acceleration_vector, acceleration): d = |v(t_f) - v(t_f-1)| / dt
+    as the solver stores it (paper §3.1.1, foamfx.kernels.particles.frame_acceleration);
+    0 for a particle new this frame, whose v_before is v - g dt (no force) and L_before 0.
+    v : (n, 3) float64, m/s; rows : (n,) int64 (:func:`index_by_id`, -1 = new);
+    v_prev, L_prev : the previous frame's (m, 3) float64; gravity : (3,) m/s^2; dt : s.
     """
-    a = np.zeros_like(v)
-    a[hit] = (v[hit] - v_prev_rows[hit]) * float(fps)
-    return np.sqrt(np.einsum("ij,ij->i", a, a)), a
+    n = v.shape[0]
+    v_before, L_before, accel = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    d = np.empty(n)
+    frame_change_kernel(v, rows, np.ascontiguousarray(v_prev, dtype=np.float64),
+                        np.ascontiguousarray(L_prev, dtype=np.float64),
+                        np.asarray(gravity, dtype=np.float64) * dt, 1.0 / dt, v_before, L_before, accel, d)
+    return v_before, L_before, accel, d
 
 
 def torque_step(x, v, v_before, L_before, gravity, mass, dt, h, origin, inertia, work):

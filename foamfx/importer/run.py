@@ -16,6 +16,7 @@ This module imports nothing from foamfx.solver: the kernels it shares with
 the solver live in foamfx.kernels.
 """
 
+import contextlib
 import hashlib
 import json
 import time
@@ -26,7 +27,7 @@ from tqdm import tqdm
 
 from foamfx import __version__
 from foamfx import cache as cache_io
-from foamfx.atomic import atomic_open
+from foamfx.atomic import BackgroundSync
 from foamfx.errors import CacheError, FoamfxError, SceneError
 from foamfx.failures import FailureLog
 from foamfx.importer import derive
@@ -88,11 +89,11 @@ def _load_state(water_dir, fp, frames):
     return state, old
 
 
-def _save_state(water_dir, frame, track, next_id, bounds):
+def _save_state(water_dir, frame, track, next_id, bounds, sync):
+    """Queue the full-precision state after ``frame`` behind the frame files (``sync``: BackgroundSync)."""
     arrays = {"frame": np.int64(frame), "next_id": np.int64(next_id), "lower": bounds[0], "upper": bounds[1],
               **{k: track[k] for k in ("ids", "x", "v", "pred_v", "L")}}
-    with atomic_open(water_dir / STATE) as f:
-        np.savez(f, **arrays)
+    sync.write(water_dir / STATE, lambda f: np.savez(f, **arrays))
 
 
 def import_sequence(src, out, fps=None, frames=None, mapping=None, prim=None, omega=None, scene=None, preset=None,
@@ -162,19 +163,25 @@ class _Run:
         bar = tqdm(total=len(frames), initial=len(frames) - len(todo), unit="frame", disable=self.quiet,
                    desc="import", dynamic_ncols=True)
         written = 0
+        sync = self.sync = BackgroundSync()  # frame files fsync while the next frame is read and derived
         try:
             for frame, cur in self._resolved(todo, read):
                 t0 = time.perf_counter()
                 track = self._emit(frame, cur, track)
                 written += 1
-                if frame == frames[-1] or (frame - first) % self.every == 0:
-                    _save_state(self.writer.folder, frame, track, self.next_id, self.bounds)
-                    self.writer.write_manifest(self.manifest())
+                if frame == frames[-1] or (frame != first and (frame - first) % self.every == 0):
+                    _save_state(self.writer.folder, frame, track, self.next_id, self.bounds, sync)
+                    self.writer.write_manifest(self.manifest(), sync=sync)
                 self.timings.append(time.perf_counter() - t0)
                 bar.set_postfix_str(f"frame {frame} | {cur['x'].shape[0]:,} particles")
                 bar.update(1)
+        except BaseException:
+            with contextlib.suppress(Exception):  # keep what is finished; report the first error
+                sync.wait()
+            raise
         finally:
             bar.close()
+        sync.wait()
         return {"out": str(self.writer.folder), "frames": (frames[0], frames[-1]),
                 "skipped": len(frames) - len(todo), "written": written,
                 "seconds": time.perf_counter() - started, "stage_seconds": dict(self.seconds),
@@ -254,17 +261,12 @@ class _Run:
         t0 = time.perf_counter()
         x, v, ids = cur["x"], np.ascontiguousarray(cur["v"], dtype=np.float64), cur["ids"]
         n = x.shape[0]
-        if track is None:
-            rows, hit = np.full(n, -1, dtype=np.int64), np.zeros(n, dtype=np.bool_)
-        else:
-            rows = derive.index_by_id(track["ids"], ids)
-            hit = rows >= 0
-        v_prev = np.where(hit[:, None], track["v"][np.maximum(rows, 0)] if track is not None else v, v)
-        d, a = derive.frame_acceleration(v, v_prev, hit, self.source.fps)
+        rows = np.full(n, -1, dtype=np.int64) if track is None else derive.index_by_id(track["ids"], ids)
         p, g = self.props, self.setup.gravity
+        empty = np.zeros((1, 3))
+        v_before, L_before, a, d = derive.frame_change(v, rows, track["v"] if track else empty,
+                                                       track["L"] if track else empty, g, self.dt)
         if self.omega == "torque" and track is not None:
-            v_before = np.where(hit[:, None], v_prev, v - g * self.dt)
-            L_before = np.where(hit[:, None], track["L"][np.maximum(rows, 0)], 0.0)
             L, om = derive.torque_step(x, v, v_before, L_before, g, p["mass"], self.dt, p["h"],
                                        self.setup.lattice_origin, p["inertia"], self.work)
         elif self.omega == "torque":
@@ -277,7 +279,7 @@ class _Run:
         self.seconds["derive"] += t1 - t0
         self.writer.write_frame(frame, {"id": ids, "position": x, "velocity": v, "omega": om,
                                         "angular_momentum": L, "acceleration": d, "acceleration_vector": a},
-                                meta)
+                                meta, sync=self.sync)
         self.seconds["write"] += time.perf_counter() - t1
         return {"ids": ids, "x": x, "v": v, "pred_v": cur["pred_v"], "L": L}
 

@@ -149,3 +149,31 @@ def neighbour_mean(x, values, valid, fallback, h, rings, cell_start, order, poin
                 out[p, 0] = fallback[p, 0]
                 out[p, 1] = fallback[p, 1]
                 out[p, 2] = fallback[p, 2]
+
+
+@njit_parallel
+def frame_change(v, rows, v_prev, L_prev, dv_ext, fps, v_before_out, L_before_out, accel_out, d_out):
+    """Each particle's previous velocity and L by id, and its frame acceleration (paper §3.1.1).
+
+    v : (n, 3) float64, m/s, this frame; rows : (n,) int64, each particle's row in the
+    previous frame or -1 (new); v_prev : (m, 3) float64, m/s; L_prev : (m, 3) float64,
+    kg m^2/s; dv_ext : (3,) float64, m/s, gravity times the frame dt; fps : 1/s.
+    Out: v_before (n, 3) (v - dv_ext for a new particle: no force on it), L_before (n, 3)
+    (0 for a new one), accel (n, 3) = (v - v_prev) fps and d (n,) = |accel| (0 for a new one).
+    """
+    for p in prange(v.shape[0]):
+        r = rows[p]
+        s = 0.0
+        for a in range(3):
+            if r >= 0:
+                vb = v_prev[r, a]
+                L_before_out[p, a] = L_prev[r, a]
+                acc = (v[p, a] - vb) * fps
+            else:
+                vb = v[p, a] - dv_ext[a]
+                L_before_out[p, a] = 0.0
+                acc = 0.0
+            v_before_out[p, a] = vb
+            accel_out[p, a] = acc
+            s += acc * acc
+        d_out[p] = math.sqrt(s)
