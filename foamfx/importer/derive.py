@@ -88,6 +88,8 @@ def _greedy_match(pred_x, pred_v, dt, use_v, tv, grid, radius, n, prev_ids):
     Returns (ids (n,) int64 with -1 where unmatched, target row per previous particle or -1).
     """
     rings = grid.rings(radius)
+    keys = np.empty(pred_x.shape[0], dtype=np.int64)
+    hashgrid.point_keys(pred_x + pred_v * dt, grid.origin, 1.0 / grid.cell_size, grid.dims, grid.table_size, keys)
     ids = np.full(n, -1, dtype=np.int64)
     target = np.full(pred_x.shape[0], -1, dtype=np.int64)
     taken = np.zeros(n, dtype=np.bool_)
@@ -97,8 +99,9 @@ def _greedy_match(pred_x, pred_v, dt, use_v, tv, grid, radius, n, prev_ids):
             break
         best = np.empty(todo.size, dtype=np.int64)
         cost = np.empty(todo.size)
+        query_order = np.argsort(keys[todo], kind="stable")
         best_candidates(np.ascontiguousarray(pred_x[todo]), np.ascontiguousarray(pred_v[todo]), float(dt),
-                        use_v, tv, taken, float(radius), rings, *grid.kernel_args(), best, cost)
+                        use_v, tv, taken, float(radius), query_order, rings, *grid.kernel_args(), best, cost)
         found = np.flatnonzero(best >= 0)
         if found.size == 0:
             break
@@ -137,7 +140,7 @@ def match_ids(prev_x, prev_v, prev_ids, x, v, dt, radius, next_id):
     if n == 0 or prev_x.shape[0] == 0:
         return np.arange(next_id, next_id + n, dtype=np.int64), 0, next_id + n
     prev_x = np.ascontiguousarray(prev_x, dtype=np.float64)
-    grid = hashgrid.build(x, radius)
+    grid = hashgrid.build(x, 2.0 * radius)  # one ring of cells twice the radius: a dense grid, fewer visits
     use_v = v is not None
     tv = np.ascontiguousarray(v, dtype=np.float64) if use_v else np.zeros((1, 3))
     _, target = _greedy_match(prev_x, np.ascontiguousarray(prev_v, dtype=np.float64), dt, use_v, tv, grid,

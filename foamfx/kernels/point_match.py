@@ -14,7 +14,7 @@ from foamfx.kernels import hashgrid
 
 
 @njit_parallel
-def best_candidates(prev_x, prev_v, dt, use_target_v, targets_v, taken, radius, rings,
+def best_candidates(prev_x, prev_v, dt, use_target_v, targets_v, taken, radius, query_order, rings,
                     cell_start, order, points_sorted, origin, inv_cell, dims, table_size,
                     best_out, cost_out):
     """For every particle of the previous frame, the best untaken particle of this frame.
@@ -30,7 +30,8 @@ def best_candidates(prev_x, prev_v, dt, use_target_v, targets_v, taken, radius, 
     prev_x, prev_v : (m, 3) float64, m and m/s; dt : s; use_target_v : bool;
     targets_v : (n, 3) float64, m/s (read only with use_target_v);
     taken : (n,) bool, candidates already matched (skipped); radius : m;
-    rings, grid arrays: from ``hashgrid.build(x, radius)``;
+    query_order : (m,) int64, the order to visit the queries in (by cell: neighbours stay in cache);
+    rings, grid arrays: from ``hashgrid.build(x, cell)`` with a cell of at least ``radius``;
     best_out : (m,) int64, index into this frame's particles or -1;
     cost_out : (m,) float64, m^2 (inf when none).
     """
@@ -40,7 +41,8 @@ def best_candidates(prev_x, prev_v, dt, use_target_v, targets_v, taken, radius, 
     nblocks = (m + hashgrid.QUERY_BLOCK - 1) // hashgrid.QUERY_BLOCK
     for b in prange(nblocks):
         keys = np.empty(side * side * side, dtype=np.int64)
-        for p in range(b * hashgrid.QUERY_BLOCK, min(m, (b + 1) * hashgrid.QUERY_BLOCK)):
+        for j in range(b * hashgrid.QUERY_BLOCK, min(m, (b + 1) * hashgrid.QUERY_BLOCK)):
+            p = query_order[j]
             qx = prev_x[p, 0] + dt * prev_v[p, 0]
             qy = prev_x[p, 1] + dt * prev_v[p, 1]
             qz = prev_x[p, 2] + dt * prev_v[p, 2]
@@ -50,13 +52,13 @@ def best_candidates(prev_x, prev_v, dt, use_target_v, targets_v, taken, radius, 
             for k in range(nk):
                 key = keys[k]
                 for s in range(cell_start[key], cell_start[key + 1]):
-                    t = order[s]
-                    if taken[t]:
-                        continue
-                    dx = points_sorted[s, 0] - qx
+                    dx = points_sorted[s, 0] - qx  # sequential reads first, the scattered ones after
                     dy = points_sorted[s, 1] - qy
                     dz = points_sorted[s, 2] - qz
                     if dx * dx + dy * dy + dz * dz >= r2:
+                        continue
+                    t = order[s]
+                    if taken[t]:
                         continue
                     if use_target_v:
                         # the trapezoid prediction moves the query by dt (v_t - v_p) / 2
