@@ -5,10 +5,11 @@ shear flow moved by its own velocity) is written as one USD layer per frame
 with UsdGeomPoints positions, velocities and ids, as Houdini writes a
 particle cache. One short import first warms numba's on-disk cache and the
 page cache; then each case imports the N frames into a fresh folder.
-Reported per case: seconds per frame (the run's total over N; the first
-frame also estimates the spacing), the median of each stage per frame, and
-the machine's 1-minute load average before and after (the benchmark
-machine is shared).
+Reported per case: wall seconds per frame (the run's total over N; the
+first frame also estimates the spacing), CPU seconds per frame (all threads:
+on an idle machine with that many cores the wall time is about CPU / cores),
+the mean seconds of each stage per frame, and the machine's 1-minute load
+average before and after (the benchmark machine is shared).
 
 Target: <= 1 s per frame of 1 M points on 2 cores, omega included.
 """
@@ -85,12 +86,13 @@ def run(args):
             src = tmp / ("src_noids" if case == "torque-no-ids" else "src") / "fluid.####.usdc"
             shutil.rmtree(tmp / case, ignore_errors=True)
             load0 = os.getloadavg()[0]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             summary = import_sequence(str(src), tmp / case, omega=method, quiet=True)
-            seconds = time.perf_counter() - t0
+            seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
             n = summary["written"]
+            # CPU seconds per frame over the cores: what the wall time would be on an idle 2-core machine
             row = {"case": case, "points": args.points, "frames": n, "s_per_frame": seconds / n,
-                   "target_s": TARGET_S_PER_FRAME}
+                   "cpu_s_per_frame": cpu / n, "target_s": TARGET_S_PER_FRAME}
             row.update({f"{k}_s": v / n for k, v in summary["stage_seconds"].items()})
             row.update({"load_before": load0, "load_after": os.getloadavg()[0]})
             rows.append(row)
