@@ -5,6 +5,7 @@ simulated once per module and exported with ``foamfx export --usd --points``.
 """
 
 import json
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -277,7 +278,13 @@ def test_point_instancer_and_per_frame_layers(tmp_path, capsys):
     assert back.manifest["import"]["source"]["layers"] == "one per frame"
 
 
-def test_usd_mesh_collider_keeps_foam_out(tmp_path, capsys):
+#: A 20 cm cube centred at (20, 0, 20) cm in a z-up stage, and its quads (outward).
+CUBE_CM = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64) * 20.0 \
+    + [10.0, -10.0, 10.0]
+CUBE_QUADS = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+
+
+def test_usd_mesh_and_mesh_file_colliders_keep_foam_out(tmp_path, capsys):
     from pxr import Usd, UsdGeom
 
     from foamfx.foam.context import water_grid, water_scene
@@ -286,22 +293,44 @@ def test_usd_mesh_collider_keeps_foam_out(tmp_path, capsys):
     xs, vs = falling_block_cm(frames=2)
     src = author_points_stage(tmp_path / "fall.usda", xs, vs, [np.arange(216)] * 2, meters_per_unit=0.01, up="Z")
     stage = Usd.Stage.Open(str(src))
-    cube = UsdGeom.Mesh.Define(stage, "/sim/rock")  # a 20 cm cube centred at (20, 0, 20) cm, z up
-    corners = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=np.float64)
-    cube.CreatePointsAttr([tuple(c) for c in (corners * 20.0 + [10.0, -10.0, 10.0])])
-    quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    cube = UsdGeom.Mesh.Define(stage, "/sim/rock")
+    cube.CreatePointsAttr([tuple(c) for c in CUBE_CM])
     cube.CreateFaceVertexCountsAttr([4] * 6)
-    cube.CreateFaceVertexIndicesAttr([i for q in quads for i in q])
+    cube.CreateFaceVertexIndicesAttr([i for q in CUBE_QUADS for i in q])
     stage.GetRootLayer().Save()
-    code, err = cli(capsys, "import", src, "--out", tmp_path / "shot", "--collider", "/sim/rock", "--quiet")
+    # an OBJ of the same cube, in the source's centimetres and z up
+    obj = tmp_path / "rock.obj"
+    obj.write_text("".join(f"v {a} {b} {c}\n" for a, b, c in CUBE_CM)
+                   + "".join("f " + " ".join(str(i + 1) for i in q) + "\n" for q in CUBE_QUADS))
+    for collider in ("/sim/rock", obj):
+        out = tmp_path / f"shot_{Path(str(collider)).suffix or 'usd'}"
+        code, err = cli(capsys, "import", src, "--out", out, "--collider", collider, "--quiet")
+        assert (code, err) == (0, "")
+        water = cache_io.open(out)
+        where = "manifest"
+        colliders = build_colliders(water_scene(water.manifest, where), water_grid(water.manifest, where))
+        centre_m = (np.array([[20.0, 0.0, 20.0]]) * 0.01) @ Z_UP_TO_Y_UP.T
+        outside = centre_m + [[0.0, 0.25, 0.0]]
+        phi = colliders.phi(np.concatenate([centre_m, outside]), 0.0)
+        assert phi[0] < -0.05 and phi[1] > 0.1, collider  # the centre 10 cm inside, 15 cm clear above it
+
+
+def test_vtu_sequence_with_ids_and_velocities(dam_break, tmp_path, capsys):
+    orig = cache_io.open(dam_break)
+    (tmp_path / "vtu").mkdir()
+    for f in orig.frames:
+        fr = orig[f]
+        cells = [("vertex", np.arange(fr.count).reshape(-1, 1))]
+        meshio.write(str(tmp_path / "vtu" / f"water_{f:04d}.vtu"),
+                     meshio.Mesh(fr["position"], cells, point_data={"id": fr["id"], "velocity": fr["velocity"]}))
+    code, err = cli(capsys, "import", tmp_path / "vtu" / "water_####.vtu", "--out", tmp_path / "shot", "--fps",
+                    orig.fps, "--quiet")
     assert (code, err) == (0, "")
-    water = cache_io.open(tmp_path / "shot")
-    where = "manifest"
-    colliders = build_colliders(water_scene(water.manifest, where), water_grid(water.manifest, where))
-    centre_m = (np.array([[20.0, 0.0, 20.0]]) * 0.01) @ Z_UP_TO_Y_UP.T
-    outside = centre_m + [[0.0, 0.25, 0.0]]
-    phi = colliders.phi(np.concatenate([centre_m, outside]), 0.0)
-    assert phi[0] < -0.05 and phi[1] > 0.1  # 10 cm inside at the centre, 15 cm clear above it
+    back = cache_io.open(tmp_path / "shot")
+    for f in orig.frames:
+        for name in ("id", "position", "velocity"):
+            np.testing.assert_array_equal(back[f][name], orig[f][name])
+    np.testing.assert_allclose(back[5]["acceleration"], orig[5]["acceleration"], rtol=0.01, atol=1e-3)
 
 
 # -- refusals -------------------------------------------------------------------------------------
