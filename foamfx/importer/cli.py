@@ -44,7 +44,8 @@ def _run(args):
     from foamfx.importer.run import import_sequence
 
     summary = import_sequence(args.src, args.out, fps=args.fps, frames=parse_frames(args.frames),
-                              mapping=parse_map(args.map), prim=args.prim, omega=args.omega, scene=args.scene, preset=args.preset,
+                              mapping=parse_map(args.map), prim=args.prim, omega=args.omega, scene=args.scene,
+                              preset=args.preset,
                               colliders=args.collider, force=args.force, quiet=args.quiet)
     if not args.quiet:
         a, b = summary["frames"]

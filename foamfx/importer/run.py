@@ -75,8 +75,8 @@ def _load_state(water_dir, fp, frames):
         return None, None
     old = cache_io.open(water_dir).manifest
     if old.get("fingerprint") != fp:
-        raise SceneError(f"{manifest_path}: fingerprint: {water_dir} holds an import of another source or with other options (or a simulation); "
-                         "use --force to start over")
+        raise SceneError(f"{manifest_path}: fingerprint: {water_dir} holds an import of another source or "
+                         "with other options (or a simulation); use --force to start over")
     try:
         with np.load(water_dir / STATE, allow_pickle=False) as z:
             state = {k: z[k] for k in z.files}
