@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "foamfx.render.cli",        # render
     "foamfx.run_cli",           # run
     "foamfx.farm.cli",          # wedge
+    "foamfx.importer.cli",      # import
     "foamfx.inspect_cli",       # inspect
     "foamfx.scenes_cli",        # scenes
     "foamfx.validate.cli",      # validate fig5|fig6
