@@ -5,6 +5,7 @@ simulated once per module and exported with ``foamfx export --usd --points``.
 """
 
 import json
+import shutil
 from pathlib import Path
 
 import meshio
@@ -453,6 +454,19 @@ def test_foam_births_and_every_command_work_on_the_import(dam_break, imported, t
     code = main(["inspect", str(shot), "--json"])
     report = json.loads(capsys.readouterr().out)
     assert code == 0 and "water" in json.dumps(report)
+    # the pipeline's downstream stages over the imported water, then a wedge of two foam looks
+    job = tmp_path / "job"
+    shutil.copytree(shot / "water", job / "water")
+    code, err = cli(capsys, "run", scene, "--preset", "tiny", "--out", job, "--stages", "foam,export,render",
+                    "--quiet")
+    assert (code, err) == (0, "")
+    assert cache_io.open(job / "foam").frames == cache_io.open(job / "water").frames
+    assert (job / "usd" / "foamfx.usda").is_file() and list((job / "render").glob("frame_*.png"))
+    code, err = cli(capsys, "wedge", scene, "--preset", "tiny", "--water", job, "--out", tmp_path / "wedge",
+                    "--set", "foam.motion.alpha=0,10", "--quiet")
+    assert (code, err) == (0, "")
+    rows = json.loads((tmp_path / "wedge" / "wedges.json").read_text())
+    assert len(rows if isinstance(rows, list) else rows["wedges"]) == 2
 
 
 # -- the omega methods on analytic flows --------------------------------------------------------------
