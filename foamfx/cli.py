@@ -52,10 +52,26 @@ def build_parser():
     return parser
 
 
+#: Options whose empty value is a mistake: ``--out ''`` would write into the working folder
+#: (argparse's Path('') is '.') and ``--frames ''`` would silently mean every frame.
+NON_EMPTY_OPTIONS = ("--out", "--frames")
+
+
+def _refuse_empty(argv):
+    """FoamfxError for ``--out ''``, ``--out=``, ``--frames ''`` or ``--frames=`` in ``argv``."""
+    for i, arg in enumerate(argv):
+        name, eq, value = arg.partition("=")
+        if name in NON_EMPTY_OPTIONS and ((eq and not value.strip()) or
+                                          (not eq and i + 1 < len(argv) and not argv[i + 1].strip())):
+            raise FoamfxError(f"{name}: empty value (give a folder or a frame range)")
+
+
 def main(argv=None):
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     args = parser.parse_args(argv)
     try:
+        _refuse_empty(argv)
         return int(args.func(args) or 0)
     except FoamfxError as e:
         print(f"foamfx: error: {e}", file=sys.stderr)

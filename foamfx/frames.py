@@ -1,12 +1,14 @@
 """Frame ranges on the command line: ``--frames A:B`` for every command.
 
 One grammar everywhere: ``"A:B"`` (inclusive), ``"A:"`` (from A on), ``":B"``
-(up to B) and ``"A"`` (that frame alone), whole numbers, possibly negative.
+(up to B) and ``"A"`` (that frame alone), whole numbers from 0 to 999999 (the
+six digits of a cache file name, frame_NNNNNN.npz).
 """
 
 import re
 
 from foamfx.errors import FoamfxError
+from foamfx.schema import MAX_FRAME
 
 _RANGE = re.compile(r"\s*(-?\d+)?\s*(:)?\s*(-?\d+)?\s*")
 
@@ -22,6 +24,9 @@ def parse_frames(text):
     last = int(m.group(3)) if m.group(3) is not None else None
     if m.group(2) is None:
         last = first
+    for n in (first, last):
+        if n is not None and not 0 <= n <= MAX_FRAME:
+            raise FoamfxError(f"--frames: {text!r}: frame {n} is outside 0..{MAX_FRAME}")
     if first is not None and last is not None and first > last:
         raise FoamfxError(f"--frames: {text!r}: first frame {first} is after last frame {last}")
     return first, last

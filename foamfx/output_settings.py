@@ -16,16 +16,13 @@ Who reads them:
 
 from typing import Annotated, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 
 from foamfx.cache import MANIFEST
 from foamfx.errors import CacheError
+from foamfx.schema import StrictModel as _Model  # strict types, no unknown keys, finite floats
 
 EXPORT_FORMATS = ("usd", "vdb", "ply", "vtu")
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
 class ExportSection(_Model):
@@ -34,7 +31,7 @@ class ExportSection(_Model):
     # DIR/usd (point instancers + value-clip root), DIR/vdb, DIR/ply, DIR/vtu
     formats: list[Literal["usd", "vdb", "ply", "vtu"]] = Field(["usd", "vdb"], min_length=1)
     points: bool = False  # also UsdGeomPoints prims next to the point instancers
-    voxel_size: Optional[float] = Field(None, gt=0)  # m, VDB voxel size; None: the simulation's dx
+    voxel_size: Optional[float] = Field(None, gt=0, le=1e5)  # m, VDB voxel size; None: the simulation's dx
     full_float: bool = False  # VDB float grids as 32-bit floats (default 16-bit halves)
 
     @field_validator("formats")
@@ -59,10 +56,10 @@ class RenderSection(_Model):
     key: bool = True  # draw the colour key on color_by images
     alpha: float = Field(0.07, gt=0, le=1)  # splat alpha c_a of Eq. (16)
     footprint: Literal["fixed", "radius"] = "fixed"  # 3x3 pixels, or the projected particle radius
-    radius: Optional[float] = Field(None, gt=0)  # m, for footprint "radius"; None: the manifest's
+    radius: Optional[float] = Field(None, gt=0, le=1e5)  # m, for footprint "radius"; None: the manifest's
     background: Annotated[list[Unit], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]  # RGB, 0..1
     srgb: bool = False  # colours are linear: sRGB-encode the PNGs
-    fps: Optional[float] = Field(None, gt=0)  # MP4 frame rate; None: the cache's fps
+    fps: Optional[float] = Field(None, gt=0, le=1000)  # MP4 frame rate; None: the cache's fps
     video: bool = True  # write preview.mp4
     sheet_max: int = Field(36, ge=1)  # most frames on contact_sheet.png
 

@@ -6,65 +6,76 @@ A scene is data, not code: sections ``[scene]``, ``[domain]``, ``[solver]``,
 ``[render]`` and ``[presets.NAME]`` (partial overrides of any of the above,
 deep-merged; arrays of tables are replaced whole). docs/scene_format.md lists every key with its default and unit.
 
-Validation is pydantic's (strict types, unknown keys rejected); any problem
-becomes a :class:`foamfx.errors.SceneError` with one line naming the file and
-the dotted key, e.g. ``dam_break.toml: domain.resolution: must be > 0``.
+Validation is pydantic's (strict types, unknown keys rejected, every float
+finite and inside the bounds of foamfx/schema.py); the base file and every
+preset merged onto it are validated, so a bad base value hidden by a preset is
+still an error. Any problem becomes a :class:`foamfx.errors.SceneError` with
+one line naming the file and the dotted key, e.g. ``dam_break.toml:
+domain.resolution: must be > 0``.
 """
 
 import copy
-import tomllib
 from pathlib import Path
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from foamfx.errors import SceneError
 from foamfx.foam.params import FoamSection
 from foamfx.output_settings import ExportSection, RenderSection
+from foamfx.schema import (MAX_ACCEL, MAX_COORD, Accel3, Angles3, Finite, Frame, Length, Point3, Rate3, Size3,
+                           StrictModel as _Model, Time, Vec3, Velocity3, describe, read_toml)
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-FrameRange = Annotated[list[int], Field(min_length=2, max_length=2)]
+FrameRange = Annotated[list[Frame], Field(min_length=2, max_length=2)]  # [first, last], 0..999999
+#: An emitter's active frames: any non-negative numbers (the default runs "for ever").
+EmitFrames = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2, max_length=2)]
+Accel = Annotated[Finite, Field(ge=-MAX_ACCEL, le=MAX_ACCEL)]
 
 
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+def _nonzero(vector, key):
+    if not any(vector):
+        raise ValueError(f"{key}: must not be the zero vector")
+
+
+def _ordered_frames(frames, key="frames"):
+    if frames[1] < frames[0]:
+        raise ValueError(f"{key}: [{frames[0]}, {frames[1]}] ends before it starts")
 
 
 # -- shapes ---------------------------------------------------------------------------------------
 
 class BoxShape(_Model):
     shape: Literal["box"]
-    center: Vec3
-    size: Vec3
-    rotation: Vec3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
-
-    @model_validator(mode="after")
-    def _positive(self):
-        if min(self.size) <= 0:
-            raise ValueError("size: every component must be > 0")
-        return self
+    center: Point3
+    size: Size3  # m, every component > 0
+    rotation: Angles3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
 
 
 class SphereShape(_Model):
     shape: Literal["sphere"]
-    center: Vec3
-    radius: float = Field(gt=0)
+    center: Point3
+    radius: Length
 
 
 class CylinderShape(_Model):
     shape: Literal["cylinder"]
-    center: Vec3
-    radius: float = Field(gt=0)
-    height: float = Field(gt=0)
+    center: Point3
+    radius: Length
+    height: Length
     axis: Vec3 = [0.0, 1.0, 0.0]
+
+    @model_validator(mode="after")
+    def _axis(self):
+        _nonzero(self.axis, "axis")
+        return self
 
 
 class MeshShape(_Model):
     shape: Literal["mesh"]
     file: str  # OBJ / STL / PLY, relative to the scene file
-    translate: Vec3 = [0.0, 0.0, 0.0]
-    rotate: Vec3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
-    scale: float = Field(1.0, gt=0)
+    translate: Point3 = [0.0, 0.0, 0.0]
+    rotate: Angles3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
+    scale: Finite = Field(1.0, gt=0, le=1e4)
 
 
 Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, MeshShape], Field(discriminator="shape")]
@@ -74,12 +85,18 @@ VolumeShape = Annotated[Union[BoxShape, SphereShape, CylinderShape], Field(discr
 class Motion(_Model):
     """Rigid motion: translation plus rotation about a pivot (defaults to the shape centre)."""
 
-    linear_velocity: Vec3 = [0.0, 0.0, 0.0]  # m/s
-    angular_velocity: Vec3 = [0.0, 0.0, 0.0]  # rad/s, axis * rate
-    pivot: Optional[Vec3] = None  # m
-    ramp_time: float = Field(0.0, ge=0)  # s, speeds ramp from 0
-    start_time: float = 0.0  # s
-    end_time: Optional[float] = None  # s; None = never stops
+    linear_velocity: Velocity3 = [0.0, 0.0, 0.0]  # m/s
+    angular_velocity: Rate3 = [0.0, 0.0, 0.0]  # rad/s, axis * rate
+    pivot: Optional[Point3] = None  # m
+    ramp_time: Time = Field(0.0, ge=0)  # s, speeds ramp from 0
+    start_time: Time = 0.0  # s
+    end_time: Optional[Time] = None  # s; None = never stops
+
+    @model_validator(mode="after")
+    def _times(self):
+        if self.end_time is not None and self.end_time < self.start_time:
+            raise ValueError(f"end_time: {self.end_time:g} s is before start_time {self.start_time:g} s")
+        return self
 
 
 # -- sections -------------------------------------------------------------------------------------
@@ -87,46 +104,50 @@ class Motion(_Model):
 class SceneSection(_Model):
     name: str
     description: str = ""
-    fps: float = Field(24.0, gt=0)
+    fps: Finite = Field(24.0, ge=1e-9, le=1e6)
     frames: FrameRange = [1, 48]  # inclusive; the first frame is the initial state
-    seed: int = 0
+    seed: int = Field(0, ge=0)
 
     @model_validator(mode="after")
     def _order(self):
-        if self.frames[1] < self.frames[0]:
-            raise ValueError("frames: end before start")
+        _ordered_frames(self.frames)
         return self
 
 
 class DomainSection(_Model):
-    origin: Vec3 = [0.0, 0.0, 0.0]  # m
-    size: Vec3 = [1.0, 1.0, 1.0]  # m
-    resolution: int = Field(64, gt=0, le=2048)  # cells along the longest side
+    origin: Point3 = [0.0, 0.0, 0.0]  # m
+    size: Size3 = [1.0, 1.0, 1.0]  # m
+    resolution: int = Field(64, gt=0, le=2048)  # cells along the longest side (memory: foamfx/preflight.py)
     dim: Literal[2, 3] = 3
 
     @model_validator(mode="after")
-    def _positive(self):
-        if min(self.size[:2] if self.dim == 2 else self.size) <= 0:
-            raise ValueError("size: every component must be > 0")
+    def _inside(self):
+        for axis, (o, s) in enumerate(zip(self.origin, self.size)):
+            if abs(o + s) > MAX_COORD:
+                raise ValueError(f"size: origin + size reaches {o + s:g} m on axis {axis} "
+                                 f"(limit +-{MAX_COORD:g} m)")
         return self
 
 
 class PressureSection(_Model):
-    tolerance: float = Field(1e-6, gt=0, lt=1)  # max|residual| / max|rhs|
-    max_iterations: int = Field(500, gt=0)
+    # max|residual| / max|rhs|; below 1e-12 float64 round-off is larger than the target
+    tolerance: Finite = Field(1e-6, ge=1e-12, lt=1)
+    max_iterations: int = Field(500, gt=0, le=1_000_000)
     preconditioner: Literal["mic0", "jacobi"] = "mic0"
 
 
 class SolverSection(_Model):
     transfer: Literal["apic", "flip"] = "apic"
-    flip_ratio: float = Field(0.0, ge=0, le=1)  # share of FLIP's incremental update in the velocity
-    cfl: float = Field(5.0, gt=0)
-    min_substeps: int = Field(1, ge=1)
-    max_substeps: int = Field(12, ge=1)  # docs/solver.md, "max_substeps": the measurements behind 12
+    flip_ratio: Finite = Field(0.0, ge=0, le=1)  # share of FLIP's incremental update in the velocity
+    # cells a particle may cross per substep; velocities are extrapolated ceil(cfl) + 2 cells past
+    # the water, so a larger cfl costs memory and time for nothing
+    cfl: Finite = Field(5.0, gt=0, le=50)
+    min_substeps: int = Field(1, ge=1, le=10_000)
+    max_substeps: int = Field(12, ge=1, le=10_000)  # docs/solver.md, "max_substeps": the measurements behind 12
     particles_per_cell: Literal[8] = 8
-    seed_jitter: float = Field(0.3, ge=0, le=1)  # random offset, as a fraction of a cell octant
-    gravity: Vec3 = [0.0, -9.81, 0.0]  # m/s^2
-    density: float = Field(1000.0, gt=0)  # kg/m^3
+    seed_jitter: Finite = Field(0.3, ge=0, le=1)  # random offset, as a fraction of a cell octant
+    gravity: Accel3 = [0.0, -9.81, 0.0]  # m/s^2
+    density: Finite = Field(1000.0, gt=0, le=1e5)  # kg/m^3
     advection: Literal["rk2", "euler"] = "rk2"
     separation: bool = True  # spread particles packed into overfull cells (keeps volume)
     # restore the particle density each substep: "density" moves particles by a second
@@ -135,7 +156,7 @@ class SolverSection(_Model):
     pressure: PressureSection = PressureSection()
     # how often `foamfx sim` checkpoints (run settings: not part of the cache fingerprint)
     checkpoint_every: int = Field(10, ge=1)  # frames
-    checkpoint_seconds: float = Field(300.0, ge=0)  # wall-clock seconds since the last one; 0 = off
+    checkpoint_seconds: Finite = Field(300.0, ge=0)  # wall-clock seconds since the last one; 0 = off
 
     @model_validator(mode="after")
     def _substeps(self):
@@ -157,15 +178,15 @@ class AngularSection(_Model):
     enabled: bool = True
     source: Literal["torque", "apic"] = "torque"
     method: Literal["grid", "exact"] = "grid"
-    support: float = Field(2.0, gt=0)  # kernel support in cells (h = support * dx)
+    support: Finite = Field(2.0, gt=0, le=8)  # kernel support in cells (h = support * dx)
     # moment of inertia of a particle: "scaled" I = k m h^2 (omega independent of dx),
     # "paper" I = k m (the paper's Eq. 13, omega falls as dx^2)
     inertia: Literal["scaled", "paper"] = "scaled"
     # k; None: calibrated (scaled: 1/6 for grid, 2/11 for exact, 1/5 for exact in 2D; paper: 1/30 m^2)
-    inertia_factor: Optional[float] = Field(None, gt=0)
-    damping: float = Field(0.0, ge=0)  # 1/s
+    inertia_factor: Optional[Finite] = Field(None, gt=0, le=1e6)
+    damping: Finite = Field(0.0, ge=0, le=1e6)  # 1/s
     feedback: bool = False  # spin and flow exchange angular momentum (paper Fig. 5a)
-    feedback_rate: float = Field(10.0, ge=0)  # 1/s, how fast neighbours are turned toward their spin
+    feedback_rate: Finite = Field(10.0, ge=0, le=1e6)  # 1/s, how fast neighbours are turned toward their spin
 
     @model_validator(mode="after")
     def _inertia_and_feedback(self):
@@ -184,9 +205,9 @@ class FluidBlock(_Model):
     """Water present at the first frame."""
 
     volume: VolumeShape
-    velocity: Vec3 = [0.0, 0.0, 0.0]  # m/s
-    angular_velocity: Vec3 = [0.0, 0.0, 0.0]  # rad/s, rigid spin about the volume's centre
-    omega: Optional[Vec3] = None  # initial particle angular velocity (rad/s); default: none
+    velocity: Velocity3 = [0.0, 0.0, 0.0]  # m/s
+    angular_velocity: Rate3 = [0.0, 0.0, 0.0]  # rad/s, rigid spin about the volume's centre
+    omega: Optional[Rate3] = None  # initial particle angular velocity (rad/s); default: none
 
 
 class Emitter(_Model):
@@ -194,9 +215,14 @@ class Emitter(_Model):
 
     name: str = ""
     volume: VolumeShape
-    velocity: Vec3 = [0.0, 0.0, 0.0]  # m/s in the emitter's frame (rotates with it)
-    frames: FrameRange = [1, 1_000_000]  # inclusive
+    velocity: Velocity3 = [0.0, 0.0, 0.0]  # m/s in the emitter's frame (rotates with it)
+    frames: EmitFrames = [1, 1_000_000]  # inclusive
     motion: Optional[Motion] = None
+
+    @model_validator(mode="after")
+    def _order(self):
+        _ordered_frames(self.frames)
+        return self
 
 
 class Collider(_Model):
@@ -204,12 +230,12 @@ class Collider(_Model):
     solid: Shape
     motion: Optional[Motion] = None
     invert: bool = False  # solid outside the shape (a container)
-    friction: float = Field(0.0, ge=0, le=1)
+    friction: Finite = Field(0.0, ge=0, le=1)
 
 
 class GravityForce(_Model):
     type: Literal["uniform"]
-    acceleration: Vec3  # m/s^2, added to the solver's gravity
+    acceleration: Accel3  # m/s^2, added to the solver's gravity
 
 
 class TornadoForce(_Model):
@@ -221,19 +247,18 @@ class TornadoForce(_Model):
     """
 
     type: Literal["tornado"]
-    center: Vec3
+    center: Point3
     axis: Vec3 = [0.0, 1.0, 0.0]
-    radius: float = Field(gt=0)  # m, core radius
-    tangential: float = 0.0  # m/s^2, positive = counter-clockwise seen from +axis
-    inward: float = 0.0  # m/s^2 toward the axis
-    updraft: float = 0.0  # m/s^2 along the axis
-    start_time: float = 0.0  # s
-    ramp_time: float = Field(0.0, ge=0)  # s
+    radius: Length  # m, core radius
+    tangential: Accel = 0.0  # m/s^2, positive = counter-clockwise seen from +axis
+    inward: Accel = 0.0  # m/s^2 toward the axis
+    updraft: Accel = 0.0  # m/s^2 along the axis
+    start_time: Time = 0.0  # s
+    ramp_time: Time = Field(0.0, ge=0)  # s
 
     @model_validator(mode="after")
     def _axis(self):
-        if sum(a * a for a in self.axis) == 0.0:
-            raise ValueError("axis: must not be the zero vector")
+        _nonzero(self.axis, "axis")
         return self
 
 
@@ -243,36 +268,46 @@ Force = Annotated[Union[GravityForce, TornadoForce], Field(discriminator="type")
 class CameraKey(_Model):
     """One camera keyframe: any pose value given here replaces the camera's at ``frame``."""
 
-    frame: float
-    position: Optional[Vec3] = None  # m
-    look_at: Optional[Vec3] = None  # m
-    rotation: Optional[Vec3] = None  # Euler XYZ degrees
+    frame: Finite
+    position: Optional[Point3] = None  # m
+    look_at: Optional[Point3] = None  # m
+    rotation: Optional[Angles3] = None  # Euler XYZ degrees
     up: Optional[Vec3] = None
-    fov_deg: Optional[float] = Field(None, gt=0, lt=180)
-    focal_length: Optional[float] = Field(None, gt=0)  # mm
-    aperture: Optional[float] = Field(None, gt=0)  # mm, vertical
+    fov_deg: Optional[Finite] = Field(None, gt=0, lt=180)
+    focal_length: Optional[Length] = None  # mm
+    aperture: Optional[Length] = None  # mm, vertical
+
+    @model_validator(mode="after")
+    def _up(self):
+        if self.up is not None:
+            _nonzero(self.up, "up")
+        return self
 
 
 class Camera(_Model):
     """A pinhole camera (foamfx.camera): look_at or rotation, fov_deg or focal_length + aperture."""
 
     name: str
-    position: Vec3
-    look_at: Optional[Vec3] = None  # m; required unless rotation is given
-    rotation: Optional[Vec3] = None  # Euler XYZ degrees of a camera looking down its -z
+    position: Point3
+    look_at: Optional[Point3] = None  # m; required unless rotation is given
+    rotation: Optional[Angles3] = None  # Euler XYZ degrees of a camera looking down its -z
     up: Vec3 = [0.0, 1.0, 0.0]
-    fov_deg: float = Field(45.0, gt=0, lt=180)  # vertical
-    focal_length: Optional[float] = Field(None, gt=0)  # mm; with aperture, replaces fov_deg
-    aperture: Optional[float] = Field(None, gt=0)  # mm, vertical film aperture (default 24)
-    near: float = Field(0.01, gt=0)  # m
-    far: float = Field(1.0e4, gt=0)  # m
-    resolution: Optional[Annotated[list[int], Field(min_length=2, max_length=2)]] = None  # px
+    fov_deg: Finite = Field(45.0, gt=0, lt=180)  # vertical
+    focal_length: Optional[Length] = None  # mm; with aperture, replaces fov_deg
+    aperture: Optional[Length] = None  # mm, vertical film aperture (default 24)
+    near: Length = 0.01  # m
+    far: Finite = Field(1.0e4, gt=0, le=1e9)  # m
+    resolution: Optional[Annotated[list[Annotated[int, Field(le=16384)]],
+                                   Field(min_length=2, max_length=2)]] = None  # px
     keyframes: list[CameraKey] = []
 
     @model_validator(mode="after")
     def _orientation(self):
         if self.look_at is None and self.rotation is None:
             raise ValueError("look_at: required (or give rotation)")
+        if self.look_at is not None and self.rotation is None and self.look_at == self.position:
+            raise ValueError("look_at: is the camera position: the camera looks nowhere")
+        _nonzero(self.up, "up")
         if self.far <= self.near:
             raise ValueError("far: must be greater than near")
         if self.resolution is not None and min(self.resolution) < 1:
@@ -308,20 +343,15 @@ def deep_merge(base, override):
     return out
 
 
-def _describe(error):
-    loc = ".".join(str(p) for p in error["loc"] if not str(p).startswith(("BoxShape", "function-")))
-    kind = error["type"]
-    if kind == "extra_forbidden":
-        return loc, "unknown key"
-    if kind == "missing":
-        return loc, "required key is missing"
-    msg = error["msg"]
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
-    if kind in ("union_tag_invalid",):
-        msg = f"unknown kind {error['input'].get('shape') or error['input'].get('type')!r}" if isinstance(
-            error.get("input"), dict) else msg
-    return loc, msg
+_describe = describe  # the old name (foamfx.foam.settings imports it)
+
+
+def _validate(data, where, prefix=""):
+    try:
+        return Scene.model_validate(data)
+    except ValidationError as e:
+        loc, msg = describe(e.errors()[0])
+        raise SceneError(f"{where}: {prefix}{loc}: {msg}") from None
 
 
 class LoadedScene:
@@ -334,6 +364,11 @@ class LoadedScene:
         self.raw = raw  # the merged dict that was validated
         self.presets = tuple(presets)  # names of the file's [presets.NAME] tables
 
+    @property
+    def label(self):
+        """How messages name this scene: its file, and the preset if one was chosen."""
+        return f"{self.path}" + (f" [preset {self.preset}]" if self.preset else "")
+
     def resolve(self, relative):
         """A path from the scene file, relative to its folder."""
         p = Path(relative)
@@ -344,37 +379,35 @@ class LoadedScene:
 
 
 def load(path, preset=None):
-    """Read, merge ``preset`` and validate a scene file; :class:`SceneError` on any problem."""
+    """Read, merge ``preset`` and validate a scene file; :class:`SceneError` on any problem.
+
+    The base file is validated on its own, then merged with each of its
+    presets and validated again: every value of the file is checked, also
+    one that the chosen preset overrides.
+    """
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found") from None
-    except IsADirectoryError:
-        raise SceneError(f"{path}: is a directory, not a scene file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SceneError(f"{path}: not valid TOML ({e})") from None
+    raw = read_toml(path)
     presets = raw.pop("presets", {})
     if not isinstance(presets, dict):
         raise SceneError(f"{path}: presets: must be a table of [presets.NAME] tables")
-    merged = raw
-    if preset is not None:
-        if preset not in presets:
-            names = ", ".join(sorted(presets)) or "none"
-            raise SceneError(f"{path}: presets.{preset}: no such preset (available: {names})")
-        merged = deep_merge(raw, presets[preset])
-    where = f"{path}" + (f" [preset {preset}]" if preset else "")
-    try:
-        model = Scene.model_validate(merged)
-    except ValidationError as e:
-        loc, msg = _describe(e.errors()[0])
-        raise SceneError(f"{where}: {loc}: {msg}") from None
     for name, section in presets.items():
-        try:
-            Scene.model_validate(deep_merge(raw, section))
-        except ValidationError as e:
-            loc, msg = _describe(e.errors()[0])
-            raise SceneError(f"{path}: presets.{name}.{loc}: {msg}") from None
+        if not isinstance(section, dict):
+            raise SceneError(f"{path}: presets.{name}: must be a table ([presets.{name}]), "
+                             f"got {type(section).__name__}")
+    if preset is not None and preset not in presets:
+        names = ", ".join(sorted(presets)) or "none"
+        raise SceneError(f"{path}: presets.{preset}: no such preset (available: {names})")
+    try:
+        base = _validate(raw, path)
+        merged_presets = {name: deep_merge(raw, section) for name, section in presets.items()}
+    except RecursionError:
+        raise SceneError(f"{path}: tables nested too deeply") from None
+    merged = raw if preset is None else merged_presets[preset]
+    where = f"{path}" + (f" [preset {preset}]" if preset else "")
+    model = base if preset is None else _validate(merged, where)
+    for name, other in merged_presets.items():
+        if name != preset:
+            _validate(other, path, f"presets.{name}.")
     scene = LoadedScene(model, path, preset, merged, sorted(presets))
     for i, collider in enumerate(model.colliders):
         if isinstance(collider.solid, MeshShape) and not scene.resolve(collider.solid.file).is_file():

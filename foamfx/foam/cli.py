@@ -44,7 +44,7 @@ def _run(args):
     from foamfx.foam.run import run_foam
     from foamfx.frames import parse_frames
 
-    frames = parse_frames(args.frames) if args.frames else None
+    frames = parse_frames(args.frames)
     sets = list(args.sets) + ([f"foam.motion.alpha={args.alpha}"] if args.alpha is not None else [])
     summary = run_foam(args.scene, args.water, args.out, preset=args.preset, sets=sets, gamma=args.gamma,
                        beta=args.beta, auto=args.auto, mask=args.mask, camera=args.camera, maps=args.maps,

@@ -7,13 +7,11 @@ section (it is left out of the water cache's fingerprint), so changing foam
 settings never asks for a re-simulation.
 """
 
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+from foamfx.schema import StrictModel as _Model  # strict types, no unknown keys, finite floats
 
 
 # -- birth (paper §3.1) ---------------------------------------------------------------------------
@@ -30,7 +28,7 @@ class BirthSection(_Model):
     auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
     auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
     # emission (Weber number, methods.md §1.2)
-    rate: float = Field(1.0e5, ge=0)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
+    rate: float = Field(1.0e5, ge=0, le=1.0e9)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
     weber_min: float = Field(12.0, ge=0)  # Phi = 0 below (droplet break-up onset)
     weber_max: float = Field(600.0, gt=0)  # Phi = 1 above
     weber_length: float = Field(0.01, gt=0)  # m, the length L of We = rho |v|^2 L / sigma
@@ -118,10 +116,11 @@ class FoamSection(_Model):
     """``[foam]``: the projective space and the shared settings of the foam pass."""
 
     camera: Optional[str] = None  # a [[cameras]] name; default: the first camera
-    nodes: list[int] = Field([400, 300], min_length=2, max_length=2)  # N_x x N_y projective nodes
-    spacing: float = Field(2.0, gt=0)  # h, pixels between projective nodes (image = nodes * h)
+    # N_x x N_y projective nodes
+    nodes: list[Annotated[int, Field(ge=2, le=16384)]] = Field([400, 300], min_length=2, max_length=2)
+    spacing: float = Field(2.0, gt=0, le=1024)  # h, pixels between projective nodes (image = nodes * h)
     seed: int = Field(0, ge=0)
-    particle_radius: Optional[float] = Field(None, gt=0)  # m, foam splat radius; default half the water's
+    particle_radius: Optional[float] = Field(None, gt=0, le=1e5)  # m, foam splat radius; default half the water's
     birth: BirthSection = BirthSection()
     motion: MotionSection = MotionSection()
     dissolution: DissolutionSection = DissolutionSection()

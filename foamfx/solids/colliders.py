@@ -90,16 +90,20 @@ class Shape:
 
 
 class Box(Shape):
-    """Box of full ``size`` (3,) m centred at ``center``, rotated by Euler XYZ degrees."""
+    """Box of full ``size`` (3,) m centred at ``center``, rotated by Euler XYZ degrees.
+
+    ``key`` names the shape in error messages (the scene's dotted key, e.g.
+    ``fluids.0.volume``), as in every shape and motion below.
+    """
 
     kind = sdf_kernels.BOX
 
-    def __init__(self, center, size, rotation_deg=(0.0, 0.0, 0.0)):
-        self.translation = _vec3(center, "box.center")
-        self.size = _vec3(size, "box.size")
+    def __init__(self, center, size, rotation_deg=(0.0, 0.0, 0.0), key="box"):
+        self.translation = _vec3(center, f"{key}.center")
+        self.size = _vec3(size, f"{key}.size")
         if (self.size <= 0).any():
-            raise SceneError(f"box.size: must be positive, got {tuple(self.size)}")
-        self.rotation_deg = _vec3(rotation_deg, "box.rotation_deg")
+            raise SceneError(f"{key}.size: must be positive, got {tuple(self.size)}")
+        self.rotation_deg = _vec3(rotation_deg, f"{key}.rotation")
         self.rotation = euler_xyz_matrix(self.rotation_deg)
         self.grad_step = 1e-6 * max(1.0, self.size.max())
 
@@ -117,9 +121,9 @@ class Sphere(Shape):
 
     kind = sdf_kernels.SPHERE
 
-    def __init__(self, center, radius):
-        self.translation = _vec3(center, "sphere.center")
-        self.radius = _positive(radius, "sphere.radius")
+    def __init__(self, center, radius, key="sphere"):
+        self.translation = _vec3(center, f"{key}.center")
+        self.radius = _positive(radius, f"{key}.radius")
         self.grad_step = 1e-6 * max(1.0, self.radius)
 
     def params(self):
@@ -136,14 +140,14 @@ class Cylinder(Shape):
 
     kind = sdf_kernels.CYLINDER
 
-    def __init__(self, center, radius, height, axis=(0.0, 1.0, 0.0)):
-        self.translation = _vec3(center, "cylinder.center")
-        self.radius = _positive(radius, "cylinder.radius")
-        self.height = _positive(height, "cylinder.height")
-        a = _vec3(axis, "cylinder.axis")
+    def __init__(self, center, radius, height, axis=(0.0, 1.0, 0.0), key="cylinder"):
+        self.translation = _vec3(center, f"{key}.center")
+        self.radius = _positive(radius, f"{key}.radius")
+        self.height = _positive(height, f"{key}.height")
+        a = _vec3(axis, f"{key}.axis")
         norm = np.linalg.norm(a)
         if norm == 0.0:
-            raise SceneError("cylinder.axis: must not be zero")
+            raise SceneError(f"{key}.axis: must not be zero")
         self.axis = a / norm
         y = np.array([0.0, 1.0, 0.0])  # local axis; rotate it onto self.axis
         cross = np.cross(y, self.axis)
@@ -176,19 +180,20 @@ class Mesh(Shape):
     kind = sdf_kernels.MESH
 
     def __init__(self, path, translate=(0.0, 0.0, 0.0), rotate_deg=(0.0, 0.0, 0.0), scale=1.0,
-                 resolution=None, band_cells=4):
+                 resolution=None, band_cells=4, key=None):
         self.path = str(path)
-        self.translation = _vec3(translate, f"{path}: translate")
-        self.rotate_deg = _vec3(rotate_deg, f"{path}: rotate_deg")
+        key = key or f"{path}: mesh"
+        self.translation = _vec3(translate, f"{key}.translate")
+        self.rotate_deg = _vec3(rotate_deg, f"{key}.rotate")
         self.rotation = euler_xyz_matrix(self.rotate_deg)
-        self.scale = _positive(scale, f"{path}: scale")
+        self.scale = _positive(scale, f"{key}.scale")
         points, self.triangles = meshes.read_triangles(path)
         self.vertices = points * self.scale  # local frame = scaled file frame
         self.lo = self.vertices.min(axis=0)
         self.hi = self.vertices.max(axis=0)
         if resolution is None:
             resolution = max((self.hi - self.lo).max(), 1e-6) / 64.0
-        self.resolution = _positive(resolution, f"{path}: resolution")
+        self.resolution = _positive(resolution, f"{key}: SDF resolution")
         self.phi_grid, self.grid_origin = meshes.build_sdf_grid(
             self.vertices, self.triangles, self.resolution, int(band_cells), name=self.path)
         self.grad_step = 0.5 * self.resolution
@@ -214,28 +219,29 @@ class Motion:
     velocity. Speeds are zero before ``start_time`` and from ``end_time`` on
     (the body stays where it is), and ramp linearly from 0 to full over
     ``ramp_time`` s after ``start_time``. Positions use the exact integral of
-    the ramped speed, so they do not depend on the time step.
+    the ramped speed, so they do not depend on the time step. ``key`` names it in errors.
     """
 
     def __init__(self, linear_velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0), pivot=None,
-                 ramp_time=0.0, start_time=0.0, end_time=math.inf):
-        self.linear_velocity = _vec3(linear_velocity, "motion.linear_velocity")
-        self.angular_velocity = _vec3(angular_velocity, "motion.angular_velocity")
-        self.pivot = None if pivot is None else _vec3(pivot, "motion.pivot")
+                 ramp_time=0.0, start_time=0.0, end_time=math.inf, key="motion"):
+        self.key = key
+        self.linear_velocity = _vec3(linear_velocity, f"{key}.linear_velocity")
+        self.angular_velocity = _vec3(angular_velocity, f"{key}.angular_velocity")
+        self.pivot = None if pivot is None else _vec3(pivot, f"{key}.pivot")
         self.ramp_time = float(ramp_time)
         self.start_time = float(start_time)
         self.end_time = float(end_time)
         if not (self.ramp_time >= 0.0 and math.isfinite(self.ramp_time)):
-            raise SceneError(f"motion.ramp_time: must be >= 0 s, got {ramp_time!r}")
+            raise SceneError(f"{key}.ramp_time: must be >= 0 s, got {ramp_time!r}")
         if not (math.isfinite(self.start_time) and self.end_time >= self.start_time):
-            raise SceneError(f"motion.end_time: must be >= start_time ({start_time!r}), got {end_time!r}")
+            raise SceneError(f"{key}.end_time: must be >= start_time ({start_time!r}), got {end_time!r}")
 
     def with_pivot(self, default_pivot):
         """A copy whose pivot is ``default_pivot`` if none was given."""
         if self.pivot is not None:
             return self
         return Motion(self.linear_velocity, self.angular_velocity, default_pivot,
-                      self.ramp_time, self.start_time, self.end_time)
+                      self.ramp_time, self.start_time, self.end_time, key=self.key)
 
     @property
     def is_moving(self):
@@ -299,13 +305,13 @@ class Collider:
 
     def __init__(self, shape, motion=None, invert=False, friction=0.0, name=""):
         if not isinstance(shape, Shape):
-            raise SceneError(f"collider {name!r}: shape: not a shape ({type(shape).__name__})")
+            raise SceneError(f"{name or 'collider'}.solid: not a shape ({type(shape).__name__})")
         self.shape = shape
         self.motion = None if motion is None else motion.with_pivot(shape.center)
         self.invert = bool(invert)
         self.friction = float(friction)
         if not (self.friction >= 0.0 and math.isfinite(self.friction)):
-            raise SceneError(f"collider {name!r}: friction: must be >= 0, got {friction!r}")
+            raise SceneError(f"{name or 'collider'}.friction: must be >= 0, got {friction!r}")
         self.name = name
 
     @property

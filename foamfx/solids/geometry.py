@@ -6,31 +6,36 @@ from foamfx.scene import BoxShape, CylinderShape, MeshShape, SphereShape
 from foamfx.solids.colliders import Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere
 
 
-def make_shape(model, scene, dx):
-    """A solver shape from a scene shape table; meshes are resolved relative to the scene."""
+def make_shape(model, scene, dx, key="shape"):
+    """A solver shape from a scene shape table; meshes are resolved relative to the scene.
+
+    ``key`` is the table's dotted key (``colliders.0.solid``): errors name it.
+    """
     if isinstance(model, BoxShape):
-        return Box(model.center, model.size, model.rotation)
+        return Box(model.center, model.size, model.rotation, key=key)
     if isinstance(model, SphereShape):
-        return Sphere(model.center, model.radius)
+        return Sphere(model.center, model.radius, key=key)
     if isinstance(model, CylinderShape):
-        return Cylinder(model.center, model.radius, model.height, model.axis)
+        return Cylinder(model.center, model.radius, model.height, model.axis, key=key)
     if isinstance(model, MeshShape):
-        return Mesh(scene.resolve(model.file), model.translate, model.rotate, model.scale, resolution=dx)
+        return Mesh(scene.resolve(model.file), model.translate, model.rotate, model.scale, resolution=dx,
+                    key=key)
     raise TypeError(f"unknown shape {model!r}")
 
 
-def make_motion(model):
+def make_motion(model, key="motion"):
     if model is None:
         return None
     end = math.inf if model.end_time is None else model.end_time
     return Motion(model.linear_velocity, model.angular_velocity, model.pivot, model.ramp_time,
-                  model.start_time, end)
+                  model.start_time, end, key=key)
 
 
 def build_colliders(scene, grid):
     """The scene's ``[[colliders]]`` as a ColliderSet on ``grid``."""
     colliders = [
-        Collider(make_shape(c.solid, scene, grid.dx), make_motion(c.motion), invert=c.invert,
+        Collider(make_shape(c.solid, scene, grid.dx, key=f"colliders.{i}.solid"),
+                 make_motion(c.motion, key=f"colliders.{i}.motion"), invert=c.invert,
                  friction=c.friction, name=c.name or f"colliders.{i}")
         for i, c in enumerate(scene.model.colliders)
     ]

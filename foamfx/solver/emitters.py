@@ -8,6 +8,7 @@ at its velocity. With a motion the volume moves and its velocity turns with it
 
 import numpy as np
 
+from foamfx.errors import SceneError
 from foamfx.solids.colliders import Collider
 from foamfx.solids.geometry import make_motion, make_shape
 from foamfx.solver.seeding import cell_centers, cells_in_box, flat_index, samples_in_cells
@@ -40,24 +41,35 @@ def _keep_clear_of_solids(points, colliders, radius, t=0.0):
     return colliders.phi(points, t) > radius
 
 
-def seed_fluid_blocks(blocks, grid, colliders, rng, radius, first_id, inertia, jitter):
+def seed_fluid_blocks(blocks, grid, colliders, rng, radius, first_id, inertia, jitter, where="scene"):
     """Particles filling each ``[[fluids]]`` volume at t = 0 (outside solids).
 
     Cells are seeded in chunks so the temporaries stay small next to the
     particles themselves (a 128^3 dam break seeds 4 M particles). A block's
     ``omega`` sets L = inertia * omega (inertia: kg m^2, the angular stage's I).
+    A block that seeds no particle at all (outside the domain, thinner than
+    the seeding lattice, or entirely inside solids) is a SceneError naming
+    ``where`` (the scene file) and the block's key.
     """
     out = Particles.empty()
-    for block in blocks:
-        volume = Collider(make_shape(block.volume, None, grid.dx))
+    for i, block in enumerate(blocks):
+        key = f"fluids.{i}.volume"
+        volume = Collider(make_shape(block.volume, None, grid.dx, key=key))
         cells = cells_in_box(*_world_bounds(volume, 0.0), grid)
-        chunks = []
+        chunks, inside = [], 0
         for start in range(0, cells.shape[0], SEED_CHUNK_CELLS):
             x = samples_in_cells(cells[start:start + SEED_CHUNK_CELLS], grid, rng, jitter)
-            chunks.append(x[(volume.phi(x, 0.0) < 0.0) & _keep_clear_of_solids(x, colliders, radius)])
+            in_volume = volume.phi(x, 0.0) < 0.0
+            inside += int(in_volume.sum())
+            chunks.append(x[in_volume & _keep_clear_of_solids(x, colliders, radius)])
         del cells
         x = np.concatenate(chunks) if chunks else np.zeros((0, 3))
         del chunks
+        if inside == 0:
+            raise SceneError(f"{where}: {key}: holds no water: it lies outside the domain or is thinner "
+                             f"than the seeding spacing dx/2 = {0.5 * grid.dx:g} m")
+        if x.shape[0] == 0:
+            raise SceneError(f"{where}: {key}: holds no water: it lies entirely inside the colliders")
         p = _new_particles(x, 0.0, first_id + len(out))
         center = np.asarray(block.volume.center)
         p.v[...] = np.asarray(block.velocity)
@@ -76,8 +88,9 @@ class EmitterSet:
 
     def __init__(self, emitters, grid, colliders, fps, frame_start, radius, jitter):
         self.models = list(emitters)
-        self.volumes = [Collider(make_shape(e.volume, None, grid.dx), make_motion(e.motion))
-                        for e in self.models]
+        self.volumes = [Collider(make_shape(e.volume, None, grid.dx, key=f"emitters.{i}.volume"),
+                                 make_motion(e.motion, key=f"emitters.{i}.motion"))
+                        for i, e in enumerate(self.models)]
         self.grid = grid
         self.colliders = colliders
         self.fps = fps
@@ -87,6 +100,16 @@ class EmitterSet:
 
     def __len__(self):
         return len(self.models)
+
+    def check(self, where="scene"):
+        """SceneError if a still emitter covers no cell centre of the domain (it could never emit)."""
+        for i, volume in enumerate(self.volumes):
+            if volume.motion is not None and volume.motion.is_moving:
+                continue  # it may move into the domain
+            cells = cells_in_box(*_world_bounds(volume, 0.0), self.grid)
+            if not (volume.phi(cell_centers(cells, self.grid), 0.0) < 0.0).any():
+                raise SceneError(f"{where}: emitters.{i}.volume: covers no cell centre of the domain: it lies "
+                                 f"outside the domain or is smaller than a cell (dx = {self.grid.dx:g} m)")
 
     def frame_at(self, t):
         return self.frame_start + int(np.floor(t * self.fps + 1e-9))

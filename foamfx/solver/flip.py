@@ -193,11 +193,13 @@ class FlipSolver:
         """Seed the scene's fluid blocks at t = 0."""
         from foamfx.solver.angular import scene_inertia
 
+        where = getattr(self.scene, "label", "scene")
+        self.emitters.check(where)
         new = seed_fluid_blocks(self.scene.model.fluids, self.grid, self.colliders, self.rng,
                                 self.particle_radius, self.next_id,
                                 inertia=scene_inertia(self.scene.model.angular, self.grid.dx,
                                                       self.particle_mass, self.planar),
-                                jitter=self.params.seed_jitter)
+                                jitter=self.params.seed_jitter, where=where)
         self.next_id += len(new)
         new.v_frame[...] = new.v
         self.particles.append(new)

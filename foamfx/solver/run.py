@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 from foamfx import __version__
 from foamfx import cache as cache_io
+from foamfx import preflight
 from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
 from foamfx.errors import CacheError, NumericalError, SceneError
@@ -127,6 +128,8 @@ def _resume_frame(water_dir, scene):
     if not (water_dir / cache_io.MANIFEST).exists():
         return None
     existing = cache_io.open(water_dir)
+    if not existing.frames:
+        return None  # a run that stopped before its first frame: nothing to keep, start afresh
     if existing.manifest.get("fingerprint") != fingerprint(scene):
         raise SceneError(f"{water_dir}: holds a cache of a different scene or parameters "
                          f"(was {existing.manifest.get('scene', {}).get('name')!r}); "
@@ -245,10 +248,13 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
         raise CacheError(f"{out}: --out exists and is not a directory")
     if force:
         _clear(water_dir)
+    first, last = scene.model.scene.frames
+    written = len(list(water_dir.glob("frame_*.npz"))) if water_dir.is_dir() else 0
+    for line in preflight.check(scene, out, frames_left=max(1, last - first + 1 - written), force=force):
+        print(f"foamfx sim: warning: {line}", file=sys.stderr)
     solver = FlipSolver(scene)
     writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)  # cleans its temporaries
     checkpoint.clean(water_dir)
-    first, last = scene.model.scene.frames
     resume = _resume_frame(water_dir, scene)
     sync = BackgroundSync()
     try:
@@ -268,8 +274,8 @@ def _run(scene, solver, writer, water_dir, sync, resume, quiet, strict, schedule
     snapshot = FrameSnapshot(writer.attributes)
     if resume is None:
         failures = FailureLog()
+        solver.initialize()  # seeding can refuse the scene: no manifest is written before it succeeds
         writer.write_manifest(build_manifest(scene, solver, failures))
-        solver.initialize()
         snapshot.handed_over(writer.write_frame(first, snapshot.take(solver), frame_meta(solver, None, 0.0),
                                                 sync=sync))
         if first == last:
