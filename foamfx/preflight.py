@@ -30,25 +30,33 @@ import numpy as np
 
 from foamfx.cache import WATER_ATTRIBUTES
 from foamfx.errors import FoamfxError, SceneError
+from foamfx.solver.checkpoint import KEEP
+from foamfx.solver.state import Particles
 
 #: Peak resident bytes the solver adds per grid cell and per particle (angular
-#: stage on, write path included), fitted by ``python -m benchmarks preflight``.
-BYTES_PER_CELL = 330
-BYTES_PER_PARTICLE = 330
-#: What the process holds before the solver allocates (numba, numpy, the
-#: kernels), measured by the same benchmark.
-BASE_BYTES = 400 << 20
-#: A frame file stores the float32 / int64 cache attributes (uncompressed .npz).
+#: stage on, frames and checkpoints written), fitted by ``python -m benchmarks
+#: preflight`` over 8 runs (40^3-72^3 cells, 19 k-1.2 M particles; two fits
+#: gave 144 and 152 B per cell, 303 B per particle both times, residuals < 1 MiB).
+BYTES_PER_CELL = 150
+BYTES_PER_PARTICLE = 305
+#: What the warmed-up process holds before the solver allocates (numba, numpy,
+#: the kernels): 173 MiB in those runs.
+BASE_BYTES = 180 << 20
+#: A frame file stores the cache attributes as they are (uncompressed .npz).
 DISK_BYTES_PER_PARTICLE = sum(a.components * np.dtype(a.dtype).itemsize for a in WATER_ATTRIBUTES.values())
-#: A checkpoint: the full-precision state (foamfx.solver.checkpoint: ~84 B a particle);
-#: KEEP of them stay and one more is written before the oldest goes.
-CHECKPOINT_BYTES_PER_PARTICLE = 84
-CHECKPOINTS_ON_DISK = 3
+#: A checkpoint stores every particle array at the solver's precision, and the pressure.
+CHECKPOINT_BYTES_PER_PARTICLE = sum(np.dtype(Particles.DTYPES[name]).itemsize * math.prod(trailing)
+                                    for name, trailing in Particles.TRAILING.items())
+CHECKPOINT_BYTES_PER_CELL = 8
+#: foamfx.solver.checkpoint keeps KEEP of them, and writes the next before the oldest goes.
+CHECKPOINTS_ON_DISK = KEEP + 1
 #: Seeding: 2 x 2 x 2 particles per cell.
 PARTICLES_PER_CELL = 8
 #: A scene is dubious when its water can cross this many times more cells per frame
-#: than cfl * max_substeps allow.
-SPEED_WARNING_FACTOR = 4.0
+#: than cfl * max_substeps allow (the speed is an upper bound: free fall over the
+#: domain's diagonal plus the fastest source). A frame that merely needs a few more
+#: substeps than allowed is the solver's own per-frame warning.
+SPEED_WARNING_FACTOR = 10.0
 
 
 class Estimate:
@@ -59,8 +67,8 @@ class Estimate:
         self.particles = int(particles)
         self.frames = int(frames)
         self.memory = BASE_BYTES + self.cells * BYTES_PER_CELL + self.particles * BYTES_PER_PARTICLE
-        self.disk = self.particles * (self.frames * DISK_BYTES_PER_PARTICLE
-                                      + CHECKPOINTS_ON_DISK * CHECKPOINT_BYTES_PER_PARTICLE)
+        self.checkpoint = self.particles * CHECKPOINT_BYTES_PER_PARTICLE + self.cells * CHECKPOINT_BYTES_PER_CELL
+        self.disk = self.particles * self.frames * DISK_BYTES_PER_PARTICLE + CHECKPOINTS_ON_DISK * self.checkpoint
 
 
 def grid_shape(domain):
@@ -196,6 +204,6 @@ def check(scene, out, frames_left=None, force=False):
         raise FoamfxError(
             f"{scene.label}: scene.frames: the cache needs about {_gib(need.disk)} of disk "
             f"({need.frames} frames x {need.particles:,} particles x {DISK_BYTES_PER_PARTICLE} B + "
-            f"{CHECKPOINTS_ON_DISK} checkpoints), {Path(out)} has {_gib(free)} free; "
+            f"{CHECKPOINTS_ON_DISK} checkpoints x {_gib(need.checkpoint)}), {Path(out)} has {_gib(free)} free; "
             "free some space, simulate fewer frames or use --force")
     return warnings

@@ -1,0 +1,124 @@
+"""Pre-flight (issue 14 item 2): memory and disk estimated before anything is allocated.
+
+The byte counts come from measurement (``python -m benchmarks preflight``);
+these tests check that the estimates match what a real run stores, bounded
+from both sides, and that a run that cannot fit is refused in one line
+naming what it needs and what the machine has.
+"""
+
+import os
+import shutil
+import time
+
+import pytest
+
+from foamfx import cache, preflight
+from foamfx.cli import main
+from foamfx.scene import load
+
+SCENE = """\
+[scene]
+name = "preflight"
+frames = [1, 2]
+
+[domain]
+resolution = {resolution}
+
+[angular]
+enabled = false
+
+[[fluids]]
+volume = {volume}
+"""
+BOX = '{ shape = "box", center = [0.5, 0.25, 0.5], size = [1.0, 0.5, 1.0] }'
+SPHERE = '{ shape = "sphere", center = [0.5, 0.5, 0.5], radius = 0.3 }'
+
+
+def scene_file(tmp_path, resolution=8, volume=BOX, extra="", name="scene.toml"):
+    path = tmp_path / name
+    path.write_text(SCENE.format(resolution=resolution, volume=volume) + extra)
+    return path
+
+
+def run_cli(capsys, *args):
+    status = main([str(a) for a in args])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return status, err.strip().splitlines()
+
+
+def test_resolution_2048_is_refused_before_allocating(tmp_path, capsys):
+    scene = scene_file(tmp_path, resolution=2048)
+    started = time.perf_counter()
+    status, lines = run_cli(capsys, "sim", scene, "--out", tmp_path / "out", "--quiet")
+    assert time.perf_counter() - started < 10.0  # refused, not a 64 GiB numpy allocation
+    assert status == 2 and len(lines) == 1, lines
+    line = lines[0]
+    assert str(scene) in line and "domain.resolution" in line and "memory" in line
+    need = preflight.estimate(load(scene))
+    assert need.cells == 2048 ** 3
+    available, total = preflight.available_memory()
+    assert f"{need.memory / 2**30:.3g} GiB" in line and f"{available / 2**30:.3g} GiB" in line
+    assert need.memory > total  # more than the whole machine, not only more than is free now
+    assert not (tmp_path / "out").exists()
+    # run refuses it the same way
+    status, lines = run_cli(capsys, "run", scene, "--out", tmp_path / "out", "--quiet")
+    assert status == 2 and len(lines) == 1 and "memory" in lines[0], lines
+
+
+def test_force_skips_the_memory_and_disk_checks_but_not_the_scene_checks(tmp_path):
+    huge = load(scene_file(tmp_path, resolution=2048))
+    with pytest.raises(Exception, match="memory"):
+        preflight.check(huge, tmp_path / "out")
+    assert preflight.check(huge, tmp_path / "out", force=True) == []
+    empty = tmp_path / "empty.toml"
+    empty.write_text('[scene]\nname = "empty"\n')
+    with pytest.raises(Exception, match="no water to simulate"):
+        preflight.check(load(empty), tmp_path / "out", force=True)
+
+
+def test_a_cache_larger_than_the_free_disk_is_refused(tmp_path, capsys):
+    scene = scene_file(tmp_path, resolution=64, extra="", name="long.toml")
+    scene.write_text(scene.read_text().replace("frames = [1, 2]", "frames = [0, 999999]"))
+    need = preflight.estimate(load(scene))
+    free = preflight.free_disk(tmp_path)
+    assert need.disk > free and need.memory < preflight.available_memory()[0]
+    status, lines = run_cli(capsys, "sim", scene, "--out", tmp_path / "out", "--quiet")
+    assert status == 2 and len(lines) == 1, lines
+    assert "scene.frames" in lines[0] and "disk" in lines[0] and f"{free / 2**30:.3g} GiB free" in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("volume, resolution", [(BOX, 8), (BOX, 16), (SPHERE, 16), (SPHERE, 24)])
+def test_particle_and_disk_estimates_match_a_real_run(tmp_path, capsys, volume, resolution):
+    scene = scene_file(tmp_path, resolution=resolution, volume=volume)
+    need = preflight.estimate(load(scene))
+    status, _ = run_cli(capsys, "sim", scene, "--out", tmp_path / "out", "--quiet")
+    assert status == 0
+    water = cache.open(tmp_path / "out" / "water")
+    seeded = len(water[1]["id"])
+    # a box on cell faces seeds exactly; a sphere to within its staircase
+    assert 0.85 * seeded <= need.particles <= 1.15 * seeded, (need.particles, seeded)
+    frame_bytes = water.path(1).stat().st_size
+    assert seeded * preflight.DISK_BYTES_PER_PARTICLE < frame_bytes < 1.05 * seeded * preflight.DISK_BYTES_PER_PARTICLE + 4096
+    checkpoints = list((tmp_path / "out" / "water" / "checkpoints").glob("state_*.npz"))
+    size = checkpoints[-1].stat().st_size
+    assert need.checkpoint * 0.95 < size < need.checkpoint * 1.05 + 8192, (size, need.checkpoint)
+
+
+def test_the_estimate_grows_with_cells_and_particles():
+    one = preflight.Estimate(cells=100, particles=0, frames=1)
+    assert preflight.Estimate(cells=1100, particles=0, frames=1).memory - one.memory == 1000 * preflight.BYTES_PER_CELL
+    assert preflight.Estimate(cells=100, particles=10, frames=1).memory - one.memory == \
+        10 * preflight.BYTES_PER_PARTICLE
+    five = preflight.Estimate(cells=100, particles=10, frames=5)
+    assert five.disk - preflight.Estimate(cells=100, particles=10, frames=1).disk == \
+        4 * 10 * preflight.DISK_BYTES_PER_PARTICLE
+
+
+def test_machine_figures_are_real():
+    available, total = preflight.available_memory()
+    assert 0 < available <= total
+    assert total == os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    # a folder still to be made is on the file system of its nearest existing ancestor
+    assert preflight.free_disk("/nonexistent/deeper/still") == pytest.approx(shutil.disk_usage("/").free, rel=0.01)
