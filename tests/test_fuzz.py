@@ -160,7 +160,10 @@ def mutate(scene, path, how, value):
         del parent[key]
     elif how == "add_key":
         target = parent[key] if isinstance(parent[key], dict) else parent
-        target[f"extra_{len(path)}"] = value
+        if isinstance(target, list):
+            target.append(value)  # an extra element: a list of the wrong length
+        else:
+            target[f"extra_{len(path)}"] = value
     elif how == "table":
         parent[key] = {"nested": {"deeper": value}}
     elif how == "preset":  # the same replacement, hidden in a preset the run chooses
@@ -213,7 +216,8 @@ def test_mutated_scenes_exit_cleanly(capsys, path, how, value):
         assert_clean(status, lines, tmp)
         if status == 0:  # what a successful run leaves reads back
             water = cache.open(out / "water")
-            assert list(water.frames) == [1, 2]
+            m = water.manifest
+            assert list(water.frames) == list(range(m["frame_start"], m["frame_end"] + 1))
             for frame in water.frames:
                 assert np.isfinite(water[frame]["position"]).all()
 
