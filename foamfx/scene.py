@@ -305,9 +305,15 @@ class Camera(_Model):
     def _orientation(self):
         if self.look_at is None and self.rotation is None:
             raise ValueError("look_at: required (or give rotation)")
-        if self.look_at is not None and self.rotation is None and self.look_at == self.position:
-            raise ValueError("look_at: is the camera position: the camera looks nowhere")
         _nonzero(self.up, "up")
+        if self.look_at is not None and self.rotation is None:
+            f = [a - b for a, b in zip(self.look_at, self.position)]
+            if not any(f):
+                raise ValueError("look_at: is the camera position: the camera looks nowhere")
+            u = self.up
+            side = (f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0])
+            if sum(c * c for c in side) <= 1e-24 * sum(c * c for c in f) * sum(c * c for c in u):
+                raise ValueError("up: is parallel to the view direction (look_at - position)")
         if self.far <= self.near:
             raise ValueError("far: must be greater than near")
         if self.resolution is not None and min(self.resolution) < 1:

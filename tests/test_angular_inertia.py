@@ -168,8 +168,8 @@ def test_schema_defaults_and_floors():
 def test_scene_file_errors_name_the_key(tmp_path):
     from foamfx.scene import load
 
-    bad = {"inertia = \"sphere\"": "angular.inertia", "inertia_factor = 1e-9": "angular: inertia_factor",
-           'source = "apic"\nfeedback = true': "angular: feedback: needs source"}
+    bad = {"inertia = \"sphere\"": "angular.inertia", "inertia_factor = 1e-9": "angular.inertia_factor",
+           'source = "apic"\nfeedback = true': "angular.feedback: needs source"}
     for body, where in bad.items():
         path = tmp_path / "s.toml"
         path.write_text(f'[scene]\nname = "s"\n[angular]\n{body}\n')

@@ -200,7 +200,7 @@ def test_a_black_mask_births_nothing(shot, tmp_path, capsys):
     (["--set", "foam.birth.gama=2"], r"--set foam\.birth\.gama=2: foam\.birth\.gama: unknown key"),
     (["--set", "foam.birth.gamma=fast"], r"--set foam\.birth\.gamma=fast: foam\.birth\.gamma: "),
     (["--set", "domain.resolution=8"], r"--set domain\.resolution=8: domain\.resolution: only foam\.\* keys"),
-    (["--set", "foam.birth.weber_max=1"], r"foam\.birth: weber_max: must be greater than weber_min"),
+    (["--set", "foam.birth.weber_max=1"], r"foam\.birth\.weber_max: must be greater than weber_min"),
     (["--gamma", "-1"], r"--gamma -1\.0: foam\.birth\.gamma: "),
     (["--mask", "MISSING"], r"--mask: .*missing\.png: mask file not found"),
     (["--mask", "NOTPNG"], r"--mask: .*run_out\.toml: not a readable image"),

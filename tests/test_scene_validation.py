@@ -184,6 +184,8 @@ def test_empty_and_out_of_range_options(tmp_path, capsys, command, args, needle)
                   "motion = { start_time = 2.0, end_time = 1.0 }\n[angular]", "colliders.0.motion.end_time"),
     ("[angular]", '[[forces]]\ntype = "tornado"\ncenter = [0.5, 0.5, 0.5]\nradius = 0.1\naxis = [0.0, 0.0, 0.0]'
                   "\n[angular]", "forces.0.axis"),
+    ("look_at = [0.5, 0.3, 0.5]", "look_at = [0.5, 0.6, 2.5]", "cameras.0.look_at"),
+    ("look_at = [0.5, 0.3, 0.5]", "look_at = [0.5, 3.0, 2.5]", "cameras.0.up"),
 ])
 def test_geometry_messages_name_the_dotted_key(tmp_path, capsys, old, new, key):
     line = assert_refused(capsys, write(tmp_path, edit(old, new)), key)
