@@ -214,12 +214,18 @@ def test_mutated_scenes_exit_cleanly(capsys, path, how, value):
         preset = ["--preset", "p"] if "presets" in scene else []
         status, lines = run_main(capsys, ["sim", file, "--out", out, "--quiet", *preset])
         assert_clean(status, lines, tmp)
-        if status == 0:  # what a successful run leaves reads back
-            water = cache.open(out / "water")
-            m = water.manifest
-            assert list(water.frames) == list(range(m["frame_start"], m["frame_end"] + 1))
-            for frame in water.frames:
-                assert np.isfinite(water[frame]["position"]).all()
+        water = out / "water"
+        if status == 0:  # what a successful run leaves reads back, every frame of it
+            c = cache.open(water)
+            m = c.manifest
+            assert list(c.frames) == list(range(m["frame_start"], m["frame_end"] + 1))
+            for frame in c.frames:
+                assert np.isfinite(c[frame]["position"]).all()
+        elif (water / cache.MANIFEST).exists():  # a run stopped later keeps only complete files
+            c = cache.open(water)
+            assert len(c.frames) >= 1  # no manifest without a frame (it would block the corrected rerun)
+            for frame in c.frames:
+                assert c[frame]["position"].shape[1] == 3
 
 
 def test_the_unmutated_fuzz_scene_runs(tmp_path, capsys):
