@@ -281,3 +281,10 @@ def test_every_shipped_scene_passes_the_door():
     assert len(scenes) >= 8
     for path in scenes:
         assert np.isfinite(load(path).model.scene.fps)
+
+
+def test_a_mesh_too_large_for_its_sdf_grid_names_the_scene_and_key(tmp_path, capsys):
+    (tmp_path / "m.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    text = edit("[angular]", '[[colliders]]\nsolid = { shape = "mesh", file = "m.obj", scale = 1e4 }\n[angular]')
+    line = assert_refused(capsys, write(tmp_path, text), "colliders.0.solid")
+    assert "m.obj" in line and "SDF grid" in line

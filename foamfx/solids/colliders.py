@@ -195,7 +195,8 @@ class Mesh(Shape):
             resolution = max((self.hi - self.lo).max(), 1e-6) / 64.0
         self.resolution = _positive(resolution, f"{key}: SDF resolution")
         self.phi_grid, self.grid_origin = meshes.build_sdf_grid(
-            self.vertices, self.triangles, self.resolution, int(band_cells), name=self.path)
+            self.vertices, self.triangles, self.resolution, int(band_cells),
+            name=self.path if key.startswith(str(path)) else f"{key} ({self.path})")
         self.grad_step = 0.5 * self.resolution
 
     def params(self):

@@ -2,6 +2,7 @@
 
 import math
 
+from foamfx.errors import SceneError
 from foamfx.scene import BoxShape, CylinderShape, MeshShape, SphereShape
 from foamfx.solids.colliders import Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere
 
@@ -32,11 +33,20 @@ def make_motion(model, key="motion"):
 
 
 def build_colliders(scene, grid):
-    """The scene's ``[[colliders]]`` as a ColliderSet on ``grid``."""
-    colliders = [
-        Collider(make_shape(c.solid, scene, grid.dx, key=f"colliders.{i}.solid"),
-                 make_motion(c.motion, key=f"colliders.{i}.motion"), invert=c.invert,
-                 friction=c.friction, name=c.name or f"colliders.{i}")
-        for i, c in enumerate(scene.model.colliders)
-    ]
+    """The scene's ``[[colliders]]`` as a ColliderSet on ``grid``.
+
+    A geometry error (named by its dotted key) is prefixed with the scene file.
+    """
+    try:
+        colliders = [
+            Collider(make_shape(c.solid, scene, grid.dx, key=f"colliders.{i}.solid"),
+                     make_motion(c.motion, key=f"colliders.{i}.motion"), invert=c.invert,
+                     friction=c.friction, name=c.name or f"colliders.{i}")
+            for i, c in enumerate(scene.model.colliders)
+        ]
+    except SceneError as e:
+        if not str(e).startswith("colliders."):
+            raise  # a mesh file's own error names that file
+        label = getattr(scene, "label", None) or getattr(scene, "path", "scene")
+        raise SceneError(f"{label}: {e}") from None
     return ColliderSet(colliders, grid)
