@@ -54,7 +54,7 @@ def build_parser():
 
 #: Options whose empty value is a mistake: ``--out ''`` would write into the working folder
 #: (argparse's Path('') is '.') and ``--frames ''`` would silently mean every frame.
-NON_EMPTY_OPTIONS = ("--out", "--frames")
+NON_EMPTY_OPTIONS = {"--out": "a folder", "--frames": "A:B, A:, :B or N"}
 
 
 def _refuse_empty(argv):
@@ -63,7 +63,7 @@ def _refuse_empty(argv):
         name, eq, value = arg.partition("=")
         if name in NON_EMPTY_OPTIONS and ((eq and not value.strip()) or
                                           (not eq and i + 1 < len(argv) and not argv[i + 1].strip())):
-            raise FoamfxError(f"{name}: empty value (give a folder or a frame range)")
+            raise FoamfxError(f"{name}: empty value (give {NON_EMPTY_OPTIONS[name]})")
 
 
 def main(argv=None):
