@@ -11,9 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from foamfx.atomic import remove_stale_temporaries
+from foamfx.cli_common import shot_root
 from foamfx.errors import FoamfxError
 from foamfx.exporters import layout
 from foamfx.frames import parse_frames, select_frames
+from foamfx.lock import locks_output
 
 
 @dataclass
@@ -45,6 +47,7 @@ def _targets(out_dir, frame, kinds, usd, vdb, point_formats):
     return targets
 
 
+@locks_output(lambda a: shot_root(a["out_dir"]), "export", create=False)
 def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
            voxel_size=None, half=True, force=False, quiet=True):
     """Export the water and foam caches in ``out_dir``.

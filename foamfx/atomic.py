@@ -9,6 +9,7 @@ import contextlib
 import itertools
 import os
 import queue
+import re
 import threading
 from pathlib import Path
 
@@ -140,13 +141,39 @@ def write_text(path, text):
         f.write(text)
 
 
+#: The writer's pid in a temporary's name: ``.NAME.PID.tmpSUFFIX`` or ``.NAME.PID-SERIAL.tmpSUFFIX``.
+_TEMPORARY_PID = re.compile(r"\.(\d+)(?:-\d+)?\.tmp[^.]*(?:\.[^.]+)?$")
+
+
+def _writer_alive(name):
+    """Whether the process that named temporary ``name`` may still be writing it."""
+    m = _TEMPORARY_PID.search(name)
+    if m is None or int(m.group(1)) == os.getpid():  # ours: a run starting here has none in flight
+        return False
+    try:
+        os.kill(int(m.group(1)), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # a live process of another user (or a name we cannot judge): leave it
+    return True
+
+
 def remove_stale_temporaries(folder):
-    """Delete temporaries left by a killed writer in ``folder`` (not recursive)."""
+    """Delete temporaries left by a killed writer in ``folder`` (not recursive).
+
+    A temporary whose writer (the pid in its name) is still alive is left
+    alone: it may be a live run's file in progress. Output folders are also
+    locked for the run (foamfx.lock), so this only matters for a folder
+    written without the lock.
+    """
     folder = Path(folder)
     if not folder.is_dir():
         return 0
     count = 0
     for p in folder.glob(".*.tmp*"):
+        if _writer_alive(p.name):
+            continue
         with contextlib.suppress(OSError):
             p.unlink()
             count += 1
@@ -154,9 +181,9 @@ def remove_stale_temporaries(folder):
 
 
 def _fsync_file(path):
-    with contextlib.suppress(OSError):
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+    """fsync a written file: a full disk or an I/O error that only shows now raises (OSError)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

@@ -42,6 +42,7 @@ from foamfx.foam.settings import load_settings
 from foamfx.foam.state import FoamParticles
 from foamfx.foam.water import WaterFrame
 from foamfx.frames import select_frames
+from foamfx.lock import locks_output
 
 
 def _dissolution_stage(foam, water_prev, water, ctx, rng):
@@ -179,6 +180,7 @@ def _summary_row(diag, born):
             "speed_ratio_max": (diag.get("speed_ratio") or {}).get("max")}
 
 
+@locks_output("out", "foam")
 def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=None, auto=None, mask=None,
              camera=None, maps=False, frames=None, force=False, quiet=False, stages=None):
     """Run (or resume) a foam pass; returns a summary dict. See the module docstring."""

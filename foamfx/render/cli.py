@@ -11,6 +11,7 @@ from pathlib import Path
 from foamfx.cache import open_shot
 from foamfx.errors import FoamfxError
 from foamfx.frames import parse_frames, select_frames
+from foamfx.lock import locks_output
 
 PNG_PATTERN = "frame_{:06d}.png"
 VIDEO_NAME = "preview.mp4"
@@ -77,6 +78,7 @@ def _label(path):
     return path.parent.name if path.name in ("water", "foam") else path.name
 
 
+@locks_output(lambda a: a["args"].out, "render")
 def run(args):
     from tqdm import tqdm
 

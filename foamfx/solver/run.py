@@ -34,6 +34,7 @@ from foamfx import cache as cache_io
 from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
 from foamfx.frames import parse_frames as parse_frame_range
+from foamfx.lock import locks_output
 from foamfx.errors import CacheError, NumericalError, SceneError
 from foamfx.scene import LoadedScene, Scene, deep_merge, load
 from foamfx.solver import checkpoint
@@ -220,6 +221,7 @@ def _interval(name, value, default, minimum):
     return value
 
 
+@locks_output("out", "sim")
 def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, strict=False,
              checkpoint_every=None, checkpoint_seconds=None):
     """Run (or resume) a simulation; returns a summary dict.
