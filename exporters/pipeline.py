@@ -14,6 +14,7 @@ from foamfx.atomic import remove_stale_temporaries
 from foamfx.cli_common import shot_root
 from foamfx.errors import FoamfxError
 from foamfx.exporters import layout
+from foamfx.exporters.filecheck import is_whole
 from foamfx.frames import parse_frames, select_frames
 from foamfx.lock import locks_output
 
@@ -87,7 +88,7 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
     if not selected:
         have = f"{available[0]}..{available[-1]}" if available else "none"
         raise FoamfxError(f"{out_dir}: no cache frames in --frames {frames} (frames: {have})")
-    for sub in ("usd/frames", "vdb", "ply", "vtu"):
+    for sub in ("usd", "usd/frames", "vdb", "ply", "vtu"):
         remove_stale_temporaries(out_dir / sub)
 
     report = ExportReport(frames=selected)
@@ -99,7 +100,7 @@ def export(out_dir, *, usd=True, vdb=True, ply=False, vtu=False, points=False, f
             targets = _targets(out_dir, frame, kinds, usd, vdb, point_formats)
             todo = []
             for target in targets:
-                if force or not target[1].exists():
+                if force or not is_whole(target[1]):  # a short file left by a full disk is redone
                     todo.append(target)
                 else:
                     report._add(target[0], False)

@@ -14,6 +14,7 @@ Attribute names are the cache's own (``angular_momentum``, ``foam_type``).
 import numpy as np
 
 from foamfx.atomic import atomic_path
+from foamfx.exporters.filecheck import require_whole
 
 _AXES = ("x", "y", "z")
 
@@ -57,6 +58,6 @@ def write_point_cloud(path, pset, fmt):
         kwargs = {"binary": True}
     else:
         raise ValueError(f"point cloud format {fmt!r}: expected 'ply' or 'vtu'")
-    with atomic_path(path) as tmp:
+    with atomic_path(path, check=require_whole) as tmp:
         meshio.write(str(tmp), mesh, file_format="ply" if fmt == "ply" else "vtu", **kwargs)
     return path

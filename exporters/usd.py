@@ -22,6 +22,7 @@ import numpy as np
 from foamfx import __version__
 from foamfx.atomic import atomic_path
 from foamfx.exporters import raster
+from foamfx.exporters.filecheck import require_whole
 from foamfx.exporters.layout import STEM, timed
 
 #: Cache attributes with a dedicated schema property (everything else is a primvar).
@@ -264,7 +265,7 @@ def write_frame_layer(path, frame, sets, settings, points=False, timings=None):
             if points:
                 write_points(stage, f"{ROOT_PATH}/{pset.kind}Points", pset, time, vt)
             del vt
-    with timed(timings, "save"), atomic_path(path) as tmp:
+    with timed(timings, "save"), atomic_path(path, check=require_whole) as tmp:
         stage.GetRootLayer().Export(str(tmp))
     with timed(timings, "free"):
         del stage

@@ -31,6 +31,7 @@ import numpy as np
 
 from foamfx.errors import FoamfxError
 from foamfx.exporters.layout import ROOT_NAME, STEM, USD_FRAME_PATTERN, VDB_FRAME_PATTERN, list_frames
+from foamfx.exporters.filecheck import usd_problem, vdb_problem
 from foamfx.exporters.usd_root import FIELD_CLASS, FIELD_TYPE
 from foamfx.exporters.validate_cache import open_export_caches, particle_cache_findings, required_grids
 
@@ -175,6 +176,10 @@ def _grid_metadata(path, cache):
     if path not in cache:
         import pyopenvdb as vdb
 
+        why = vdb_problem(path)  # before OpenVDB reads it: a truncated table can ask it for gigabytes
+        if why is not None:
+            cache[path] = why
+            return why
         try:
             cache[path] = {g.name: g for g in vdb.readAllGridMetadata(path)}
         except Exception as e:  # noqa: BLE001 - pyopenvdb raises assorted types for bad files
@@ -312,6 +317,26 @@ def _vdb_file_findings(path, frame, cache, required):
     return out
 
 
+def _span(frames):
+    """``[1, 2, 3, 7]`` -> ``"1..3, 7"``."""
+    runs, start = [], frames[0]
+    for a, b in zip(frames, frames[1:] + [None]):
+        if b != a + 1:
+            runs.append(f"{start}..{a}" if a != start else f"{a}")
+            start = b
+    return ", ".join(runs)
+
+
+def _missing_frame_findings(where, exported, caches):
+    """Frames the caches hold that ``exported`` (frame -> path) lacks: an export stopped part-way."""
+    held = sorted(set().union(*(c.frames for c in caches.values()))) if caches else []
+    missing = [f for f in held if f not in exported]
+    if not missing:
+        return []
+    return [f"{where}: {len(missing)} of the caches' {len(held)} frames not exported ({_span(missing)}; "
+            f"the caches hold {_span(held)}); re-run foamfx export"]
+
+
 def validate_export(out_dir):
     """Check the export in ``out_dir``; return the findings (empty list: valid).
 
@@ -352,7 +377,15 @@ def validate_export(out_dir):
                 elif prim.IsA(UsdVol.Volume):
                     findings += _volume_findings(prim, root, cache)
             findings += particle_cache_findings(stage, root, caches)
+    if root.exists() or frame_files:
+        findings += _missing_frame_findings(out_dir / "usd" / "frames", frame_files, caches)
+    if vdb_files:
+        findings += _missing_frame_findings(out_dir / "vdb", vdb_files, caches)
     for frame, path in frame_files.items():
+        why = usd_problem(path)
+        if why is not None:
+            findings.append(f"{path}: not a whole USD layer ({why})")
+            continue
         try:
             stage = Usd.Stage.Open(str(path))
         except Tf.ErrorException as e:

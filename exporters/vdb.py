@@ -27,6 +27,7 @@ from foamfx import __version__
 from foamfx.atomic import atomic_path
 from foamfx.errors import FoamfxError
 from foamfx.exporters import raster
+from foamfx.exporters.filecheck import require_whole
 from foamfx.exporters.layout import domain_origin, foam_particle_volume, particle_volume, timed
 
 #: Level-set narrow band, voxels on each side of the surface.
@@ -221,6 +222,6 @@ def write_vdb_frame(path, frame, sets, settings, timings=None):
         elif pset.kind == "foam":
             with timed(timings, "splat"):
                 grids += foam_grids(pset, settings, frame)
-    with timed(timings, "write"), atomic_path(path) as tmp:
+    with timed(timings, "write"), atomic_path(path, check=require_whole) as tmp:
         vdb.write(str(tmp), grids=grids, metadata={"foamfx_version": __version__, "frame": int(frame)})
     return path

@@ -14,23 +14,41 @@ import threading
 from pathlib import Path
 
 
+def _write_error(path, error):
+    """An OSError of writing ``path`` as one line (OutputError: a FoamfxError, exit status 2)."""
+    from foamfx.errors import OutputError
+
+    if isinstance(error, OutputError):
+        return error
+    return OutputError(f"{path}: cannot write ({error.strerror or error})")
+
+
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path, check=None):
     """Yield a temporary path next to ``path``; rename it over ``path`` on success.
 
     Use for libraries that insist on writing to a named file themselves
     (USD, OpenVDB, Pillow). The temporary keeps the final file's suffix so
     libraries that pick a format by extension still do the right thing.
+    ``check(tmp, path)``, when given, runs on the written temporary before the
+    rename and raises if it is not whole: some libraries return normally
+    after a full disk refused part of the file. An OSError (a full or
+    read-only disk, a folder in the way) becomes a one-line FoamfxError.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
     try:
-        yield tmp
-        _fsync_file(tmp)
-        os.replace(tmp, path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            yield tmp
+            if check is not None:
+                check(tmp, path)
+            _fsync_file(tmp)
+            os.replace(tmp, path)
+        except OSError as e:
+            raise _write_error(path, e) from None
     finally:
-        if tmp.exists():
+        with contextlib.suppress(OSError):
             tmp.unlink()
 
 
@@ -71,7 +89,10 @@ class BackgroundSync:
 
     def _temporary(self, path):
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise _write_error(path, e) from None
         return path, path.with_name(f".{path.stem}.{os.getpid()}-{next(self._serial)}.tmp{path.suffix}")
 
     def write(self, path, fill, mode="wb", then=None):
@@ -122,6 +143,8 @@ class BackgroundSync:
                     os.replace(tmp, path)
                     if then is not None:
                         then()
+            except OSError as e:
+                self._error = _write_error(path, e)
             except Exception as e:  # noqa: BLE001 - handed to the writing thread by _raise
                 self._error = e
             finally:

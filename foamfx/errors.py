@@ -25,3 +25,10 @@ class NumericalError(FoamfxError):
 
     exit_status = 3
 
+
+
+class OutputError(FoamfxError, OSError):
+    """An output file or folder that cannot be written: a full or read-only disk, a file in the way.
+
+    Also an OSError, so code that handles failed writes as such still does.
+    """

@@ -28,6 +28,7 @@ import os
 import threading
 from pathlib import Path
 
+from foamfx.atomic import remove_stale_temporaries
 from foamfx.errors import FoamfxError
 
 LOCK_NAME = ".foamfx.lock"
@@ -100,7 +101,8 @@ def acquire(folder, command):
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"pid {os.getpid()}, foamfx {command}\n".encode(), 0)
         _held[key] = [fd, 1, [p.resolve() for p in created]]
-        return key
+    remove_stale_temporaries(key)  # what a killed run left at the top (a render's images); the stages
+    return key                     # clean their own subfolders
 
 
 def release(key, failed=False):
