@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from foamfx import __version__
+from foamfx import __version__, interrupt
 from foamfx.errors import FoamfxError
 
 #: Modules that contribute commands, in the order ``--help`` lists them.
@@ -55,10 +55,16 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        with interrupt.handled():
+            status = int(args.func(args) or 0)
+            sys.stdout.flush()  # a reader that went away shows here, not at exit
+        return status
     except FoamfxError as e:
         print(f"foamfx: error: {e}", file=sys.stderr)
         return e.exit_status
+    except BrokenPipeError:  # `foamfx inspect DIR --json | head`: the reader has what it wanted
+        interrupt.quiet_broken_pipe()
+        return 0
     except KeyboardInterrupt:
         print("foamfx: interrupted; finished frames are kept", file=sys.stderr)
         return 130
