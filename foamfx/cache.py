@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from foamfx import cache_schema
 from foamfx.atomic import atomic_open, remove_stale_temporaries
 from foamfx.errors import CacheError, NumericalError
 
@@ -182,20 +183,26 @@ class Frame:
     """One frame of a cache: a read-only mapping from attribute name to array."""
 
     def __init__(self, path, names):
+        """``names``: the attribute names, or the manifest's ``{name: Attribute}`` to check the file against."""
         self.path = Path(path)
         self._names = list(names)
         self._arrays = {}
         try:
             self._npz = np.load(self.path, allow_pickle=False)
+            if not isinstance(self._npz, np.lib.npyio.NpzFile):
+                raise CacheError(f"{self.path}: not a frame file (a bare array, not an .npz of attributes)")
             members = set(self._npz.files)
             self.meta = json.loads(str(self._npz[META_KEY])) if META_KEY in members else {}
         except FileNotFoundError:
             raise CacheError(f"{self.path}: frame file is missing") from None
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
             raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
         absent = [n for n in self._names if n not in members]
         if absent:
             raise CacheError(f"{self.path}: attribute {absent[0]!r} missing from frame file")
+        if isinstance(names, dict) and META_KEY in members:
+            meta = cache_schema.validate_frame_meta(self.meta, self.path)
+            cache_schema.check_frame_members(self._npz.zip, names, meta.count, self.path)
 
     @property
     def frame(self):
@@ -257,13 +264,16 @@ class Cache:
             self.manifest = json.loads(manifest_path.read_text())
         except FileNotFoundError:
             raise CacheError(f"{manifest_path}: no cache manifest here") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
             raise CacheError(f"{manifest_path}: corrupt manifest ({_short(e)})") from None
+        except OSError as e:  # a directory or an unreadable file in its place
+            raise CacheError(f"{manifest_path}: cannot read the manifest ({e.strerror})") from None
         if not isinstance(self.manifest, dict) or "attributes" not in self.manifest:
             raise CacheError(f"{manifest_path}: attributes: missing from manifest")
         version = self.manifest.get("format_version")
         if version != FORMAT_VERSION:
             raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads {FORMAT_VERSION}")
+        cache_schema.validate_manifest(self.manifest, manifest_path)
         self.attributes = {
             name: Attribute(name, spec["dtype"], int(spec["components"]), spec.get("units", ""),
                             spec.get("description", ""))
