@@ -11,7 +11,21 @@ reductions are split into fixed blocks summed in order, so results do not depend
 on the thread count or scheduling.
 """
 
+import os
+
 import numba
+
+#: numba's threading layer. On a machine whose cores are also busy with other work,
+#: numba's default there (TBB, found through OpenVDB's libtbb) stalls at every
+#: parallel region: ``foamfx validate fig6`` with 2 threads took over 300 s against
+#: 13 s with 1 thread and 9.7 s with 2 threads on the "workqueue" layer (2 cores,
+#: load average 11-12; OpenMP was as bad as TBB). The workqueue layer keeps no
+#: spinning workers. It does not allow parallel kernels launched from two Python
+#: threads at once or nested: foamfx launches them from one thread only.
+#: NUMBA_THREADING_LAYER in the environment still chooses another.
+THREADING_LAYER = "workqueue"
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = THREADING_LAYER
 
 _OPTIONS = {"cache": True, "fastmath": False, "error_model": "numpy"}
 
