@@ -34,7 +34,7 @@ import numpy as np
 
 from foamfx import cache_schema
 from foamfx.atomic import atomic_open, remove_stale_temporaries
-from foamfx.errors import CacheError, NumericalError
+from foamfx.errors import CacheError, NumericalError, OutputError
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -124,7 +124,10 @@ class CacheWriter:
     def __init__(self, folder, attributes):
         self.folder = Path(folder)
         self.attributes = dict(attributes)
-        self.folder.mkdir(parents=True, exist_ok=True)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:  # a file where the cache folder goes, a read-only disk
+            raise OutputError(f"{self.folder}: cannot create the cache folder ({e.strerror or e})") from None
         remove_stale_temporaries(self.folder)
 
     def write_manifest(self, manifest, sync=None):

@@ -30,3 +30,34 @@ def available(cache_dir):
 def clean(cache_dir):
     """Remove temporaries a killed run left in the checkpoint folder."""
     remove_stale_temporaries(Path(cache_dir) / FOLDER)
+
+
+def check_arrays(path, arrays, trailing):
+    """Refuse a checkpoint whose particle arrays disagree in shape before a run resumes from it.
+
+    ``arrays``: name -> array as loaded; ``trailing``: name -> the shape after
+    the row axis (``(3,)``, ``()``, ...). CacheError naming the file and array.
+    """
+    from foamfx.errors import CacheError
+
+    rows = None
+    for name, a in arrays.items():
+        want = tuple(trailing.get(name, ()))
+        if a.ndim != 1 + len(want) or tuple(a.shape[1:]) != want:
+            raise CacheError(f"{path}: {name}: shape {a.shape}, expected (n, {', '.join(map(str, want))})"
+                             .replace(", )", ")") + "; rerun with --force")
+        if rows is None:
+            rows = a.shape[0]
+        elif a.shape[0] != rows:
+            raise CacheError(f"{path}: {name}: {a.shape[0]} rows where the other arrays have {rows}; "
+                             "rerun with --force")
+
+
+def restore_rng(path, rng, state):
+    """Set ``rng`` to a checkpoint's saved state, or CacheError when it is not one of this generator."""
+    from foamfx.errors import CacheError
+
+    try:
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError) as e:
+        raise CacheError(f"{path}: rng: not a state of this random generator ({e}); rerun with --force") from None

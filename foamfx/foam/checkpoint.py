@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from foamfx import checkpoints
 from foamfx.atomic import atomic_open
 from foamfx.errors import CacheError
 from foamfx.foam.state import FoamParticles
@@ -45,13 +46,17 @@ def restore(foam_dir, frame, rng, fingerprint):
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
-            foam = FoamParticles.from_arrays({k[len("foam_"):]: data[k] for k in data.files
-                                              if k.startswith("foam_")})
+            arrays = {k[len("foam_"):]: data[k] for k in data.files if k.startswith("foam_")}
+            checkpoints.check_arrays(path, arrays, FoamParticles.TRAILING)
+            foam = FoamParticles.from_arrays(arrays)
     except FileNotFoundError:
         raise CacheError(f"{path}: checkpoint missing") from None
     except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
         raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
     if meta.get("fingerprint") != fingerprint:
         raise CacheError(f"{path}: fingerprint: the checkpoint is of other settings; rerun with --force")
-    rng.bit_generator.state = meta["rng"]
-    return foam, int(meta["next_id"])
+    checkpoints.restore_rng(path, rng, meta.get("rng"))
+    try:
+        return foam, int(meta["next_id"])
+    except (TypeError, ValueError, KeyError) as e:
+        raise CacheError(f"{path}: next_id: corrupt checkpoint metadata ({e}); rerun with --force") from None

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from foamfx import checkpoints
 from foamfx.atomic import atomic_open
 from foamfx.errors import CacheError
 from foamfx.solver.state import Particles
@@ -67,8 +68,9 @@ def restore(cache_dir, frame, solver):
     try:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
-            particles = Particles.from_arrays({k[len("particles_"):]: data[k] for k in data.files
-                                               if k.startswith("particles_")})
+            arrays = {k[len("particles_"):]: data[k] for k in data.files if k.startswith("particles_")}
+            checkpoints.check_arrays(path, arrays, Particles.TRAILING)
+            particles = Particles.from_arrays(arrays)
             pressure = data["pressure"]
     except FileNotFoundError:
         raise CacheError(f"{path}: checkpoint missing") from None
@@ -77,10 +79,14 @@ def restore(cache_dir, frame, solver):
     if pressure.shape != solver.grid.shape:
         raise CacheError(f"{path}: pressure: grid {pressure.shape} does not match the scene's "
                          f"{solver.grid.shape}; rerun with --force")
+    try:
+        time_s, next_id = float(meta["time"]), int(meta["next_id"])
+    except (TypeError, ValueError, KeyError) as e:
+        raise CacheError(f"{path}: corrupt checkpoint metadata ({e}); rerun with --force") from None
+    checkpoints.restore_rng(path, solver.rng, meta.get("rng"))
     solver.particles = particles
-    solver.time = float(meta["time"])
-    solver.next_id = int(meta["next_id"])
-    solver.rng.bit_generator.state = meta["rng"]
+    solver.time = time_s
+    solver.next_id = next_id
     solver.pressure.warm_start = pressure
     solver.resort()
     return meta.get("extra", {})
