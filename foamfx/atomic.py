@@ -20,6 +20,10 @@ def _write_error(path, error):
 
     if isinstance(error, OutputError):
         return error
+    if isinstance(error, (FileExistsError, NotADirectoryError)):
+        blocker = next((p for p in Path(path).parents if p.exists() and not p.is_dir()), None)
+        if blocker is not None:
+            return OutputError(f"{path}: cannot write: {blocker} is a file, not a folder")
     return OutputError(f"{path}: cannot write ({error.strerror or error})")
 
 
