@@ -127,3 +127,19 @@ def test_start_up_cleanup_keeps_temporaries_of_live_writers(tmp_path):
         sleeper.kill()
         sleeper.wait()
     assert remove_stale_temporaries(tmp_path) == 2  # its writer is gone now
+
+
+def test_leftovers_of_a_killed_export_and_render_go_with_the_next_run(water_cache, tmp_path):
+    out, _ = water_cache
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    usd_leftover = out / "usd" / f".foamfx.topology.{dead}.tmp.usda"
+    render = tmp_path / "render"
+    render_leftover = render / f".frame_0001.{dead}.tmp.png"
+    for p in (usd_leftover, render_leftover):
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text("partial")
+    assert foamfx_cli("export", out, "--usd", "--quiet").returncode == 0
+    assert not usd_leftover.exists() and (out / "usd" / "foamfx.usda").exists()
+    with lock.output_lock(render, "render"):  # what `foamfx render --out` takes first
+        assert not render_leftover.exists()
