@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-NAMES = ["water", "angular", "foam", "foam_motion", "export", "render"]
+NAMES = ["water", "angular", "foam", "foam_motion", "export", "render", "threading_layer"]
 
 
 def machine_info():

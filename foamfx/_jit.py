@@ -16,11 +16,13 @@ import os
 import numba
 
 #: numba's threading layer. On a machine whose cores are also busy with other work,
-#: numba's default there (TBB, found through OpenVDB's libtbb) stalls at every
-#: parallel region: ``foamfx validate fig6`` with 2 threads took over 300 s against
-#: 13 s with 1 thread and 9.7 s with 2 threads on the "workqueue" layer (2 cores,
-#: load average 11-12; OpenMP was as bad as TBB). The workqueue layer keeps no
-#: spinning workers. It does not allow parallel kernels launched from two Python
+#: numba's default there (TBB, found through OpenVDB's libtbb) stalls in parallel
+#: regions: ``foamfx validate fig6`` with 2 threads ran past 150 and 300 s (killed)
+#: against 11-13 s with 1 thread and 9.7-15 s with 2 threads on the "workqueue"
+#: layer (2 cores, load average 10-12); ``python -m benchmarks threading_layer``
+#: (45 frames of that scene): workqueue 0.37 s, TBB 3.8 s and one run of three
+#: stalled past 60 s; OpenMP was as bad (17.6 s against 0.18 s on a dam break).
+#: The workqueue layer does not allow parallel kernels launched from two Python
 #: threads at once or nested: foamfx launches them from one thread only.
 #: NUMBA_THREADING_LAYER in the environment still chooses another.
 THREADING_LAYER = "workqueue"
