@@ -29,6 +29,8 @@ SCRIPT = textwrap.dedent("""
     import signal, sys, time
     from foamfx import interrupt
 
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever the test runner left
+
     class Finalised:
         def __del__(self):
             signal.raise_signal(signal.SIGINT)  # Ctrl-C arriving while a finaliser runs
