@@ -8,9 +8,12 @@ created, changed and deleted nothing there.
 
 The lock is ``fcntl.flock`` on ``DIR/.foamfx.lock``: the kernel drops it when
 the holding process ends, however it ends (a SIGKILL included), so there is
-never a stale lock to remove by hand. The file itself stays (deleting it
-would let two runs hold locks on two different inodes of one name); it holds
-the holder's pid and command, for the message a refused run prints.
+never a stale lock to remove by hand. The file holds the holder's pid and
+command, for the message a refused run prints. A run removes it as it ends
+(while still holding the lock); a run that opened the file just before
+locks it only if it is still the file at that name, so two runs never hold
+locks on two different files of one name. A killed run leaves the file, empty
+of meaning: the next run locks it as usual.
 
 A process already holding a folder's lock may take it again (``foamfx run``
 holds the shot's lock while it calls the stages, each of which asks for it):
@@ -121,14 +124,14 @@ def release(key, failed=False):
             return
         del _held[key]
         fd, _, created = entry
+        path = key / LOCK_NAME
         with contextlib.suppress(OSError):
-            os.ftruncate(fd, 0)
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                os.unlink(path)  # still locked: a run that opened it meanwhile re-checks the inode
         if failed and key in created:
             with contextlib.suppress(OSError):
-                if os.listdir(key) == [LOCK_NAME]:
-                    os.unlink(key / LOCK_NAME)  # still locked: a waiting run re-checks the inode
-                    for folder in created:
-                        os.rmdir(folder)
+                for folder in created:
+                    os.rmdir(folder)  # only if empty: a refused run leaves no folder behind
         os.close(fd)  # closing the descriptor drops the flock
 
 
