@@ -102,3 +102,20 @@ def test_a_damaged_checkpoint_is_refused_in_one_line(checkpointed, tmp_path, cap
     status, err = run(capsys, "sim", DAM, "--preset", "tiny", "--frames", "1:4", "--out", out, "--quiet")
     assert_one_line(status, err, str(path), needle, "--force")
     assert not (out / "water" / "frame_000004.npz").exists()
+
+
+def test_a_run_that_failed_before_its_first_frame_does_not_block_the_corrected_one(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["sim", str(DAM), "--preset", "tiny", "--frames", "1:2", "--out", str(out), "--quiet"]) == 0
+    for frame in (out / "water").glob("frame_*.npz"):  # as if seeding had failed after the manifest
+        frame.unlink()
+    for state in (out / "water" / "checkpoints").glob("*.npz"):
+        state.unlink()
+    other = SCENES / "water_box_rest.toml"
+    assert main(["sim", str(other), "--preset", "tiny", "--frames", "1:2", "--out", str(out), "--quiet"]) == 0
+    manifest = json.loads((out / "water" / "manifest.json").read_text())
+    assert manifest["scene"]["path"] == str(other.resolve())
+    assert sorted(p.name for p in (out / "water").glob("frame_*.npz")) == ["frame_000001.npz", "frame_000002.npz"]
+    # a cache with frames of another scene is still refused
+    status, err = run(capsys, "sim", DAM, "--preset", "tiny", "--frames", "1:2", "--out", out, "--quiet")
+    assert_one_line(status, err, "--force")
