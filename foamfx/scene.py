@@ -343,6 +343,8 @@ class LoadedScene:
 def load(path, preset=None):
     """Read, merge ``preset`` and validate a scene file; :class:`SceneError` on any problem."""
     path = Path(path)
+    if path.exists() and not path.is_file() and not path.is_dir():  # a FIFO or device: reading could block
+        raise SceneError(f"{path}: not a regular file, not a scene file")
     try:
         raw = tomllib.loads(path.read_text())
     except FileNotFoundError:
@@ -351,6 +353,10 @@ def load(path, preset=None):
         raise SceneError(f"{path}: is a directory, not a scene file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise SceneError(f"{path}: not valid TOML ({e})") from None
+    except RecursionError:
+        raise SceneError(f"{path}: not valid TOML (nested too deeply)") from None
+    except OSError as e:  # a symlink loop, no permission
+        raise SceneError(f"{path}: cannot read the scene file ({e.strerror or e})") from None
     presets = raw.pop("presets", {})
     if not isinstance(presets, dict):
         raise SceneError(f"{path}: presets: must be a table of [presets.NAME] tables")
@@ -359,6 +365,9 @@ def load(path, preset=None):
         if preset not in presets:
             names = ", ".join(sorted(presets)) or "none"
             raise SceneError(f"{path}: presets.{preset}: no such preset (available: {names})")
+        if not isinstance(presets[preset], dict):
+            raise SceneError(f"{path}: presets.{preset}: must be a table ([presets.{preset}]), "
+                             f"got {type(presets[preset]).__name__}")
         merged = deep_merge(raw, presets[preset])
     where = f"{path}" + (f" [preset {preset}]" if preset else "")
     try:

@@ -119,3 +119,23 @@ def test_a_run_that_failed_before_its_first_frame_does_not_block_the_corrected_o
     # a cache with frames of another scene is still refused
     status, err = run(capsys, "sim", DAM, "--preset", "tiny", "--frames", "1:2", "--out", out, "--quiet")
     assert_one_line(status, err, "--force")
+
+
+def test_scene_paths_that_are_no_files_and_presets_that_are_no_tables(tmp_path, capsys):
+    import os
+
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)  # reading it would block forever
+    assert_one_line(*run(capsys, "sim", fifo, "--out", tmp_path / "a", "--quiet"), str(fifo), "not a regular file")
+    loop = tmp_path / "loop.toml"
+    loop.symlink_to(loop)
+    assert_one_line(*run(capsys, "sim", loop, "--out", tmp_path / "b", "--quiet"), str(loop))
+    nested = tmp_path / "nested.toml"
+    nested.write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
+    assert_one_line(*run(capsys, "sim", nested, "--out", tmp_path / "c", "--quiet"), str(nested), "TOML")
+    preset = tmp_path / "preset.toml"
+    assert "[presets.tiny]" in DAM.read_text()
+    preset.write_text(DAM.read_text().replace("[presets.tiny]", "[presets]\nfive = 5\n\n[presets.tiny]", 1))
+    assert_one_line(*run(capsys, "sim", preset, "--preset", "five", "--out", tmp_path / "d", "--quiet"),
+                    str(preset), "presets.five")
+    assert not any((tmp_path / name).exists() for name in "abcd")  # refused runs leave no output folder
