@@ -23,9 +23,13 @@ from pathlib import Path
 
 from foamfx.atomic import remove_stale_temporaries
 from foamfx.cache import shot_root
+from foamfx.exporters.filecheck import is_whole
+from foamfx.lock import locks_output
 from foamfx.errors import FoamfxError
 from foamfx.exporters import layout
+from foamfx.exporters.filecheck import is_whole
 from foamfx.frames import parse_frames, select_frames
+from foamfx.lock import locks_output
 
 
 @dataclass
@@ -118,7 +122,8 @@ def export_frame(plan, frame, force=False, caches=None):
     """
     todo, done = [], []
     for target in plan.targets(frame):
-        (todo if force or not target[1].exists() else done).append(target)
+        # a short file left by a full disk is redone
+        (todo if force or not is_whole(target[1]) else done).append(target)
     if not todo:
         return [(fmt, False) for fmt, _, _ in done]
     caches = plan.caches() if caches is None else caches
@@ -146,6 +151,7 @@ def finish_export(plan):
     return None
 
 
+@locks_output(lambda a: a["out"] if a["out"] is not None else shot_root(a["shot_dir"]), "export", create=False)
 def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
            voxel_size=None, half=True, force=False, quiet=True, client=None):
     """Export the water and foam caches of the shot ``shot_dir`` (into ``out``, default the shot folder).
@@ -198,7 +204,7 @@ def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, poin
 
 
 def _remove_temporaries(out_dir):
-    for sub in ("usd/frames", "vdb", "ply", "vtu"):
+    for sub in ("usd", "usd/frames", "vdb", "ply", "vtu"):
         remove_stale_temporaries(Path(out_dir) / sub)
 
 

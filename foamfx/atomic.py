@@ -9,27 +9,50 @@ import contextlib
 import itertools
 import os
 import queue
+import re
 import threading
 from pathlib import Path
 
 
+def _write_error(path, error):
+    """An OSError of writing ``path`` as one line (OutputError: a FoamfxError, exit status 2)."""
+    from foamfx.errors import OutputError
+
+    if isinstance(error, OutputError):
+        return error
+    if isinstance(error, (FileExistsError, NotADirectoryError)):
+        blocker = next((p for p in Path(path).parents if p.exists() and not p.is_dir()), None)
+        if blocker is not None:
+            return OutputError(f"{path}: cannot write: {blocker} is a file, not a folder")
+    return OutputError(f"{path}: cannot write ({error.strerror or error})")
+
+
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path, check=None):
     """Yield a temporary path next to ``path``; rename it over ``path`` on success.
 
     Use for libraries that insist on writing to a named file themselves
     (USD, OpenVDB, Pillow). The temporary keeps the final file's suffix so
     libraries that pick a format by extension still do the right thing.
+    ``check(tmp, path)``, when given, runs on the written temporary before the
+    rename and raises if it is not whole: some libraries return normally
+    after a full disk refused part of the file. An OSError (a full or
+    read-only disk, a folder in the way) becomes a one-line FoamfxError.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
     try:
-        yield tmp
-        _fsync_file(tmp)
-        os.replace(tmp, path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            yield tmp
+            if check is not None:
+                check(tmp, path)
+            _fsync_file(tmp)
+            os.replace(tmp, path)
+        except OSError as e:
+            raise _write_error(path, e) from None
     finally:
-        if tmp.exists():
+        with contextlib.suppress(OSError):
             tmp.unlink()
 
 
@@ -70,7 +93,10 @@ class BackgroundSync:
 
     def _temporary(self, path):
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise _write_error(path, e) from None
         return path, path.with_name(f".{path.stem}.{os.getpid()}-{next(self._serial)}.tmp{path.suffix}")
 
     def write(self, path, fill, mode="wb", then=None):
@@ -121,6 +147,8 @@ class BackgroundSync:
                     os.replace(tmp, path)
                     if then is not None:
                         then()
+            except OSError as e:
+                self._error = _write_error(path, e)
             except Exception as e:  # noqa: BLE001 - handed to the writing thread by _raise
                 self._error = e
             finally:
@@ -140,13 +168,39 @@ def write_text(path, text):
         f.write(text)
 
 
+#: The writer's pid in a temporary's name: ``.NAME.PID.tmpSUFFIX`` or ``.NAME.PID-SERIAL.tmpSUFFIX``.
+_TEMPORARY_PID = re.compile(r"\.(\d+)(?:-\d+)?\.tmp[^.]*(?:\.[^.]+)?$")
+
+
+def _writer_alive(name):
+    """Whether the process that named temporary ``name`` may still be writing it."""
+    m = _TEMPORARY_PID.search(name)
+    if m is None or int(m.group(1)) == os.getpid():  # ours: a run starting here has none in flight
+        return False
+    try:
+        os.kill(int(m.group(1)), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # a live process of another user (or a name we cannot judge): leave it
+    return True
+
+
 def remove_stale_temporaries(folder):
-    """Delete temporaries left by a killed writer in ``folder`` (not recursive)."""
+    """Delete temporaries left by a killed writer in ``folder`` (not recursive).
+
+    A temporary whose writer (the pid in its name) is still alive is left
+    alone: it may be a live run's file in progress. Output folders are also
+    locked for the run (foamfx.lock), so this only matters for a folder
+    written without the lock.
+    """
     folder = Path(folder)
     if not folder.is_dir():
         return 0
     count = 0
     for p in folder.glob(".*.tmp*"):
+        if _writer_alive(p.name):
+            continue
         with contextlib.suppress(OSError):
             p.unlink()
             count += 1
@@ -154,9 +208,9 @@ def remove_stale_temporaries(folder):
 
 
 def _fsync_file(path):
-    with contextlib.suppress(OSError):
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+    """fsync a written file: a full disk or an I/O error that only shows now raises (OSError)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

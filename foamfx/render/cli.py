@@ -11,6 +11,7 @@ from pathlib import Path
 from foamfx import cli_common
 from foamfx.cache import open_shot, shot_root
 from foamfx.farm.client import add_farm_options
+from foamfx.lock import locks_output
 from foamfx.render.job import PNG_PATTERN, SHEET_NAME, VIDEO_NAME, frames_to_render, parse_size  # noqa: F401
 
 
@@ -86,6 +87,7 @@ def with_scene_defaults(args, section):
     return type(args)(**values)
 
 
+@locks_output(lambda a: a["args"].out or default_out(a["args"].dir), "render")
 def run(args):
     """The render command. ``args.scene_render`` (a RenderSection), when set, replaces the shot's
     recorded [render] section as the source of defaults (``foamfx run`` passes the scene file's)."""

@@ -34,6 +34,7 @@ from foamfx import cache as cache_io
 from foamfx import preflight
 from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
+from foamfx.lock import locks_output
 from foamfx.errors import CacheError, NumericalError, SceneError
 from foamfx.scene import LoadedScene, Scene, deep_merge, load
 from foamfx.solver import checkpoint
@@ -128,8 +129,8 @@ def _resume_frame(water_dir, scene):
     if not (water_dir / cache_io.MANIFEST).exists():
         return None
     existing = cache_io.open(water_dir)
-    if not existing.frames:
-        return None  # a run that stopped before its first frame: nothing to keep, start afresh
+    if not existing.frames and not checkpoint.available(water_dir):
+        return None  # a run that failed before its first frame (e.g. seeding): nothing to keep
     if existing.manifest.get("fingerprint") != fingerprint(scene):
         raise SceneError(f"{water_dir}: holds a cache of a different scene or parameters "
                          f"(was {existing.manifest.get('scene', {}).get('name')!r}); "
@@ -224,6 +225,7 @@ def _interval(name, value, default, minimum):
     return value
 
 
+@locks_output("out", "sim")
 def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, strict=False,
              checkpoint_every=None, checkpoint_seconds=None):
     """Run (or resume) a simulation; returns a summary dict.
