@@ -302,9 +302,7 @@ def test_truncated_caches_exit_cleanly(capsys, tiny_shot, corruption, reader):
     check_corrupted(capsys, tiny_shot, corruption, reader)
 
 
-@pytest.mark.xfail(strict=True, reason="readers that check the manifest and frame metadata (issue 14 "
-                                       "item 5) are on branch ops: remove this mark when it is merged")
-@settings(FUZZ, phases=[Phase.explicit, Phase.generate])  # no shrinking while it is expected to fail
+@settings(FUZZ)
 @given(corruption=CONTENT, reader=READERS)
 def test_corrupted_manifests_and_frames_exit_cleanly(capsys, tiny_shot, corruption, reader):
     check_corrupted(capsys, tiny_shot, corruption, reader)

@@ -87,26 +87,32 @@ def with_scene_defaults(args, section):
     return type(args)(**values)
 
 
-@locks_output(lambda a: a["args"].out or default_out(a["args"].dir), "render")
 def run(args):
     """The render command. ``args.scene_render`` (a RenderSection), when set, replaces the shot's
     recorded [render] section as the source of defaults (``foamfx run`` passes the scene file's)."""
-    from foamfx.farm.client import farm_client
     from foamfx.output_settings import from_manifests
-    from foamfx.render.job import render_shot
 
     cli_common.apply_threads(args)
+    # the shot is opened before the image folder is made (and locked): a missing shot stays missing
     section = getattr(args, "scene_render", None) or from_manifests(open_shot(args.dir), "render")
     args = with_scene_defaults(args, section)
     out = Path(args.out) if args.out is not None else default_out(args.dir)
+    plan = _render(args, out)
+    if not args.quiet:
+        written = f"{len(plan.frames)} PNGs, {SHEET_NAME}" + ("" if args.no_video else f", {VIDEO_NAME}")
+        print(f"foamfx render: {written} in {out}", file=sys.stderr)
+    return 0
+
+
+@locks_output("out", "render")
+def _render(args, out):
+    from foamfx.farm.client import farm_client
+    from foamfx.render.job import render_shot
+
     with farm_client(args, paths=[args.dir, args.compare], outputs=[out]) as client:
-        plan = render_shot(args.dir, out, frames=args.frames, force=getattr(args, "force", False),
+        return render_shot(args.dir, out, frames=args.frames, force=getattr(args, "force", False),
                            quiet=args.quiet, client=client, size=args.size, camera=args.camera,
                            color_by=args.color_by, key=not args.no_key, range=args.range, compare=args.compare,
                            compare_mode=args.compare_mode, labels=args.labels, background=args.background,
                            alpha=args.alpha, footprint=args.footprint, radius=args.radius, srgb=args.srgb,
                            fps=args.fps, video=not args.no_video, sheet_max=args.sheet_max)
-    if not args.quiet:
-        written = f"{len(plan.frames)} PNGs, {SHEET_NAME}" + ("" if args.no_video else f", {VIDEO_NAME}")
-        print(f"foamfx render: {written} in {out}", file=sys.stderr)
-    return 0

@@ -129,8 +129,8 @@ def _resume_frame(water_dir, scene):
     if not (water_dir / cache_io.MANIFEST).exists():
         return None
     existing = cache_io.open(water_dir)
-    if not existing.frames and not checkpoint.available(water_dir):
-        return None  # a run that failed before its first frame (e.g. seeding): nothing to keep
+    if not existing.frames:
+        return None  # a run that stopped before its first frame (e.g. seeding): nothing to keep
     if existing.manifest.get("fingerprint") != fingerprint(scene):
         raise SceneError(f"{water_dir}: holds a cache of a different scene or parameters "
                          f"(was {existing.manifest.get('scene', {}).get('name')!r}); "
