@@ -2,9 +2,9 @@
 
 A scene is data, not code: sections ``[scene]``, ``[domain]``, ``[solver]``,
 ``[solver.pressure]``, ``[angular]``, ``[[fluids]]``, ``[[emitters]]``,
-``[[colliders]]``, ``[[forces]]``, ``[[cameras]]``, ``[foam]`` and ``[presets.NAME]`` (partial
-overrides of any of the above, deep-merged; arrays of tables are replaced
-whole). docs/scene_format.md lists every key with its default and unit.
+``[[colliders]]``, ``[[forces]]``, ``[[cameras]]``, ``[foam]``, ``[prescribed]``
+and ``[presets.NAME]`` (partial overrides of any of the above, deep-merged;
+arrays of tables are replaced whole). docs/scene_format.md lists every key with its default and unit.
 
 Validation is pydantic's (strict types, unknown keys rejected); any problem
 becomes a :class:`foamfx.errors.SceneError` with one line naming the file and
@@ -16,7 +16,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from foamfx.errors import SceneError
 from foamfx.foam.params import FoamSection
@@ -279,6 +279,27 @@ class Camera(_Model):
         return self
 
 
+class PrescribedSection(_Model):
+    """``[prescribed]``: water moved by a formula instead of the solver (foamfx/prescribed.py).
+
+    ``kind = "wave"`` is the paper's Eq. (17): ``particles`` water particles on
+    a line, ``x_i0 = origin[0] + i * spacing``, moving as
+    ``x_i = x_i0 + speed t``, ``y_i = origin[1] + amplitude sin(2 pi x_i / wavelength)
+    cos(2 pi frequency t)``, each with an angular velocity about z drawn
+    uniformly in ``[-omega_max, omega_max]`` (seeded by ``scene.seed``) and held.
+    """
+
+    kind: Literal["wave"]
+    particles: int = Field(100, ge=1, le=10_000_000)
+    origin: Annotated[list[float], Field(min_length=2, max_length=2)] = [0.0, 0.0]  # m: x of particle 0, rest y
+    spacing: float = Field(0.1, gt=0)  # m, between neighbours at t = 0
+    speed: float = 0.5  # m/s, v0x: the line travels along +x
+    amplitude: float = Field(0.3, ge=0)  # m, y0
+    wavelength: float = Field(2.0, gt=0)  # m, lambda0
+    frequency: float = Field(0.5, ge=0)  # Hz, f0
+    omega_max: float = Field(6.283185307179586, ge=0)  # rad/s, bound of the random, held omega_z
+
+
 class Scene(_Model):
     scene: SceneSection
     domain: DomainSection = DomainSection()
@@ -290,6 +311,16 @@ class Scene(_Model):
     forces: list[Force] = []
     cameras: list[Camera] = []
     foam: FoamSection = FoamSection()
+    prescribed: Optional[PrescribedSection] = None  # None: the FLIP solver moves the water
+
+    @field_validator("prescribed")
+    @classmethod
+    def _prescribed_alone(cls, value, info):
+        if value is not None:
+            for key in ("fluids", "emitters"):
+                if info.data.get(key):
+                    raise ValueError(f"cannot be combined with [[{key}]]: prescribed water is the only water")
+        return value
 
 
 # -- loading --------------------------------------------------------------------------------------

@@ -235,6 +235,10 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     """
     if not isinstance(scene, LoadedScene):
         scene = load_scene(scene, preset, frames)
+    if scene.model.prescribed is not None:  # water from a formula (Fig. 9's wave), not the solver
+        from foamfx.prescribed import simulate_prescribed
+
+        return simulate_prescribed(scene, out, force=force, quiet=quiet)
     params = scene.model.solver
     every = int(_interval("checkpoint_every", checkpoint_every, params.checkpoint_every, 1))
     seconds = float(_interval("checkpoint_seconds", checkpoint_seconds, params.checkpoint_seconds, 0))

@@ -1,7 +1,8 @@
 """Paper Figs. 6-7: falling water hitting a pool (2D); where does the rotation appear?
 
 About 3 000 particles: a 1 m wide, 0.2 m deep pool and a 0.15 x 0.3 m column of
-water released 0.35 m above it. Per frame the metric is the distribution of
+water released 0.35 m above it, 1.5 s at 30 fps: the scene
+houdini_style_scenes/fig6_falling_water.toml. Per frame the metric is the distribution of
 |omega| (median, 90th, 99th percentile, max) and where it concentrates: the
 share of the total |omega| carried by the interaction zone (particles within
 0.15 m of the impact column's axis and above mid-pool depth) against that
@@ -11,26 +12,22 @@ where the falling water meets the pool, as in the paper's Fig. 7a.
 
 import numpy as np
 
+from foamfx.scene import deep_merge, load
+from foamfx.scenes_cli import SCENES_DIR
 from foamfx.solver.flip import FlipSolver
 from foamfx.validate.common import new_figure, percentiles, scene_from_dict, write_results
 
-FPS = 30.0
-DURATION = 1.5  # s
-IMPACT_X = 0.5  # m, the column's axis
+IMPACT_X = 0.5  # m, the column's axis (the scene's second [[fluids]] box)
 ZONE_HALF_WIDTH = 0.15  # m
 
 
+#: The experiment's scene, shared with `foamfx sim` / `foamfx foam` (the file's own presets unused).
+SCENE_FILE = SCENES_DIR / "fig6_falling_water.toml"
+
+
 def scene(source="torque"):
-    return {
-        "scene": {"name": "fig6_falling_water", "fps": FPS, "frames": [1, int(DURATION * FPS) + 1], "seed": 6},
-        "domain": {"size": [1.0, 1.0, 1.0], "resolution": 40, "dim": 2},
-        "solver": {"transfer": "flip", "flip_ratio": 0.95},
-        "angular": {"source": source},
-        "fluids": [
-            {"volume": {"shape": "box", "center": [0.5, 0.1, 0.5], "size": [1.0, 0.2, 1.0]}},
-            {"volume": {"shape": "box", "center": [IMPACT_X, 0.7, 0.5], "size": [0.15, 0.3, 1.0]}},
-        ],
-    }
+    """The scene of SCENE_FILE as a dict, with ``angular.source`` = ``source`` ("torque" or "apic")."""
+    return deep_merge(load(SCENE_FILE).raw, {"angular": {"source": source}})
 
 
 def zone_ratio(x, omega_mag):
@@ -46,7 +43,8 @@ def simulate(source="torque"):
     solver.initialize()
     rows = []
     snapshot = None
-    for _ in range(int(DURATION * FPS)):
+    first, last = solver.scene.model.scene.frames  # 1.5 s at 30 fps
+    for _ in range(last - first):
         solver.advance_frame()
         omega = np.linalg.norm(solver.omega(), axis=1)
         share, count_share = zone_ratio(solver.particles.x, omega)

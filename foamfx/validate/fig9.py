@@ -37,6 +37,7 @@ from foamfx.foam.context import FoamContext
 from foamfx.foam.params import FoamSection
 from foamfx.foam.state import FoamParticles
 from foamfx.foam.water import WaterFrame
+from foamfx.prescribed import wave_motion
 from foamfx.validate.common import write_results
 
 WATER = 100
@@ -57,15 +58,16 @@ SEED = 9
 
 
 def wave_frame(frame, t, x0, omega_z):
-    """The water of Eq. (17) at time t: a WaterFrame (velocities are Eq. 17's time derivative)."""
-    k = 2.0 * math.pi / LAMBDA0
-    w = 2.0 * math.pi * F0
-    x = x0 + V0X * t
-    y = Y0 * np.sin(k * x) * math.cos(w * t)
-    vy = Y0 * (k * V0X * np.cos(k * x) * math.cos(w * t) - w * np.sin(k * x) * math.sin(w * t))
+    """The water of Eq. (17) at time t: a WaterFrame (velocities are Eq. 17's time derivative).
+
+    The motion is :func:`foamfx.prescribed.wave_motion`, the one the Fig. 9 scene
+    (houdini_style_scenes/fig9_wave.toml, ``[prescribed] kind = "wave"``) writes to a water cache.
+    """
+    xy, vxy = wave_motion(x0, t, V0X, Y0, LAMBDA0, F0)
     n = x0.shape[0]
-    pos = np.stack([x, y, np.zeros(n)], axis=1)
-    vel = np.stack([np.full(n, V0X), vy, np.zeros(n)], axis=1)
+    pos = np.zeros((n, 3))
+    vel = np.zeros((n, 3))
+    pos[:, :2], vel[:, :2] = xy, vxy
     omega = np.zeros((n, 3))
     omega[:, 2] = omega_z
     return WaterFrame(frame, t, np.arange(n, dtype=np.int64), pos, vel, omega, np.zeros(n))
