@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-NAMES = ["water", "angular", "foam", "foam_motion", "export", "render"]
+NAMES = ["water", "angular", "foam", "foam_motion", "export", "render", "scene"]
 
 
 def machine_info():
