@@ -24,7 +24,6 @@ STILL = {"water_box_rest"}
 #: The paper's figures that have a scene (Figs. 5, 6, 9: 2D validation; 10, 12-14: foam scenes).
 PAPER_FIGURES = {5, 6, 9, 10, 12, 13, 14}
 #: Frames of each tiny shot exported and validated (the last ones).
-EXPORTED = 4
 #: A scene has settled when its water's mean speed at the last frame is below this share of its peak.
 SETTLED = 0.8
 
@@ -116,19 +115,17 @@ def _foam_frames(folder):
 @pytest.mark.parametrize("path", SCENE_FILES, ids=lambda p: p.stem)
 def test_tiny_preset_runs_the_whole_pipeline_with_foam(path, tmp_path, capsys):
     out = tmp_path / "shot"
-    _cli_ok(capsys, "sim", path, "--preset", "tiny", "--out", out, "--quiet")
-    _cli_ok(capsys, "foam", path, "--preset", "tiny", "--water", out, "--out", out, "--quiet")
+    # the pipeline as an artist runs it; the preview images of the second half at a small size
+    _cli_ok(capsys, "run", path, "--preset", "tiny", "--out", out, "--stages", "sim,foam,export", "--quiet")
     water = cache_io.open(out)
     last = water.frames[-1]
     mid = water.frames[len(water.frames) // 2]
-    # the last EXPORTED frames (every scene has foam there) keep the USD and VDB part of the test short
-    exported = water.frames[-EXPORTED:]
-    _cli_ok(capsys, "export", out, "--frames", f"{exported[0]}:{exported[-1]}", "--quiet")
     status, findings = _cli(capsys, "validate-export", out)
     assert status == 0, findings[-3000:]
     _cli_ok(capsys, "render", out, "--out", out / "render", "--frames", f"{mid}:{last}", "--size", "160x120",
             "--no-video", "--quiet")
-    assert (out / "usd" / "foamfx.usda").is_file() and len(list((out / "vdb").glob("*.vdb"))) == EXPORTED
+    assert (out / "usd" / "foamfx.usda").is_file()
+    assert len(list((out / "vdb").glob("*.vdb"))) == len(water.frames)
     with Image.open(out / "render" / f"frame_{last:06d}.png") as im:
         assert np.asarray(im.convert("L")).max() > 0  # the camera sees the water
 
