@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from foamfx.errors import CacheError, NumericalError
-from foamfx.kernels import foam_water, hashgrid
+from foamfx.kernels import foam_sample, foam_water, hashgrid
 
 MODE_BOTH, MODE_REMOVED, MODE_BORN = 0, 1, 2
 
@@ -62,35 +62,31 @@ def match_ids(id0, id1):
 class WaterField:
     """The water at one instant, ready for the foam-water pass.
 
-    grid : HashGrid over the water positions (cell = h); wv, womega (nw, 3),
-    wpresence, wspeed (nw,): velocity (m/s), omega (rad/s), presence weight and
-    |v| + h |omega| (m/s), all in the grid's sorted order; h : m.
+    grid : HashGrid over the water positions (cell = h); water : (nw,
+    foam_sample.WATER_COLS) float64, the packed rows the pass reads, in the
+    grid's sorted order: position (m), velocity (m/s), omega (rad/s), presence
+    weight, |v| + h |omega| (m/s); wv, womega, wpresence, wspeed are views of
+    its columns; h : m.
     """
 
-    def __init__(self, grid, wv, womega, wpresence, wspeed, h):
+    def __init__(self, grid, water, h):
         self.grid = grid
-        self.wv = wv
-        self.womega = womega
-        self.wpresence = wpresence
-        self.wspeed = wspeed
+        self.water = water
+        self.wv = water[:, 3:6]
+        self.womega = water[:, 6:9]
+        self.wpresence = water[:, 9]
+        self.wspeed = water[:, 10]
         self.h = float(h)
 
     def visit_order(self, x):
-        """An order of the points ``x`` (n, 3) by the grid cell they fall in (int64 (n,)).
+        """An order of the points ``x`` (n, 3) by the half-cell they fall in (int64 (n,)).
 
-        Visiting foam in this order keeps the water neighbours of consecutive
-        queries in cache. Points outside the grid's dense box go last.
+        Foam of one half-cell shares one gathered list of water candidates in
+        :func:`foamfx.kernels.foam_sample.sample_water`, and cells follow each
+        other in memory order, so consecutive queries find their water in
+        cache. Points with no water within h (beyond the padded box) go last.
         """
-        n = x.shape[0]
-        g = self.grid
-        keys = np.empty(n, dtype=np.int64)
-        hashgrid.point_keys(x, g.origin, 1.0 / g.cell_size, g.dims, g.table_size, keys)
-        nkeys = g.cell_start.shape[0] - 1
-        keys[keys < 0] = nkeys
-        start = np.empty(nkeys + 2, dtype=np.int64)
-        order = np.empty(n, dtype=np.int64)
-        hashgrid.counting_sort(keys, nkeys + 1, start, order)
-        return order
+        return hashgrid.half_cell_order(self.grid, x)
 
 
 class WaterBetween:
@@ -123,10 +119,7 @@ class WaterBetween:
                                     for p, m in zip(parts0, (MODE_BOTH, MODE_REMOVED, MODE_BORN))])
         m = self.mode.shape[0]
         self._x = np.empty((m, 3))
-        self._wv = np.empty((m, 3))
-        self._wo = np.empty((m, 3))
-        self._wp = np.empty(m)
-        self._ws = np.empty(m)
+        self._water = np.empty((m, foam_sample.WATER_COLS))
         self.match_seconds = time.perf_counter() - t0
 
     def __len__(self):
@@ -153,13 +146,13 @@ class WaterBetween:
             raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
         grid = hashgrid.build(self._x, self.h)
         t2 = time.perf_counter()
-        foam_water.gather_water(grid.order, self.v0, self.v1, self.o0, self.o1, self.mode, s, self.h,
-                                 self._wv, self._wo, self._wp, self._ws)
+        foam_water.gather_water(grid.order, grid.points_sorted, self.v0, self.v1, self.o0, self.o1,
+                                self.mode, s, self.h, self._water)
         t3 = time.perf_counter()
         if timings is not None:
             timings["interpolate"] = timings.get("interpolate", 0.0) + (t1 - t0) + (t3 - t2)
             timings["grid"] = timings.get("grid", 0.0) + (t2 - t1)
-        return WaterField(grid, self._wv, self._wo, self._wp, self._ws, self.h)
+        return WaterField(grid, self._water, self.h)
 
 
 def substep_count(max_speed, duration, dx, params):

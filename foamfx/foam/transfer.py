@@ -118,9 +118,11 @@ def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None):
         visit = field.visit_order(x)
     g = field.grid
     h = field.h
+    if not g.cell_size >= h:
+        raise ValueError(f"foam sample: the water grid's cell ({g.cell_size} m) is smaller than h ({h} m)")
     foam_sample.sample_water(
-        x, v, visit, h, g.rings(h), *g.kernel_args(), field.wv, field.womega, field.wpresence,
-        field.wspeed, float(w_full), float(params.alpha), bool(params.wave_only),
+        x, v, visit, h, g.cell_start, g.origin, 1.0 / g.cell_size, g.dims, g.table_size,
+        field.water, float(w_full), float(params.alpha), bool(params.wave_only),
         bool(params.tangential_surface), float(params.spray_fraction), float(params.bubble_fraction),
         float(params.wave_speed), (EPS_FRACTION * h) ** 2, bool(attributes),
         out.u, out.foam_type, out.frac, out.grad, out.local_speed, out.omega, out.omega_pf)

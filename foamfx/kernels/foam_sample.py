@@ -39,6 +39,23 @@ b = P v* and is unchanged; for every alpha >= 0
 (docs/foam_motion.md derives it), so no choice of alpha can make it diverge.
 v* is the base velocity v~ for every type (bubbles are then dragged towards
 v_f, see :mod:`foamfx.kernels.foam_integrate`).
+
+How the pass is laid out (the measurements are in benchmarks/foam_motion.py's
+doc): foam is taken in runs of one half-cell of the water grid (edge cell / 2,
+the visit order of :func:`hashgrid.half_cell_keys`). The water rows that can lie
+within h of the half-cell's box -- about 10.5 h^3 of water, against the 27 h^3
+of the 3 x 3 x 3 block of cells -- are copied once per run into a small
+column-major candidate buffer; every foam particle of the run then sums over
+all candidates in one branch-free pass, where a candidate at |r| >= h has
+weight exactly 0 and adds exact zeros. That loop is vectorised: the kernel is
+compiled with floating-point reassociation only (fastmath ``reassoc``, no
+other relaxation), which lets the sums be split into vector lanes added
+together at the end. The lane split is fixed by the compiled code and the
+candidate count, so a given input gives the same result on every run, at any
+thread count and in any visit order (a particle's candidates depend on its
+half-cell only); it differs from a strictly sequential sum by round-off.
+Foam more than one cell outside the water grid's dense box has no water within h
+and is written as such without a search.
 """
 
 import numpy as np
@@ -52,6 +69,15 @@ SPRAY, SURFACE, WAVE, BUBBLE = 0, 1, 2, 3
 #: |r|^2 below this fraction of h^2 counts as coincident: the particle adds
 #: weight and velocity but no lever arm (Eq. 14 is undefined at r = 0).
 _COINCIDENT = 1e-20
+
+#: Columns of the packed water rows (foamfx.kernels.foam_water.gather_water) and of the
+#: candidate buffer: x (3) m, v (3) m/s, omega (3) rad/s, presence, |v| + h |omega| m/s, unused.
+WATER_COLS = 12
+_PRESENCE, _SPEED = 9, 10
+#: The candidate count is padded to a multiple of this (whole vectors, no scalar tail).
+_PAD = 8
+#: Initial candidate capacity (grown when a half-cell needs more).
+_CAPACITY = 264
 
 
 @njit_inline
@@ -72,55 +98,88 @@ def solve_spd3(a00, a01, a02, a11, a12, a22, r0, r1, r2):
             (c02 * r0 + c12 * r1 + c22 * r2) * inv)
 
 
-#: Columns of the candidate buffer: x, y, z, v (3), omega (3), presence, |v| + h |omega|.
-_BUF_COLS = 11
-
-
 @njit_inline
-def _gather_candidates(cx, cy, cz, cell, h2, keys, nk, cell_start, points_sorted, wv, womega,
-                       wpresence, wspeed, buf):
-    """Copy the water rows that can lie within h of the cell [c, c + cell)^3 into ``buf``.
+def _gather_candidates(hi, hj, hk, origin, cell, reach2, dims, table_size, keys, rows,
+                       cell_start, water, cand):
+    """Copy the water rows that can lie within h of half-cell (hi, hj, hk) into ``cand``.
 
-    buf : (_BUF_COLS, capacity) float64, one row per quantity (contiguous candidates).
-
-    Returns the row count, or -(needed rows) when ``buf`` is too small.
-    Rows with zero presence or farther than h from the cell box are skipped.
+    The half-cell is the box [c, c + cell / 2)^3, c = origin + (hi, hj, hk) cell / 2;
+    since h < cell, its rows lie in the 3 x 3 x 3 block of cells from
+    ((hi - 2) >> 1, ...) to ((hi + 2) >> 1, ...). A row is kept when its
+    distance to the box is below sqrt(reach2) (reach2 = cell^2: h plus the
+    grid's round-off margin) and its presence is positive.
+    water : (nw, WATER_COLS) float64, packed rows in grid order;
+    keys : (27,) int64, rows : (capacity,) int64 scratch;
+    cand : (WATER_COLS, capacity) float64, written column-major: cand[c, n] is
+    column c of candidate n; padded with rows of presence 0 beyond h to a
+    multiple of _PAD.
+    Returns the padded count, or -(rows needed) when ``cand`` is too small.
     """
+    nk = hashgrid.block_keys((hi - 2) >> 1, (hj - 2) >> 1, (hk - 2) >> 1, (hi + 2) >> 1,
+                             (hj + 2) >> 1, (hk + 2) >> 1, dims, table_size, keys)
     total = 0
     for m in range(nk):
         total += cell_start[keys[m] + 1] - cell_start[keys[m]]
-    if total > buf.shape[1]:
-        return -total
+    if total + _PAD > cand.shape[1]:
+        return -(total + _PAD)
+    half = 0.5 * cell
+    cx = origin[0] + hi * half
+    cy = origin[1] + hj * half
+    cz = origin[2] + hk * half
     count = 0
     for m in range(nk):
         key = keys[m]
         for s in range(cell_start[key], cell_start[key + 1]):
-            if wpresence[s] <= 0.0:
-                continue
-            px, py, pz = points_sorted[s, 0], points_sorted[s, 1], points_sorted[s, 2]
-            # squared distance from the point to the cell box
-            ex = max(cx - px, 0.0, px - cx - cell)
-            ey = max(cy - py, 0.0, py - cy - cell)
-            ez = max(cz - pz, 0.0, pz - cz - cell)
-            if ex * ex + ey * ey + ez * ez >= h2:
-                continue
-            buf[0, count] = px
-            buf[1, count] = py
-            buf[2, count] = pz
-            for a in range(3):
-                buf[3 + a, count] = wv[s, a]
-                buf[6 + a, count] = womega[s, a]
-            buf[9, count] = wpresence[s]
-            buf[10, count] = wspeed[s]
-            count += 1
+            px = water[s, 0] - cx
+            py = water[s, 1] - cy
+            pz = water[s, 2] - cz
+            # squared distance from the point to the box; branch-free compaction
+            ex = max(-px, 0.0, px - half)
+            ey = max(-py, 0.0, py - half)
+            ez = max(-pz, 0.0, pz - half)
+            rows[count] = s
+            count += (ex * ex + ey * ey + ez * ez < reach2) & (water[s, _PRESENCE] > 0.0)
+    for n in range(count):
+        s = rows[n]
+        for c in range(WATER_COLS):
+            cand[c, n] = water[s, c]
+    while count % _PAD:  # padding: presence 0, 8 cells away
+        cand[0, count] = cx + 8.0 * cell
+        cand[1, count] = cy
+        cand[2, count] = cz
+        for c in range(3, WATER_COLS):
+            cand[c, count] = 0.0
+        count += 1
     return count
 
 
 @njit_inline
-def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, alpha, wave_only, tangential_surface,
-              spray_fraction, bubble_fraction, wave_speed, eps2, attributes, u_out, type_out,
-              frac_out, grad_out, local_out, omega_out, omega_pf_out):
-    """Sums over the candidate buffer and the outputs of foam particle f (see sample_water)."""
+def _no_water(f, attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out, omega_pf_out):
+    """The outputs of foam particle f with no water within h: spray, nothing to follow."""
+    local_out[f] = 0.0
+    type_out[f] = SPRAY
+    frac_out[f] = 0.0
+    for a in range(3):
+        u_out[f, a] = 0.0
+        grad_out[f, a] = 0.0
+        if attributes:
+            omega_out[f, a] = 0.0
+            omega_pf_out[f, a] = 0.0
+
+
+@njit_inline
+def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full, alpha, wave_only,
+              tangential_surface, spray_fraction, bubble_fraction, wave_speed, eps2, attributes,
+              u_out, type_out, frac_out, grad_out, local_out, omega_out, omega_pf_out):
+    """Sums over the candidates and the outputs of foam particle f (see sample_water).
+
+    cand_bits : cand viewed as int64 (the largest speed is taken on the bit
+    patterns: for non-negative floats their order is the integers' order, and
+    an integer maximum vectorises); scalar_bits : (1,) int64 scratch and
+    scalar_float its float64 view. No array is created or sliced here: every
+    view costs two atomic reference-count updates, which in a per-particle
+    helper took 40 % of the pass.
+    """
     fx, fy, fz = xf[f, 0], xf[f, 1], xf[f, 2]
     inv_h2 = 1.0 / h2
     sw = 0.0
@@ -140,48 +199,18 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
     gx = 0.0
     gy = 0.0
     gz = 0.0
-    sox = 0.0
-    soy = 0.0
-    soz = 0.0
-    ax = 0.0  # sum w r / max(|r|^2, eps2)
-    ay = 0.0
-    az = 0.0
-    cx = 0.0  # sum w (r x v_p) / max(|r|^2, eps2)
-    cy = 0.0
-    cz = 0.0
-    local = 0.0
-    # pass 1: the candidates within h (a tight, branch-light loop)
-    # in float32, relative to the cell corner: 8 lanes per vector (a point this close to h
-    # that float32 misjudges it has weight ~1e-7 either way; pass 2 clamps q at 0)
-    qx = np.float32(fx - corner[0])
-    qy = np.float32(fy - corner[1])
-    qz = np.float32(fz - corner[2])
-    px = rel[0]
-    py = rel[1]
-    pz = rel[2]
-    for i in range(nb):  # vectorises: no branch
-        rx = qx - px[i]
-        ry = qy - py[i]
-        rz = qz - pz[i]
-        dist2[i] = rx * rx + ry * ry + rz * rz
-    nn = 0
-    h2f = np.float32(h2)
-    for i in range(nb):  # branch-free compaction: always store, advance when inside
-        near[nn] = i
-        nn += dist2[i] < h2f
-    # pass 2: the sums over the neighbours
-    for k in range(nn):
-        i = near[k]
-        rx = fx - buf[0, i]
-        ry = fy - buf[1, i]
-        rz = fz - buf[2, i]
+    local = 0  # bits of the largest speed within h
+    for i in range(nb):  # one branch-free, vectorised pass; |r| >= h adds exact zeros
+        rx = fx - cand[0, i]
+        ry = fy - cand[1, i]
+        rz = fz - cand[2, i]
         r2 = rx * rx + ry * ry + rz * rz
-        pres = buf[9, i]
-        q = max(1.0 - r2 * inv_h2, 0.0)
-        gq = pres * q * q  # d w / d x_f = -6 pres q^2 r / h^2
+        inside = r2 < h2
+        q = 1.0 - r2 * inv_h2 if inside else 0.0
+        gq = cand[_PRESENCE, i] * q * q  # d w / d x_f = -6 pres q^2 r / h^2
         w = gq * q
-        vx, vy, vz = buf[3, i], buf[4, i], buf[5, i]
-        ox, oy, oz = buf[6, i], buf[7, i], buf[8, i]
+        vx, vy, vz = cand[3, i], cand[4, i], cand[5, i]
+        ox, oy, oz = cand[6, i], cand[7, i], cand[8, i]
         sw += w
         svx += w * vx
         svy += w * vy
@@ -189,7 +218,7 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
         gx += gq * rx
         gy += gq * ry
         gz += gq * rz
-        local = max(local, buf[10, i])
+        local = max(local, cand_bits[_SPEED, i] if inside else 0)
         # coincident particles (r2 <= tiny) add no lever arm: their r r^T / tiny is ~ 0
         wr = w / max(r2, tiny)
         rv = rx * vx + ry * vy + rz * vz
@@ -203,19 +232,33 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
         bx += w * vx - wr * rv * rx + w * (oy * rz - oz * ry)
         by += w * vy - wr * rv * ry + w * (oz * rx - ox * rz)
         bz += w * vz - wr * rv * rz + w * (ox * ry - oy * rx)
+    scalar_bits[0] = local
+    local_out[f] = scalar_float[0]
+    if sw <= 0.0:
+        _no_water(f, attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out,
+                  omega_pf_out)
+        return
+    sox = 0.0
+    soy = 0.0
+    soz = 0.0
+    ax = 0.0  # sum w r / max(|r|^2, eps2)
+    ay = 0.0
+    az = 0.0
+    cx = 0.0  # sum w (r x v_p) / max(|r|^2, eps2)
+    cy = 0.0
+    cz = 0.0
     if attributes:
-        for k in range(nn):
-            i = near[k]
-            rx = fx - buf[0, i]
-            ry = fy - buf[1, i]
-            rz = fz - buf[2, i]
+        for i in range(nb):
+            rx = fx - cand[0, i]
+            ry = fy - cand[1, i]
+            rz = fz - cand[2, i]
             r2 = rx * rx + ry * ry + rz * rz
-            q = max(1.0 - r2 * inv_h2, 0.0)
-            w = buf[9, i] * q * q * q
-            vx, vy, vz = buf[3, i], buf[4, i], buf[5, i]
-            sox += w * buf[6, i]
-            soy += w * buf[7, i]
-            soz += w * buf[8, i]
+            q = 1.0 - r2 * inv_h2 if r2 < h2 else 0.0
+            w = cand[_PRESENCE, i] * q * q * q
+            vx, vy, vz = cand[3, i], cand[4, i], cand[5, i]
+            sox += w * cand[6, i]
+            soy += w * cand[7, i]
+            soz += w * cand[8, i]
             we = w / max(r2, eps2)
             ax += we * rx
             ay += we * ry
@@ -223,18 +266,6 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
             cx += we * (ry * vz - rz * vy)
             cy += we * (rz * vx - rx * vz)
             cz += we * (rx * vy - ry * vx)
-    local_out[f] = local
-    if sw <= 0.0:
-        # no water within h: spray, nothing to follow
-        type_out[f] = SPRAY
-        frac_out[f] = 0.0
-        for a in range(3):
-            u_out[f, a] = 0.0
-            grad_out[f, a] = 0.0
-            if attributes:
-                omega_out[f, a] = 0.0
-                omega_pf_out[f, a] = 0.0
-        return
     inv = 1.0 / sw
     ux, uy, uz = svx * inv, svy * inv, svz * inv  # base advection v~
     phi = sw / w_full
@@ -296,22 +327,24 @@ def _one_foam(f, xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, al
         omega_pf_out[f, 2] = (ax * wy - ay * wx - cz) * inv
 
 
-@njit_parallel
-def sample_water(xf, vf, visit, h, rings, cell_start, order, points_sorted, origin, inv_cell, dims,
-                 table_size, wv, womega, wpresence, wspeed, w_full, alpha, wave_only,
-                 tangential_surface, spray_fraction, bubble_fraction, wave_speed, eps2, attributes,
-                 u_out, type_out, frac_out, grad_out, local_out, omega_out, omega_pf_out):
+@njit_parallel(fastmath={"reassoc"})
+def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_size, water, w_full,
+                 alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction, wave_speed,
+                 eps2, attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out,
+                 omega_pf_out):
     """The fused foam-water pass (module doc).
 
     Foam (nf rows): xf (nf, 3) float64 m; vf (nf, 3) float64 m/s, the particles'
     own velocity (Eq. 14 of spray and bubbles); visit (m,) int64, the rows to
-    process, in this order (sorted by grid cell: consecutive foam in one cell
-    share one gathered list of water candidates); other rows are not written.
-    Water (nw rows, in the grid's sorted order, i.e. row s is point
-    ``points_sorted[s]``): wv (nw, 3) m/s; womega (nw, 3) rad/s; wpresence (nw,)
-    in [0, 1]; wspeed (nw,) m/s = |v_p| + h |omega_p|.
-    The grid arrays are ``hashgrid.build(x_water, h).kernel_args()`` (``order``
-    unused: the water rows are already sorted); rings = grid.rings(h).
+    process, in this order (best in half-cell order, :func:`hashgrid.half_cell_keys`:
+    consecutive foam in one half-cell share one gathered candidate list); other
+    rows are not written. A row's result depends neither on the order nor on
+    which other rows are visited.
+    Water: ``water`` (nw, WATER_COLS) float64, the packed rows of
+    :func:`foamfx.kernels.foam_water.gather_water` in the grid's sorted order
+    (x m, v m/s, omega rad/s, presence in [0, 1], |v_p| + h |omega_p| m/s).
+    The grid (cell_start, origin, inv_cell, dims, table_size) is
+    ``hashgrid.build(x_water, h)``'s: cells of edge h (1 + 1e-6), so h < cell.
     h : m, kernel support; w_full : sum of w of a full neighbourhood;
     alpha : Eq. (15); wave_only, tangential_surface : bool;
     spray_fraction, bubble_fraction : phi thresholds; wave_speed : m/s;
@@ -326,55 +359,50 @@ def sample_water(xf, vf, visit, h, rings, cell_start, order, points_sorted, orig
     h2 = h * h
     tiny = _COINCIDENT * h2
     cell = 1.0 / inv_cell
-    side = 2 * rings + 1
+    reach2 = cell * cell
+    dense = table_size == 0
     nblocks = (nf + hashgrid.QUERY_BLOCK - 1) // hashgrid.QUERY_BLOCK
     for blk in prange(nblocks):
-        keys = np.empty(side * side * side, dtype=np.int64)
-        buf = np.empty((_BUF_COLS, 1024))
-        near = np.empty(1024, dtype=np.int64)
-        dist2 = np.empty(1024, dtype=np.float32)
-        rel = np.empty((3, 1024), dtype=np.float32)
-        corner = np.empty(3)
+        keys = np.empty(27, dtype=np.int64)
+        cand = np.empty((WATER_COLS, _CAPACITY))
+        rows = np.empty(_CAPACITY, dtype=np.int64)
+        cand_bits = cand.view(np.int64)
+        scalar_bits = np.empty(1, dtype=np.int64)
+        scalar_float = scalar_bits.view(np.float64)
         end = min(nf, (blk + 1) * hashgrid.QUERY_BLOCK)
         j = blk * hashgrid.QUERY_BLOCK
         while j < end:
             f0 = visit[j]
-            ci = hashgrid.cell_coord(xf[f0, 0], origin[0], inv_cell)
-            cj = hashgrid.cell_coord(xf[f0, 1], origin[1], inv_cell)
-            ck = hashgrid.cell_coord(xf[f0, 2], origin[2], inv_cell)
-            # the run of foam in this cell
+            hi = hashgrid.half_cell_coord(xf[f0, 0], origin[0], inv_cell)
+            hj = hashgrid.half_cell_coord(xf[f0, 1], origin[1], inv_cell)
+            hk = hashgrid.half_cell_coord(xf[f0, 2], origin[2], inv_cell)
+            if dense and (hi < -2 or hj < -2 or hk < -2 or hi >= 2 * dims[0] + 2
+                          or hj >= 2 * dims[1] + 2 or hk >= 2 * dims[2] + 2):
+                # more than one cell (> h) outside the box of the water: no water within h
+                _no_water(f0, attributes, u_out, type_out, frac_out, grad_out, local_out,
+                          omega_out, omega_pf_out)
+                j += 1
+                continue
+            # the run of foam in this half-cell
             stop = j + 1
             while stop < end:
                 g = visit[stop]
-                if (hashgrid.cell_coord(xf[g, 0], origin[0], inv_cell) != ci
-                        or hashgrid.cell_coord(xf[g, 1], origin[1], inv_cell) != cj
-                        or hashgrid.cell_coord(xf[g, 2], origin[2], inv_cell) != ck):
+                if (hashgrid.half_cell_coord(xf[g, 0], origin[0], inv_cell) != hi
+                        or hashgrid.half_cell_coord(xf[g, 1], origin[1], inv_cell) != hj
+                        or hashgrid.half_cell_coord(xf[g, 2], origin[2], inv_cell) != hk):
                     break
                 stop += 1
-            nk = hashgrid.stencil_keys(xf[f0, 0], xf[f0, 1], xf[f0, 2], origin, inv_cell, dims,
-                                       table_size, rings, keys)
-            bx0 = origin[0] + ci * cell
-            by0 = origin[1] + cj * cell
-            bz0 = origin[2] + ck * cell
-            nb = _gather_candidates(bx0, by0, bz0, cell, h2, keys, nk, cell_start, points_sorted,
-                                    wv, womega, wpresence, wspeed, buf)
+            nb = _gather_candidates(hi, hj, hk, origin, cell, reach2, dims, table_size, keys,
+                                    rows, cell_start, water, cand)
             if nb < 0:
-                buf = np.empty((_BUF_COLS, -nb + -nb // 2))
-                near = np.empty(buf.shape[1], dtype=np.int64)
-                dist2 = np.empty(buf.shape[1], dtype=np.float32)
-                rel = np.empty((3, buf.shape[1]), dtype=np.float32)
-                nb = _gather_candidates(bx0, by0, bz0, cell, h2, keys, nk, cell_start,
-                                        points_sorted, wv, womega, wpresence, wspeed, buf)
-            corner[0] = bx0
-            corner[1] = by0
-            corner[2] = bz0
-            for i in range(nb):
-                rel[0, i] = buf[0, i] - bx0
-                rel[1, i] = buf[1, i] - by0
-                rel[2, i] = buf[2, i] - bz0
+                cand = np.empty((WATER_COLS, -nb + -nb // 2))
+                rows = np.empty(cand.shape[1], dtype=np.int64)
+                cand_bits = cand.view(np.int64)
+                nb = _gather_candidates(hi, hj, hk, origin, cell, reach2, dims, table_size, keys,
+                                        rows, cell_start, water, cand)
             for jj in range(j, stop):
-                _one_foam(visit[jj], xf, vf, buf, rel, corner, nb, near, dist2, h2, tiny, w_full, alpha, wave_only,
-                          tangential_surface, spray_fraction, bubble_fraction, wave_speed, eps2,
-                          attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out,
-                          omega_pf_out)
+                _one_foam(visit[jj], xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full,
+                          alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction,
+                          wave_speed, eps2, attributes, u_out, type_out, frac_out, grad_out,
+                          local_out, omega_out, omega_pf_out)
             j = stop

@@ -12,16 +12,17 @@ from foamfx._jit import njit_parallel, prange
 
 
 @njit_parallel
-def gather_water(order, v0, v1, o0, o1, mode, s, h, wv_out, womega_out,
-                 wpresence_out, wspeed_out):
-    """Water velocity, omega, presence and speed scale at frame fraction ``s``, in grid order.
+def gather_water(order, points_sorted, v0, v1, o0, o1, mode, s, h, water_out):
+    """The packed water rows the foam-water pass reads, at frame fraction ``s``, in grid order.
 
-    Row j of the outputs is merged water particle ``order[j]`` (the grid's sort).
-    v0, v1, o0, o1 : (m, 3) float64, the two frames' velocities (m/s) and
-    omega (rad/s) of the merged particles; mode : (m,) int8, 0 in both frames,
-    1 in the first only (presence 1 - s), 2 in the second only (presence s);
-    s in [0, 1]; h : m. Velocity and omega are linear in s (mode 0) or held.
-    wspeed_out = |v| + h |omega| (m/s), the local speed scale.
+    Row j is merged water particle ``order[j]`` (the grid's sort), at
+    ``points_sorted[j]`` (m). v0, v1, o0, o1 : (m, 3) float64, the two frames'
+    velocities (m/s) and omega (rad/s) of the merged particles; mode : (m,) int8,
+    0 in both frames, 1 in the first only (presence 1 - s), 2 in the second only
+    (presence s); s in [0, 1]; h : m. Velocity and omega are linear in s (mode 0)
+    or held. water_out : (m, foam_sample.WATER_COLS) float64, written: x (3),
+    v (3), omega (3), presence, |v| + h |omega| (m/s, the local speed scale), 0
+    -- one contiguous row per particle, so the pass copies candidates row by row.
     """
     for j in prange(order.shape[0]):
         p = order[j]
@@ -29,25 +30,27 @@ def gather_water(order, v0, v1, o0, o1, mode, s, h, wv_out, womega_out,
         if md == 0:
             a = 1.0 - s
             b = s
-            wpresence_out[j] = 1.0
+            water_out[j, 9] = 1.0
         elif md == 1:
             a = 1.0
             b = 0.0
-            wpresence_out[j] = 1.0 - s
+            water_out[j, 9] = 1.0 - s
         else:
             a = 0.0
             b = 1.0
-            wpresence_out[j] = s
+            water_out[j, 9] = s
         vv = 0.0
         oo = 0.0
         for c in range(3):
             vc = a * v0[p, c] + b * v1[p, c]
             oc = a * o0[p, c] + b * o1[p, c]
-            wv_out[j, c] = vc
-            womega_out[j, c] = oc
+            water_out[j, c] = points_sorted[j, c]
+            water_out[j, 3 + c] = vc
+            water_out[j, 6 + c] = oc
             vv += vc * vc
             oo += oc * oc
-        wspeed_out[j] = math.sqrt(vv) + h * math.sqrt(oo)
+        water_out[j, 10] = math.sqrt(vv) + h * math.sqrt(oo)
+        water_out[j, 11] = 0.0
 
 
 @njit_parallel

@@ -40,7 +40,8 @@ CELL_MARGIN = 1e-6
 QUERY_BLOCK = 1024
 
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
-_COORD_CLIP = float(1 << 40)
+#: Cell coordinates are clipped to +-this (a point far outside gets a far, finite cell).
+COORD_CLIP = float(1 << 40)
 
 
 class HashGrid:
@@ -96,10 +97,10 @@ class HashGrid:
 def cell_coord(x, origin, inv_cell):
     """Integer cell coordinate of one float coordinate (clipped far outside)."""
     c = (x - origin) * inv_cell
-    if c > _COORD_CLIP:
-        c = _COORD_CLIP
-    elif c < -_COORD_CLIP:
-        c = -_COORD_CLIP
+    if c > COORD_CLIP:
+        c = COORD_CLIP
+    elif c < -COORD_CLIP:
+        c = -COORD_CLIP
     return np.int64(math.floor(c))
 
 
@@ -196,7 +197,96 @@ def build(points, radius, mode="auto"):
     return HashGrid(cell, origin, dims, table_size, cell_start, order, points_sorted)
 
 
+# -- half-cells (foamfx.kernels.foam_sample's runs) ---------------------------
+
+
+@njit_inline
+def half_cell_coord(x, origin, inv_cell):
+    """Integer half-cell coordinate (cells of edge cell / 2) of one float coordinate.
+
+    floor(2 t) with t = (x - origin) inv_cell clipped as in :func:`cell_coord`, so
+    ``half_cell_coord >> 1`` is :func:`cell_coord` of the same x (the doubling is exact).
+    """
+    c = (x - origin) * inv_cell
+    if c > COORD_CLIP:
+        c = COORD_CLIP
+    elif c < -COORD_CLIP:
+        c = -COORD_CLIP
+    return np.int64(math.floor(2.0 * c))
+
+
+@njit_parallel
+def half_cell_keys(x, origin, inv_cell, dims, table_size, keys_out):
+    """Sort keys that put points of one half-cell together, cells in memory order.
+
+    x : (n, 3) float64, m; a grid's origin, inv_cell, dims, table_size.
+    keys_out : (n,) int64, written: 8 * cell + octant, where ``cell`` is the
+    dense index of the point's cell in the grid box padded by one cell on every
+    side, or (hashed grid) its hash slot, and ``octant`` (0-7) its half-cell
+    within the cell. Points farther out of a dense box get 8 * (padded cell
+    count): no grid point lies within one cell edge of them.
+    """
+    ny, nz = dims[1] + 2, dims[2] + 2
+    far = 8 * (dims[0] + 2) * ny * nz
+    for p in prange(x.shape[0]):
+        hi = half_cell_coord(x[p, 0], origin[0], inv_cell)
+        hj = half_cell_coord(x[p, 1], origin[1], inv_cell)
+        hk = half_cell_coord(x[p, 2], origin[2], inv_cell)
+        octant = (hi & 1) * 4 + (hj & 1) * 2 + (hk & 1)
+        ci, cj, ck = hi >> 1, hj >> 1, hk >> 1
+        if table_size > 0:
+            keys_out[p] = 8 * cell_key(ci, cj, ck, dims, table_size) + octant
+        elif ci < -1 or cj < -1 or ck < -1 or ci > dims[0] or cj > dims[1] or ck > dims[2]:
+            keys_out[p] = far
+        else:
+            keys_out[p] = 8 * (((ci + 1) * ny + cj + 1) * nz + ck + 1) + octant
+
+
+def half_cell_order(grid, x):
+    """An order of the points ``x`` (n, 3) by :func:`half_cell_keys` (int64 (n,), stable).
+
+    Two stable counting sorts (octant, then cell): buckets for the cells only, not 8 x.
+    """
+    n = x.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    half_cell_keys(x, grid.origin, 1.0 / grid.cell_size, grid.dims, grid.table_size, keys)
+    cells = keys >> 3
+    ncells = int(cells.max()) + 1 if n else 1
+    by_octant = np.empty(n, dtype=np.int64)
+    counting_sort(keys & 7, 8, np.empty(9, dtype=np.int64), by_octant)
+    by_cell = np.empty(n, dtype=np.int64)
+    counting_sort(cells[by_octant], ncells, np.empty(ncells + 1, dtype=np.int64), by_cell)
+    return by_octant[by_cell]
+
+
 # -- querying -----------------------------------------------------------------
+
+
+@njit_inline
+def block_keys(i0, j0, k0, i1, j1, k1, dims, table_size, keys_out):
+    """Distinct keys of the cells (i, j, k) with i0 <= i <= i1, j0 <= j <= j1, k0 <= k <= k1.
+
+    Writes them to ``keys_out`` (at least the block's cell count, int64) and
+    returns how many. Dense: only cells inside the box. Hashed: each slot at most once.
+    """
+    count = 0
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            for k in range(k0, k1 + 1):
+                key = cell_key(i, j, k, dims, table_size)
+                if key < 0:
+                    continue
+                if table_size > 0:
+                    seen = False
+                    for m in range(count):
+                        if keys_out[m] == key:
+                            seen = True
+                            break
+                    if seen:
+                        continue
+                keys_out[count] = key
+                count += 1
+    return count
 
 
 @njit_inline
@@ -212,24 +302,8 @@ def stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys_out
     ci = cell_coord(qx, origin[0], inv_cell)
     cj = cell_coord(qy, origin[1], inv_cell)
     ck = cell_coord(qz, origin[2], inv_cell)
-    count = 0
-    for i in range(ci - rings, ci + rings + 1):
-        for j in range(cj - rings, cj + rings + 1):
-            for k in range(ck - rings, ck + rings + 1):
-                key = cell_key(i, j, k, dims, table_size)
-                if key < 0:
-                    continue
-                if table_size > 0:
-                    seen = False
-                    for m in range(count):
-                        if keys_out[m] == key:
-                            seen = True
-                            break
-                    if seen:
-                        continue
-                keys_out[count] = key
-                count += 1
-    return count
+    return block_keys(ci - rings, cj - rings, ck - rings, ci + rings, cj + rings, ck + rings,
+                      dims, table_size, keys_out)
 
 
 @njit_inline
