@@ -7,6 +7,9 @@ in its own process, once without and once with the angular-momentum stage,
 after a small warm-up that compiles every kernel, through the same path as
 ``foamfx sim`` (:func:`foamfx.solver.run.simulate`: cache frames written,
 checkpoints on the scene's schedule, into a temporary folder).
+``--volume-correction none density`` runs each size once per ``[solver]
+volume_correction`` value (the first is the reference) and reports the
+substep's ratio against the reference, same size, same benchmark run.
 
 Rows per size:
 
@@ -15,6 +18,10 @@ Rows per size:
   ``angular_share`` is the stage over the median substep of the run without
   it (issue #3's measure), ``angular_over_rest`` the stage over the rest of
   the same substeps (median), which the load of a shared machine moves less;
+  ``density_s`` is the volume correction's stage; with several
+  ``--volume-correction`` values, ``substep_ratio`` is the substep without the
+  angular stage over the reference correction's (``angular_substep_ratio``
+  the same with it);
 - ``whole frame`` (the run with the angular stage, the default scene): wall
   seconds per simulated frame with the cache write and the amortised
   checkpoint included (the fsync that overlaps the next frame included, as
@@ -42,6 +49,7 @@ GROUPS = {  # benchmark stage -> solver stages
     "forces": ("forces",),
     "pressure": ("classify", "pressure", "extrapolate"),
     "g2p": ("g2p",),
+    "density": ("density",),
     "angular": ("angular",),
     "advection": ("advect",),
 }
@@ -55,6 +63,10 @@ def add_arguments(parser):
     parser.add_argument("--speeds", action="store_true",
                         help="instead: the substeps the dam break needs (uncapped, no angular stage, "
                              "nothing written), one row per size; use --frames 60 for its 2 s")
+    parser.add_argument("--volume-correction", nargs="+", default=["density"],
+                        choices=["density", "divergence", "none"],
+                        help="[solver] volume_correction of the runs (several: rows for each, "
+                             "substep ratios against the first; the whole-frame row for each)")
 
 
 def rss_mib():
@@ -65,7 +77,7 @@ def rss_mib():
     return float("nan")
 
 
-def worker(size, frames, angular, checkpoint_every=None):
+def worker(size, frames, angular, checkpoint_every=None, correction="density"):
     """Run in a child process; prints one JSON line."""
     sys.path.insert(0, str(ROOT / "tests"))
     from helpers import scene_with
@@ -73,21 +85,23 @@ def worker(size, frames, angular, checkpoint_every=None):
     from foamfx.solver.flip import FlipSolver
     from foamfx.solver.run import simulate
 
-    warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}))
+    solver_keys = {"volume_correction": correction}
+    warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}, solver=solver_keys))
     warm.initialize()
     warm.advance_frame()
     del warm
     base = rss_mib()
     resource_base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     scene = scene_with(SCENE, None, domain={"resolution": size}, scene={"frames": [1, frames + 1]},
-                       angular={"enabled": angular})
+                       angular={"enabled": angular}, solver=solver_keys)
     with tempfile.TemporaryDirectory(prefix="foamfx-bench-") as out:
         summary = simulate(scene, out, quiet=True, checkpoint_every=checkpoint_every)
         frame_bytes = os.path.getsize(Path(out) / "water" / "frame_000002.npz")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     substeps = [s for frame in summary["frame_stats"] for s in frame]
     n = summary["particles"]
-    row = {"N": size, "angular": angular, "stage": "substep", "particles": n, "substeps": len(substeps)}
+    row = {"N": size, "angular": angular, "volume_correction": correction, "stage": "substep",
+           "particles": n, "substeps": len(substeps)}
     totals = [sum(s.seconds.values()) for s in substeps]
     row["substep_s"] = statistics.median(totals)
     for group, stages in GROUPS.items():
@@ -159,25 +173,36 @@ def run(args):
         return rows
     rows = []
     for size in args.sizes:
-        for angular in ([False] if args.no_angular else [False, True]):
-            cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames), str(int(angular)),
-                   str(args.checkpoint_every or 0)]
-            out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
-            if out.returncode != 0:
-                raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        frame = {"N": size, "angular": rows[-1]["angular"], "stage": "whole frame",
-                 "particles": rows[-1]["particles"], **rows[-1]["frame"],
-                 "bytes_per_particle": rows[-1]["bytes_per_particle"]}
-        for r in rows[-2:]:
-            r.pop("frame", None)
-        if not args.no_angular:
-            # issue #3's measure: the stage's cost per substep over the substep without it;
-            # added_share also counts what the stage costs the other stages (cache, memory)
-            without, with_am = rows[-2], rows[-1]
-            with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
-            with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
-        rows.append(frame)
+        reference = None  # the first correction's substep rows (without, with the angular stage)
+        for correction in args.volume_correction:
+            runs = []
+            for angular in ([False] if args.no_angular else [False, True]):
+                cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames),
+                       str(int(angular)), str(args.checkpoint_every or 0), correction]
+                out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
+                if out.returncode != 0:
+                    raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
+                runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+            frame = {"N": size, "angular": runs[-1]["angular"], "volume_correction": correction,
+                     "stage": "whole frame", "particles": runs[-1]["particles"], **runs[-1]["frame"],
+                     "bytes_per_particle": runs[-1]["bytes_per_particle"]}
+            for r in runs:
+                r.pop("frame", None)
+            if not args.no_angular:
+                # issue #3's measure: the stage's cost per substep over the substep without it;
+                # added_share also counts what the stage costs the other stages (cache, memory)
+                without, with_am = runs
+                with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
+                with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
+            if reference is None:
+                reference, reference_frame = runs, frame
+            else:  # the correction's cost: this substep over the reference correction's, same size
+                runs[0]["substep_ratio"] = runs[0]["substep_s"] / reference[0]["substep_s"]
+                if len(runs) > 1:
+                    runs[1]["angular_substep_ratio"] = runs[1]["substep_s"] / reference[1]["substep_s"]
+                frame["frame_ratio"] = frame["frame_s"] / reference_frame["frame_s"]
+            rows += runs
+            rows.append(frame)
     return rows
 
 
@@ -185,4 +210,5 @@ if __name__ == "__main__":
     if sys.argv[1] == "speeds":
         speeds_worker(int(sys.argv[2]), int(sys.argv[3]))
     else:
-        worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), int(sys.argv[4]) or None)
+        worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), int(sys.argv[4]) or None,
+               *sys.argv[5:6])
