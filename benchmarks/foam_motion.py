@@ -112,17 +112,21 @@ def time_substeps(ctx, prev, next_, foam, repeat):
     out = transfer.Sample.empty(len(foam))
     names = ("interpolate", "grid", "order", "sample", "integrate")
     rows = {k: [] for k in names}
+    cpu_rows = {k: [] for k in ("water", "sample", "integrate")}
     cpu = []
     for k in range(repeat + 1):
         timings = {}
         c0 = time.process_time()
         field = between.field(0.5, timings)
+        c_field = time.process_time()
         t0 = time.perf_counter()
         visit = field.visit_order(foam.x)  # the sort's cost, once per frame in advance()
         t1 = time.perf_counter()
         visit = np.arange(len(foam), dtype=np.int64)
+        c_sample = time.process_time()
         transfer.sample(foam.x, foam.v, field, ctx.params.motion, w_full, visit=visit, out=out)
         t2 = time.perf_counter()
+        c_integrate = time.process_time()
         types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # dt = 0: same work, foam stays put
         t3 = time.perf_counter()
         c1 = time.process_time()
@@ -133,13 +137,19 @@ def time_substeps(ctx, prev, next_, foam, repeat):
         rows["order"].append(t1 - t0)
         rows["sample"].append(t2 - t1)
         rows["integrate"].append(t3 - t2)
-        cpu.append(c1 - c0 - (t1 - t0))
+        cpu_rows["water"].append(c_field - c0)
+        cpu_rows["sample"].append(c_integrate - c_sample)
+        cpu_rows["integrate"].append(c1 - c_integrate)
+        cpu.append((c_field - c0) + (c1 - c_sample))
     med = {f"{k}_s": statistics.median(v) for k, v in rows.items()}
     med["substep_s"] = med["interpolate_s"] + med["grid_s"] + med["sample_s"] + med["integrate_s"]
     # CPU seconds of a substep over the threads: the wall time on an idle machine, about
     med["substep_cpu_per_thread_s"] = statistics.median(cpu) / numba.get_num_threads()
     # the least contended repeat: on a shared machine the closest to idle cores
     med["substep_cpu_per_thread_min_s"] = min(cpu) / numba.get_num_threads()
+    # the same split in process CPU seconds over the threads (water = interpolate + grid)
+    for name, values in cpu_rows.items():
+        med[f"{name}_cpu_per_thread_s"] = statistics.median(values) / numba.get_num_threads()
     med["load_average"] = os.getloadavg()[0]
     med["match_s"] = between.match_seconds
     return med
@@ -153,7 +163,8 @@ def run(args):
     rows = []
     for count in args.water:
         ctx, prev, next_, foam = scene(int(count), args.foam_ratio, args.alpha, args.substeps)
-        row = {"water": len(prev), "foam": len(foam), "alpha": args.alpha, "threads": numba.get_num_threads()}
+        row = {"water": len(prev), "foam": len(foam), "alpha": args.alpha, "threads": numba.get_num_threads(),
+               "load_average_start": os.getloadavg()[0]}
         row.update(time_substeps(ctx, prev, next_, foam, args.repeat))
         # Heun adds the predictor's integration (its sample is the next substep's start)
         row["substep_heun_s"] = row["substep_s"] + row["integrate_s"]

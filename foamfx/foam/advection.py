@@ -144,7 +144,8 @@ class WaterBetween:
         t1 = time.perf_counter()
         if len(self) and not np.isfinite(self._x).all():
             raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
-        grid = hashgrid.build(self._x, self.h)
+        # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
+        grid = hashgrid.build(self._x, self.h, snap=True)
         t2 = time.perf_counter()
         foam_water.gather_water(grid.order, grid.points_sorted, self.v0, self.v1, self.o0, self.o1,
                                 self.mode, s, self.h, self._water)

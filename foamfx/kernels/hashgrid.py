@@ -149,7 +149,7 @@ def counting_sort(keys, nkeys, start_out, order_out):
         cursor[c] += 1
 
 
-def build(points, radius, mode="auto"):
+def build(points, radius, mode="auto", snap=False):
     """Build a neighbour grid over ``points`` for searches within ``radius``.
 
     Parameters
@@ -158,6 +158,10 @@ def build(points, radius, mode="auto"):
     radius : float, m, > 0 -- the cell edge (the search radius queries use most)
     mode : "auto" (dense when the bounding box has at most max(n, 2**20)
         cells, hashed otherwise), "dense" or "hashed"
+    snap : bool -- put the origin on the lattice of multiples of the cell edge
+        (instead of the points' lower corner), so grids built over moving
+        points keep the same cell boundaries and a sort by cell made on one
+        stays a sort by cell on the next
 
     Returns
     -------
@@ -176,6 +180,10 @@ def build(points, radius, mode="auto"):
     lo = points.min(axis=0) if n else np.zeros(3)
     hi = points.max(axis=0) if n else np.zeros(3)
     origin = lo.astype(np.float64)
+    if snap:
+        origin = np.floor(origin / cell) * cell
+        # round-off: every point must lie at or above the origin
+        origin = np.where(origin > lo, origin - cell, origin)
     # the same rounding as point_keys, and monotone, so every point's cell is inside dims
     dims = np.array([cell_coord(hi[a], origin[a], 1.0 / cell) + 1 for a in range(3)],
                     dtype=np.int64)
