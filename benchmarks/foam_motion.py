@@ -14,9 +14,18 @@ is the next substep's start, so it costs no extra sample);
 ``substep_cpu_per_thread_s`` is the process CPU time of a substep divided
 by the thread count (median; ``_min_s`` the least contended repeat): on a
 shared, loaded machine it is closer to what the substep takes on idle cores
-than the wall time; ``load_average`` says how shared the machine was. ``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
+than the wall time (with one thread it matched the quiet-machine wall time
+of two: 4.9 CPU s against 2 x 2.48 s for the code before the half-cell
+pass); ``water_cpu_per_thread_s`` (interpolate + grid), ``sample_cpu_per_thread_s``
+and ``integrate_cpu_per_thread_s`` split it by stage; ``load_average_start``
+and ``load_average`` (at the end) say how shared the machine was.
+``frame_euler_s`` / ``frame_heun_s`` are one whole :func:`advance` (id
 matching, visit order and the end-of-frame attribute pass included) at
 ``--substeps`` substeps.
+
+The foam rows are put in half-cell order on the grid at s = 0 and sampled on
+the grid at s = 0.5, as ``advance`` does within a frame (the grid's cells sit
+on a fixed lattice, so the order stays valid).
 
 ``--source`` also measures the advection-source decision (docs/foam_motion.md):
 the base velocity at foam from the water particles through the hash grid

@@ -1,0 +1,91 @@
+"""The foam-water pass's layout (half-cell runs, candidate culling, fixed lattice) changes no result."""
+
+import numpy as np
+
+from foam_synthetic import context, frame, water_block
+from foamfx.foam import motion, transfer, types
+from foamfx.foam.advection import WaterBetween
+from foamfx.kernels import hashgrid
+
+FIELDS = ("u", "foam_type", "frac", "grad", "local_speed", "omega", "omega_pf")
+
+
+def _setup(seed=3, count=4000):
+    dx = 0.05
+    rng = np.random.default_rng(seed)
+    x = water_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), dx, seed=seed)
+    v, om = rng.normal(0, 1, x.shape), rng.normal(0, 10, x.shape)
+    # foam in the bulk, at the surface, just above it and far above (no water within h)
+    foam = np.stack([rng.uniform(-0.1, 1.1, count), rng.uniform(0.2, 0.6, count),
+                     rng.uniform(-0.1, 1.1, count)], 1)
+    ctx = context(dx, lower=(-1, -1, -1), upper=(2, 2, 2))
+    h = motion.kernel_support(ctx)
+    field = WaterBetween(frame(1, x, v=v, omega=om), frame(2, x + v / 30.0, v=v, omega=om), h).field(0.5)
+    return ctx, field, foam, rng.normal(0, 1, foam.shape), x, h
+
+
+def _sample(ctx, field, foam, vf, visit):
+    w_full = types.full_weight(field.h, ctx.dx, ctx.dim)
+    return transfer.sample(foam, vf, field, ctx.params.motion, w_full, visit=visit, attributes=True)
+
+
+def test_results_do_not_depend_on_the_visit_order_or_on_the_other_rows():
+    ctx, field, foam, vf, _, _ = _setup()
+    n = foam.shape[0]
+    sorted_ = _sample(ctx, field, foam, vf, field.visit_order(foam))
+    shuffled = _sample(ctx, field, foam, vf, np.random.default_rng(0).permutation(n))
+    every_third = np.arange(0, n, 3, dtype=np.int64)
+    subset = _sample(ctx, field, foam, vf, every_third)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(sorted_, name), getattr(shuffled, name))
+        np.testing.assert_array_equal(getattr(sorted_, name)[every_third], getattr(subset, name)[every_third])
+
+
+def test_the_neighbour_set_is_every_water_particle_within_h():
+    # phi = sum_p w_pf / w_full over the brute-force neighbour list, and no water: spray with phi 0
+    ctx, field, foam, vf, _, h = _setup(seed=5, count=1500)
+    s = _sample(ctx, field, foam, vf, field.visit_order(foam))
+    xw = field.grid.points_sorted
+    w_full = types.full_weight(h, ctx.dx, ctx.dim)
+    r2 = ((foam[:, None, :] - xw[None, :, :]) ** 2).sum(axis=2)
+    w = np.where(r2 < h * h, (1.0 - r2 / (h * h)) ** 3, 0.0) * field.wpresence[None, :]
+    expected = w.sum(axis=1) / w_full
+    np.testing.assert_allclose(s.frac, expected, rtol=1e-12, atol=1e-15)
+    lonely = (r2 < h * h).sum(axis=1) == 0
+    assert lonely.sum() > 100 and (~lonely).sum() > 100  # both kinds are exercised
+    assert (s.foam_type[lonely] == types.FOAM_TYPES["spray"]).all()
+    assert (s.frac[lonely] == 0.0).all()
+    # the largest |v| + h |omega| among the neighbours, exactly
+    speed = np.where(r2 < h * h, field.wspeed[None, :], 0.0).max(axis=1)
+    np.testing.assert_array_equal(s.local_speed, speed)
+
+
+def test_a_snapped_grid_keeps_its_cells_on_one_lattice_as_the_points_move():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(0.13, 0.87, (5000, 3))
+    cell = None
+    for shift in (0.0, 0.011, -0.027):
+        grid = hashgrid.build(x + shift, 0.04, snap=True)
+        cell = grid.cell_size
+        ratio = grid.origin / cell
+        np.testing.assert_allclose(ratio, np.round(ratio), rtol=0, atol=1e-9)
+        assert (grid.origin <= (x + shift).min(axis=0)).all()
+    assert cell is not None
+
+
+def test_half_cell_coordinates_halve_to_the_cell_coordinates():
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-2.0, 3.0, (20000, 3))
+    grid = hashgrid.build(x, 0.07)
+    keys = np.empty(x.shape[0], dtype=np.int64)
+    hashgrid.half_cell_keys(x, grid.origin, 1.0 / grid.cell_size, grid.dims, grid.table_size, keys)
+    cells = np.empty(x.shape[0], dtype=np.int64)
+    hashgrid.point_keys(x, grid.origin, 1.0 / grid.cell_size, grid.dims, grid.table_size, cells)
+    # the key's cell part is the point's cell in the box padded by one cell on each side
+    t = np.floor((x - grid.origin) / grid.cell_size).astype(np.int64) + 1
+    padded = grid.dims + 2
+    np.testing.assert_array_equal(keys >> 3, (t[:, 0] * padded[1] + t[:, 1]) * padded[2] + t[:, 2])
+    order = hashgrid.half_cell_order(grid, x)
+    assert (np.diff(keys[order]) >= 0).all()
+    assert np.array_equal(np.sort(order), np.arange(x.shape[0]))
+    assert cells.min() >= 0
