@@ -89,3 +89,14 @@ def test_half_cell_coordinates_halve_to_the_cell_coordinates():
     assert (np.diff(keys[order]) >= 0).all()
     assert np.array_equal(np.sort(order), np.arange(x.shape[0]))
     assert cells.min() >= 0
+
+
+def test_both_half_cell_sorts_give_the_same_order(monkeypatch):
+    rng = np.random.default_rng(6)
+    x = rng.uniform(0.0, 1.0, (3000, 3))
+    grid = hashgrid.build(x, 0.05)
+    assert 8 * np.prod(grid.dims + 2) > 4 * x.shape[0]  # so with no floor the two-pass sort runs
+    one_sort = hashgrid.half_cell_order(grid, x)
+    monkeypatch.setattr(hashgrid, "ONE_SORT_BUCKETS", 0)
+    two_sorts = hashgrid.half_cell_order(grid, x)
+    np.testing.assert_array_equal(one_sort, two_sorts)

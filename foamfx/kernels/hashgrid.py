@@ -36,6 +36,8 @@ DENSE_MIN_CELLS = 1 << 20
 MIN_TABLE_SIZE = 1024
 #: Relative enlargement of the cell edge over the radius (round-off margin).
 CELL_MARGIN = 1e-6
+#: half_cell_order sorts in one pass while its buckets are at most max(4 n, this).
+ONE_SORT_BUCKETS = 1 << 23
 #: Queries are processed in blocks of this many (one scratch array per block).
 QUERY_BLOCK = 1024
 
@@ -253,18 +255,23 @@ def half_cell_keys(x, origin, inv_cell, dims, table_size, keys_out):
 def half_cell_order(grid, x):
     """An order of the points ``x`` (n, 3) by :func:`half_cell_keys` (int64 (n,), stable).
 
-    Two stable counting sorts (octant, then cell): buckets for the cells only, not 8 x.
+    One counting sort over the keys while its buckets (8 per padded cell) stay
+    within max(4 n, ONE_SORT_BUCKETS); past that two stable ones (octant, then cell), with
+    buckets for the cells only.
     """
     n = x.shape[0]
     keys = np.empty(n, dtype=np.int64)
     half_cell_keys(x, grid.origin, 1.0 / grid.cell_size, grid.dims, grid.table_size, keys)
+    nkeys = int(keys.max()) + 1 if n else 1
+    order = np.empty(n, dtype=np.int64)
+    if nkeys <= max(4 * n, ONE_SORT_BUCKETS):
+        counting_sort(keys, nkeys, np.empty(nkeys + 1, dtype=np.int64), order)
+        return order
     cells = keys >> 3
-    ncells = int(cells.max()) + 1 if n else 1
-    by_octant = np.empty(n, dtype=np.int64)
-    counting_sort(keys & 7, 8, np.empty(9, dtype=np.int64), by_octant)
+    counting_sort(keys & 7, 8, np.empty(9, dtype=np.int64), order)
     by_cell = np.empty(n, dtype=np.int64)
-    counting_sort(cells[by_octant], ncells, np.empty(ncells + 1, dtype=np.int64), by_cell)
-    return by_octant[by_cell]
+    counting_sort(cells[order], (nkeys >> 3) + 1, np.empty((nkeys >> 3) + 2, dtype=np.int64), by_cell)
+    return order[by_cell]
 
 
 # -- querying -----------------------------------------------------------------
