@@ -40,8 +40,8 @@ b = P v* and is unchanged; for every alpha >= 0
 v* is the base velocity v~ for every type (bubbles are then dragged towards
 v_f, see :mod:`foamfx.kernels.foam_integrate`).
 
-How the pass is laid out (the measurements are in benchmarks/foam_motion.py's
-doc): foam is taken in runs of one half-cell of the water grid (edge cell / 2,
+How the pass is laid out (measured step by step in docs/foam_motion.md,
+"Performance"): foam is taken in runs of one half-cell of the water grid (edge cell / 2,
 the visit order of :func:`hashgrid.half_cell_keys`). The water rows that can lie
 within h of the half-cell's box -- about 10.5 h^3 of water, against the 27 h^3
 of the 3 x 3 x 3 block of cells -- are copied once per run into a small
@@ -53,7 +53,9 @@ other relaxation), which lets the sums be split into vector lanes added
 together at the end. The lane split is fixed by the compiled code and the
 candidate count, so a given input gives the same result on every run, at any
 thread count and in any visit order (a particle's candidates depend on its
-half-cell only); it differs from a strictly sequential sum by round-off.
+half-cell only); it differs from a strictly sequential sum by round-off. The
+grid must be built on a fixed lattice (``hashgrid.build(..., snap=True)``)
+for a frame's half-cell order to stay valid as the water moves.
 Foam more than one cell outside the water grid's dense box has no water within h
 and is written as such without a search.
 """
