@@ -1,6 +1,7 @@
 """The foam-water pass's layout (half-cell runs, candidate culling, fixed lattice) changes no result."""
 
 import numpy as np
+import pytest
 
 from foam_synthetic import context, frame, water_block
 from foamfx.foam import motion, transfer, types
@@ -10,10 +11,12 @@ from foamfx.kernels import hashgrid
 FIELDS = ("u", "foam_type", "frac", "grad", "local_speed", "omega", "omega_pf")
 
 
-def _setup(seed=3, count=4000):
+def _setup(seed=3, count=4000, outlier=False):
     dx = 0.05
     rng = np.random.default_rng(seed)
     x = water_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), dx, seed=seed)
+    if outlier:  # one particle far away: the bounding box is too large for a dense grid
+        x = np.concatenate([x, [[400.0, 300.0, -500.0]]])
     v, om = rng.normal(0, 1, x.shape), rng.normal(0, 10, x.shape)
     # foam in the bulk, at the surface, just above it and far above (no water within h)
     foam = np.stack([rng.uniform(-0.1, 1.1, count), rng.uniform(0.2, 0.6, count),
@@ -41,9 +44,11 @@ def test_results_do_not_depend_on_the_visit_order_or_on_the_other_rows():
         np.testing.assert_array_equal(getattr(sorted_, name)[every_third], getattr(subset, name)[every_third])
 
 
-def test_the_neighbour_set_is_every_water_particle_within_h():
+@pytest.mark.parametrize("hashed", [False, True])
+def test_the_neighbour_set_is_every_water_particle_within_h(hashed):
     # phi = sum_p w_pf / w_full over the brute-force neighbour list, and no water: spray with phi 0
-    ctx, field, foam, vf, _, h = _setup(seed=5, count=1500)
+    ctx, field, foam, vf, _, h = _setup(seed=5, count=1500, outlier=hashed)
+    assert field.grid.hashed == hashed
     s = _sample(ctx, field, foam, vf, field.visit_order(foam))
     xw = field.grid.points_sorted
     w_full = types.full_weight(h, ctx.dx, ctx.dim)
