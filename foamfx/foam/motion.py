@@ -125,8 +125,10 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
     steps = substeps if dt > 0.0 else 0
     field = between.field(0.0 if steps else 1.0, timings)
     t0 = time.perf_counter()
-    # rows in grid-cell order for the frame (sequential memory access in every pass);
-    # the caller's order is restored at the end
+    # rows in half-cell order for the frame (near-sequential memory access in every pass);
+    # the caller's order is restored at the end. Each later sample visits the rows in the
+    # half-cell order of the points it samples at: foam that moved into another half-cell
+    # would otherwise split its neighbours' runs (2.2x the sample's cost over a frame)
     order = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
     reordered = n > 1 and bool((order[1:] < order[:-1]).any())
     if reordered:
@@ -145,7 +147,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
             v_pred[...] = foam.v
             types.integrate(x_pred, v_pred, type_pred, out, dt, ctx, h)
             t1 = time.perf_counter()
-            transfer.sample(x_pred, v_pred, field, p, w_full, visit=visit, out=ahead)
+            transfer.sample(x_pred, v_pred, field, p, w_full, visit=field.visit_order(x_pred), out=ahead)
             t2 = time.perf_counter()
             # where the predicted point sees no water, keep the start's velocity (Euler)
             found = ahead.frac > 0.0
@@ -167,11 +169,12 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
             # moved a particle more than REUSE_TOLERANCE h away from its prediction
             out, ahead = ahead, out
             off = ((foam.x - x_pred) ** 2).sum(axis=1) > (REUSE_TOLERANCE * h) ** 2
-            redo = visit[off[visit]]
-            if redo.size:
-                transfer.sample(foam.x, foam.v, field, p, w_full, visit=redo, out=out)
+            if off.any():
+                now = field.visit_order(foam.x)
+                transfer.sample(foam.x, foam.v, field, p, w_full, visit=now[off[now]], out=out)
         else:
-            transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=final, out=out)
+            transfer.sample(foam.x, foam.v, field, p, w_full, visit=field.visit_order(foam.x),
+                            attributes=final, out=out)
         _add(timings, sample=time.perf_counter() - t2)
     types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
     foam.omega[...] = out.omega
