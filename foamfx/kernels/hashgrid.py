@@ -36,11 +36,14 @@ DENSE_MIN_CELLS = 1 << 20
 MIN_TABLE_SIZE = 1024
 #: Relative enlargement of the cell edge over the radius (round-off margin).
 CELL_MARGIN = 1e-6
+#: half_cell_order sorts in one pass while its buckets are at most max(4 n, this).
+ONE_SORT_BUCKETS = 1 << 23
 #: Queries are processed in blocks of this many (one scratch array per block).
 QUERY_BLOCK = 1024
 
 _P1, _P2, _P3 = 73856093, 19349663, 83492791
-_COORD_CLIP = float(1 << 40)
+#: Cell coordinates are clipped to +-this (a point far outside gets a far, finite cell).
+COORD_CLIP = float(1 << 40)
 
 
 class HashGrid:
@@ -96,10 +99,10 @@ class HashGrid:
 def cell_coord(x, origin, inv_cell):
     """Integer cell coordinate of one float coordinate (clipped far outside)."""
     c = (x - origin) * inv_cell
-    if c > _COORD_CLIP:
-        c = _COORD_CLIP
-    elif c < -_COORD_CLIP:
-        c = -_COORD_CLIP
+    if c > COORD_CLIP:
+        c = COORD_CLIP
+    elif c < -COORD_CLIP:
+        c = -COORD_CLIP
     return np.int64(math.floor(c))
 
 
@@ -148,7 +151,7 @@ def counting_sort(keys, nkeys, start_out, order_out):
         cursor[c] += 1
 
 
-def build(points, radius, mode="auto"):
+def build(points, radius, mode="auto", snap=False):
     """Build a neighbour grid over ``points`` for searches within ``radius``.
 
     Parameters
@@ -157,6 +160,10 @@ def build(points, radius, mode="auto"):
     radius : float, m, > 0 -- the cell edge (the search radius queries use most)
     mode : "auto" (dense when the bounding box has at most max(n, 2**20)
         cells, hashed otherwise), "dense" or "hashed"
+    snap : bool -- put the origin on the lattice of multiples of the cell edge
+        (instead of the points' lower corner), so grids built over moving
+        points keep the same cell boundaries and a sort by cell made on one
+        stays a sort by cell on the next
 
     Returns
     -------
@@ -175,6 +182,10 @@ def build(points, radius, mode="auto"):
     lo = points.min(axis=0) if n else np.zeros(3)
     hi = points.max(axis=0) if n else np.zeros(3)
     origin = lo.astype(np.float64)
+    if snap:
+        origin = np.floor(origin / cell) * cell
+        # round-off: every point must lie at or above the origin
+        origin = np.where(origin > lo, origin - cell, origin)
     # the same rounding as point_keys, and monotone, so every point's cell is inside dims
     dims = np.array([cell_coord(hi[a], origin[a], 1.0 / cell) + 1 for a in range(3)],
                     dtype=np.int64)
@@ -196,7 +207,101 @@ def build(points, radius, mode="auto"):
     return HashGrid(cell, origin, dims, table_size, cell_start, order, points_sorted)
 
 
+# -- half-cells (foamfx.kernels.foam_sample's runs) ---------------------------
+
+
+@njit_inline
+def half_cell_coord(x, origin, inv_cell):
+    """Integer half-cell coordinate (cells of edge cell / 2) of one float coordinate.
+
+    floor(2 t) with t = (x - origin) inv_cell clipped as in :func:`cell_coord`, so
+    ``half_cell_coord >> 1`` is :func:`cell_coord` of the same x (the doubling is exact).
+    """
+    c = (x - origin) * inv_cell
+    if c > COORD_CLIP:
+        c = COORD_CLIP
+    elif c < -COORD_CLIP:
+        c = -COORD_CLIP
+    return np.int64(math.floor(2.0 * c))
+
+
+@njit_parallel
+def half_cell_keys(x, origin, inv_cell, dims, table_size, keys_out):
+    """Sort keys that put points of one half-cell together, cells in memory order.
+
+    x : (n, 3) float64, m; a grid's origin, inv_cell, dims, table_size.
+    keys_out : (n,) int64, written: 8 * cell + octant, where ``cell`` is the
+    dense index of the point's cell in the grid box padded by one cell on every
+    side, or (hashed grid) its hash slot, and ``octant`` (0-7) its half-cell
+    within the cell. Points farther out of a dense box get 8 * (padded cell
+    count): no grid point lies within one cell edge of them.
+    """
+    ny, nz = dims[1] + 2, dims[2] + 2
+    far = 8 * (dims[0] + 2) * ny * nz
+    for p in prange(x.shape[0]):
+        hi = half_cell_coord(x[p, 0], origin[0], inv_cell)
+        hj = half_cell_coord(x[p, 1], origin[1], inv_cell)
+        hk = half_cell_coord(x[p, 2], origin[2], inv_cell)
+        octant = (hi & 1) * 4 + (hj & 1) * 2 + (hk & 1)
+        ci, cj, ck = hi >> 1, hj >> 1, hk >> 1
+        if table_size > 0:
+            keys_out[p] = 8 * cell_key(ci, cj, ck, dims, table_size) + octant
+        elif ci < -1 or cj < -1 or ck < -1 or ci > dims[0] or cj > dims[1] or ck > dims[2]:
+            keys_out[p] = far
+        else:
+            keys_out[p] = 8 * (((ci + 1) * ny + cj + 1) * nz + ck + 1) + octant
+
+
+def half_cell_order(grid, x):
+    """An order of the points ``x`` (n, 3) by :func:`half_cell_keys` (int64 (n,), stable).
+
+    One counting sort over the keys while its buckets (8 per padded cell) stay
+    within max(4 n, ONE_SORT_BUCKETS); past that two stable ones (octant, then cell), with
+    buckets for the cells only.
+    """
+    n = x.shape[0]
+    keys = np.empty(n, dtype=np.int64)
+    half_cell_keys(x, grid.origin, 1.0 / grid.cell_size, grid.dims, grid.table_size, keys)
+    nkeys = int(keys.max()) + 1 if n else 1
+    order = np.empty(n, dtype=np.int64)
+    if nkeys <= max(4 * n, ONE_SORT_BUCKETS):
+        counting_sort(keys, nkeys, np.empty(nkeys + 1, dtype=np.int64), order)
+        return order
+    cells = keys >> 3
+    counting_sort(keys & 7, 8, np.empty(9, dtype=np.int64), order)
+    by_cell = np.empty(n, dtype=np.int64)
+    counting_sort(cells[order], (nkeys >> 3) + 1, np.empty((nkeys >> 3) + 2, dtype=np.int64), by_cell)
+    return order[by_cell]
+
+
 # -- querying -----------------------------------------------------------------
+
+
+@njit_inline
+def block_keys(i0, j0, k0, i1, j1, k1, dims, table_size, keys_out):
+    """Distinct keys of the cells (i, j, k) with i0 <= i <= i1, j0 <= j <= j1, k0 <= k <= k1.
+
+    Writes them to ``keys_out`` (at least the block's cell count, int64) and
+    returns how many. Dense: only cells inside the box. Hashed: each slot at most once.
+    """
+    count = 0
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            for k in range(k0, k1 + 1):
+                key = cell_key(i, j, k, dims, table_size)
+                if key < 0:
+                    continue
+                if table_size > 0:
+                    seen = False
+                    for m in range(count):
+                        if keys_out[m] == key:
+                            seen = True
+                            break
+                    if seen:
+                        continue
+                keys_out[count] = key
+                count += 1
+    return count
 
 
 @njit_inline
@@ -212,24 +317,8 @@ def stencil_keys(qx, qy, qz, origin, inv_cell, dims, table_size, rings, keys_out
     ci = cell_coord(qx, origin[0], inv_cell)
     cj = cell_coord(qy, origin[1], inv_cell)
     ck = cell_coord(qz, origin[2], inv_cell)
-    count = 0
-    for i in range(ci - rings, ci + rings + 1):
-        for j in range(cj - rings, cj + rings + 1):
-            for k in range(ck - rings, ck + rings + 1):
-                key = cell_key(i, j, k, dims, table_size)
-                if key < 0:
-                    continue
-                if table_size > 0:
-                    seen = False
-                    for m in range(count):
-                        if keys_out[m] == key:
-                            seen = True
-                            break
-                    if seen:
-                        continue
-                keys_out[count] = key
-                count += 1
-    return count
+    return block_keys(ci - rings, cj - rings, ck - rings, ci + rings, cj + rings, ck + rings,
+                      dims, table_size, keys_out)
 
 
 @njit_inline
