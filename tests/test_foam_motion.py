@@ -135,6 +135,24 @@ def test_velocity_change_never_exceeds_the_documented_bound():
 
 # -- base advection: water between frames by id ---------------------------------------------------
 
+def test_dense_and_sorted_id_matching_agree_and_refuse_duplicates():
+    """Ids within a few times the count go through a lookup table, others through two sorts:
+    the same pairs either way (ids shifted by 10^12 take the sorted path)."""
+    rng = np.random.default_rng(3)
+    id0 = rng.permutation(5000)[:4000]
+    id1 = rng.permutation(5000)[:4500]
+    dense = match_ids(id0, id1)
+    sparse = match_ids(id0 + 10**12, id1 + 10**12)
+    for a, b in zip(dense, sparse):
+        assert sorted(a.tolist()) == sorted(b.tolist())
+    both0, both1, only0, only1 = dense
+    assert np.array_equal(id0[both0], id1[both1]) and both0.size + only0.size == 4000
+    assert set(id0[only0]).isdisjoint(id1) and set(id1[only1]).isdisjoint(id0)
+    for ids in ([1, 1, 2], [10**12, 10**12]):
+        with pytest.raises(ValueError, match="not unique"):
+            match_ids(np.array(ids), np.array(ids[:1]))
+
+
 def test_water_is_interpolated_by_id_with_removed_and_born_particles_fading():
     x0 = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
     v0 = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])

@@ -45,6 +45,9 @@ def match_ids(id0, id1):
         rows = np.arange(id0.shape[0], dtype=np.int64)
         empty = np.zeros(0, dtype=np.int64)
         return rows, rows, empty, empty
+    n0, n1 = id0.shape[0], id1.shape[0]
+    if n0 and n1 and min(id0.min(), id1.min()) >= 0 and max(id0.max(), id1.max()) < 4 * (n0 + n1) + 1024:
+        return _match_dense(id0, id1, int(max(id0.max(), id1.max())) + 1)
     o0 = np.argsort(id0, kind="stable")
     o1 = np.argsort(id1, kind="stable")
     s0 = id0[o0]
@@ -57,6 +60,25 @@ def match_ids(id0, id1):
     in1 = np.zeros(s1.size, dtype=bool)
     in1[pos_c[found]] = True
     return o0[found], o1[pos_c[found]], o0[~found], o1[~in1]
+
+
+def _match_dense(id0, id1, size):
+    """:func:`match_ids` for ids in 0..size-1 with size a few times the count (the solver's and the
+    importer's ids): a lookup table instead of two sorts, O(n) (0.1 s instead of 1.4 s at 2.5 M).
+    Rows come in each frame's own order."""
+    rows1 = np.full(size, -1, dtype=np.int64)
+    rows1[id1] = np.arange(id1.shape[0], dtype=np.int64)
+    seen0 = np.zeros(size, dtype=bool)
+    seen0[id0] = True
+    if np.count_nonzero(rows1 >= 0) != id1.shape[0] or np.count_nonzero(seen0) != id0.shape[0]:
+        raise ValueError("water ids are not unique within a frame")
+    pos = rows1[id0]
+    found = pos >= 0
+    both0 = np.flatnonzero(found)
+    both1 = pos[both0]
+    in1 = np.zeros(id1.shape[0], dtype=bool)
+    in1[both1] = True
+    return both0, both1, np.flatnonzero(~found), np.flatnonzero(~in1)
 
 
 class WaterField:
