@@ -5,6 +5,8 @@ A scene is data, not code: sections ``[scene]``, ``[domain]``, ``[solver]``,
 ``[[colliders]]``, ``[[forces]]``, ``[[cameras]]``, ``[foam]``, ``[export]``,
 ``[render]``, ``[prescribed]`` and ``[presets.NAME]`` (partial overrides of any of the
 above, deep-merged; arrays of tables are replaced whole). docs/scene_format.md lists every key with its default and unit.
+The shape and motion models live in foamfx/scene_shapes.py, the cameras in
+foamfx/scene_cameras.py; this module re-exports them.
 
 Validation is pydantic's (strict types, unknown keys rejected, every float
 finite and inside the bounds of foamfx/schema.py); the base file and every
@@ -23,80 +25,16 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from foamfx.errors import SceneError
 from foamfx.foam.params import FoamSection
 from foamfx.output_settings import ExportSection, RenderSection
-from foamfx.schema import (MAX_ACCEL, MAX_COORD, Accel3, Angles3, Finite, Frame, Length, Point3, Rate3, Size3,
+from foamfx.scene_cameras import Camera, CameraKey  # noqa: F401 - part of this module's schema
+from foamfx.scene_shapes import (BoxShape, CylinderShape, MeshShape, Motion, Shape, SphereShape,  # noqa: F401
+                                 VolumeShape, require_nonzero, require_ordered_frames)
+from foamfx.schema import (MAX_ACCEL, MAX_COORD, Accel3, Finite, Frame, Length, Point3, Rate3, Size3,
                            StrictModel as _Model, Time, Vec3, Velocity3, describe, read_toml)
 
 FrameRange = Annotated[list[Frame], Field(min_length=2, max_length=2)]  # [first, last], 0..999999
 #: An emitter's active frames: any non-negative numbers (the default runs "for ever").
 EmitFrames = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2, max_length=2)]
 Accel = Annotated[Finite, Field(ge=-MAX_ACCEL, le=MAX_ACCEL)]
-
-
-def _nonzero(vector, key):
-    if not any(vector):
-        raise ValueError(f"{key}: must not be the zero vector")
-
-
-def _ordered_frames(frames, key="frames"):
-    if frames[1] < frames[0]:
-        raise ValueError(f"{key}: [{frames[0]}, {frames[1]}] ends before it starts")
-
-
-# -- shapes ---------------------------------------------------------------------------------------
-
-class BoxShape(_Model):
-    shape: Literal["box"]
-    center: Point3
-    size: Size3  # m, every component > 0
-    rotation: Angles3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
-
-
-class SphereShape(_Model):
-    shape: Literal["sphere"]
-    center: Point3
-    radius: Length
-
-
-class CylinderShape(_Model):
-    shape: Literal["cylinder"]
-    center: Point3
-    radius: Length
-    height: Length
-    axis: Vec3 = [0.0, 1.0, 0.0]
-
-    @model_validator(mode="after")
-    def _axis(self):
-        _nonzero(self.axis, "axis")
-        return self
-
-
-class MeshShape(_Model):
-    shape: Literal["mesh"]
-    file: str  # OBJ / STL / PLY, relative to the scene file
-    translate: Point3 = [0.0, 0.0, 0.0]
-    rotate: Angles3 = [0.0, 0.0, 0.0]  # Euler XYZ, degrees
-    scale: Finite = Field(1.0, gt=0, le=1e4)
-
-
-Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, MeshShape], Field(discriminator="shape")]
-VolumeShape = Annotated[Union[BoxShape, SphereShape, CylinderShape], Field(discriminator="shape")]
-
-
-class Motion(_Model):
-    """Rigid motion: translation plus rotation about a pivot (defaults to the shape centre)."""
-
-    linear_velocity: Velocity3 = [0.0, 0.0, 0.0]  # m/s
-    angular_velocity: Rate3 = [0.0, 0.0, 0.0]  # rad/s, axis * rate
-    pivot: Optional[Point3] = None  # m
-    ramp_time: Time = Field(0.0, ge=0)  # s, speeds ramp from 0
-    start_time: Time = 0.0  # s
-    end_time: Optional[Time] = None  # s; None = never stops
-
-    @model_validator(mode="after")
-    def _times(self):
-        if self.end_time is not None and self.end_time < self.start_time:
-            raise ValueError(f"end_time: {self.end_time:g} s is before start_time {self.start_time:g} s")
-        return self
 
 
 # -- sections -------------------------------------------------------------------------------------
@@ -110,7 +48,7 @@ class SceneSection(_Model):
 
     @model_validator(mode="after")
     def _order(self):
-        _ordered_frames(self.frames)
+        require_ordered_frames(self.frames)
         return self
 
 
@@ -229,7 +167,7 @@ class Emitter(_Model):
 
     @model_validator(mode="after")
     def _order(self):
-        _ordered_frames(self.frames)
+        require_ordered_frames(self.frames)
         return self
 
 
@@ -266,67 +204,11 @@ class TornadoForce(_Model):
 
     @model_validator(mode="after")
     def _axis(self):
-        _nonzero(self.axis, "axis")
+        require_nonzero(self.axis, "axis")
         return self
 
 
 Force = Annotated[Union[GravityForce, TornadoForce], Field(discriminator="type")]
-
-
-class CameraKey(_Model):
-    """One camera keyframe: any pose value given here replaces the camera's at ``frame``."""
-
-    frame: Finite
-    position: Optional[Point3] = None  # m
-    look_at: Optional[Point3] = None  # m
-    rotation: Optional[Angles3] = None  # Euler XYZ degrees
-    up: Optional[Vec3] = None
-    fov_deg: Optional[Finite] = Field(None, gt=0, lt=180)
-    focal_length: Optional[Length] = None  # mm
-    aperture: Optional[Length] = None  # mm, vertical
-
-    @model_validator(mode="after")
-    def _up(self):
-        if self.up is not None:
-            _nonzero(self.up, "up")
-        return self
-
-
-class Camera(_Model):
-    """A pinhole camera (foamfx.camera): look_at or rotation, fov_deg or focal_length + aperture."""
-
-    name: str
-    position: Point3
-    look_at: Optional[Point3] = None  # m; required unless rotation is given
-    rotation: Optional[Angles3] = None  # Euler XYZ degrees of a camera looking down its -z
-    up: Vec3 = [0.0, 1.0, 0.0]
-    fov_deg: Finite = Field(45.0, gt=0, lt=180)  # vertical
-    focal_length: Optional[Length] = None  # mm; with aperture, replaces fov_deg
-    aperture: Optional[Length] = None  # mm, vertical film aperture (default 24)
-    near: Length = 0.01  # m
-    far: Finite = Field(1.0e4, gt=0, le=1e9)  # m
-    resolution: Optional[Annotated[list[Annotated[int, Field(le=16384)]],
-                                   Field(min_length=2, max_length=2)]] = None  # px
-    keyframes: list[CameraKey] = []
-
-    @model_validator(mode="after")
-    def _orientation(self):
-        if self.look_at is None and self.rotation is None:
-            raise ValueError("look_at: required (or give rotation)")
-        _nonzero(self.up, "up")
-        if self.look_at is not None and self.rotation is None:
-            f = [a - b for a, b in zip(self.look_at, self.position)]
-            if not any(f):
-                raise ValueError("look_at: is the camera position: the camera looks nowhere")
-            u = self.up
-            side = (f[1] * u[2] - f[2] * u[1], f[2] * u[0] - f[0] * u[2], f[0] * u[1] - f[1] * u[0])
-            if sum(c * c for c in side) <= 1e-24 * sum(c * c for c in f) * sum(c * c for c in u):
-                raise ValueError("up: is parallel to the view direction (look_at - position)")
-        if self.far <= self.near:
-            raise ValueError("far: must be greater than near")
-        if self.resolution is not None and min(self.resolution) < 1:
-            raise ValueError("resolution: must be [width, height] > 0")
-        return self
 
 
 class PrescribedSection(_Model):
