@@ -99,3 +99,26 @@ def test_foam_in_a_strong_swirl_with_mismatched_spin_stays_bounded():
         radius = np.hypot(*(foam.x - centre)[:, [0, 2]].T)
         carried = (foam.foam_type == 1) | (foam.foam_type == 2)
         assert carried.sum() > 500 and radius[carried].max() < 0.45 + motion.kernel_support(ctx)
+
+
+@pytest.mark.parametrize("scene", ["dam_break", "tornado"])
+def test_sampling_only_the_water_within_reach_of_the_foam_changes_nothing(water_caches, scene):
+    """A small clump of foam: the motion over the water near it (restrict=True, the default)
+    equals the motion over all of the water, bit for bit, frame after frame."""
+    water = cache.open(water_caches[scene])
+    ctx = context_from_water(water, FoamSection(), select_camera(water.manifest))
+    frames = [WaterFrame.from_cache_frame(water[f]) for f in water.frames]
+    foam = surface_foam(frames[1], ctx, np.random.default_rng(1), count=400)
+    near_first = np.linalg.norm(foam.x - foam.x[0], axis=1) < 6 * ctx.dx  # one clump, not the whole pool
+    foam = foam_at(foam.x[near_first])
+    whole = foam_at(foam.x.copy())
+    # at the start the clump's reach holds part of the water only: the restriction has work to save
+    first = motion.WaterBetween(frames[1], frames[2], motion.kernel_support(ctx))
+    pad = motion.reach(first.max_speed(), 0.0, first.duration, motion.kernel_support(ctx), 10.0, ctx.gravity)
+    assert first.keep_near(foam.x.min(axis=0) - pad, foam.x.max(axis=0) + pad) < len(frames[1].id)
+    for a, b in zip(frames[1:-1], frames[2:]):
+        stats = motion.advance(foam, a, b, ctx)
+        motion.advance(whole, a, b, ctx, restrict=False)
+        for name in ("x", "v", "omega", "omega_pf", "foam_type"):
+            np.testing.assert_array_equal(getattr(foam, name), getattr(whole, name), err_msg=name)
+        assert stats["substeps"] >= 1

@@ -147,6 +147,27 @@ class WaterBetween:
     def __len__(self):
         return self.mode.shape[0]
 
+    def keep_near(self, lower, upper):
+        """Drop the water that stays outside the box [lower, upper] (m) at both frames.
+
+        The foam pass calls it with the foam's box padded by how far foam and
+        water can travel in the frame (foamfx.foam.motion.reach), so every water
+        particle within h of a foam particle at any substep is kept and the
+        samples are unchanged; the rows keep their relative order. Returns the
+        number of rows kept.
+        """
+        inside = np.zeros(len(self), dtype=bool)
+        for x in (self.x0, self.x1):
+            inside |= ((x >= lower) & (x <= upper)).all(axis=1)
+        if inside.all():
+            return len(self)
+        keep = np.flatnonzero(inside)
+        for name in ("x0", "x1", "v0", "v1", "o0", "o1", "mode"):
+            setattr(self, name, getattr(self, name)[keep])
+        self._x = self._x[:keep.size]
+        self._water = self._water[:keep.size]
+        return int(keep.size)
+
     def max_speed(self):
         """Largest |v| + h |omega| of the water in either frame (m/s)."""
         if not len(self):

@@ -26,6 +26,7 @@ positions. ``age`` grows by the frame's duration. Samples per frame: n + 2
 with Heun, n + 1 with Euler.
 """
 
+import math
 import time
 
 import numpy as np
@@ -89,11 +90,28 @@ def _check_finite(foam, where):
             raise NumericalError(f"foam motion: {bad} foam particle {name} values are NaN or Inf {where}")
 
 
-def advance(foam, water_prev, water_next, ctx, rng=None):
+def reach(water_speed, foam_speed, duration, h, alpha, gravity):
+    """How far from where it starts a foam particle can find water within h during a frame (m).
+
+    The water moves at most ``water_speed`` (m/s, |v| + h |omega| at either
+    end); foam at most (1 + sqrt(alpha)) times the faster of the two (the
+    transfer's bound, docs/foam_motion.md) plus what gravity adds in the frame,
+    and a frame's collisions and type changes stay within a few h: twice that,
+    plus 3 h. Water beyond the foam's box padded by this never enters a sample.
+    """
+    speed = max(water_speed, foam_speed)
+    g = float(np.sqrt((np.asarray(gravity, dtype=np.float64) ** 2).sum()))
+    travel = duration * (water_speed + (1.0 + math.sqrt(alpha)) * speed + g * duration)
+    return 2.0 * travel + 3.0 * h
+
+
+def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     """Move ``foam`` (FoamParticles, in place) from ``water_prev.time`` to ``water_next.time``.
 
     water_prev, water_next : foamfx.foam.water.WaterFrame; ctx : FoamContext;
     rng : unused (the motion is deterministic), accepted for the stage interface.
+    restrict : sample only the water within :func:`reach` of the foam's box (the
+    same result, less work where foam covers part of the water; False: all of it).
     The rows keep their order, but ``foam``'s arrays may be replaced by new
     ones (the frame works on them in grid-cell order): re-read them afterwards.
     Updates x, v, foam_type, omega, L, omega_pf and age. Returns stats: counts
@@ -114,6 +132,13 @@ def advance(foam, water_prev, water_next, ctx, rng=None):
     duration = between.duration
     substeps = substep_count(max(between.max_speed(), foam_speed), duration, ctx.dx, p)
     dt = duration / substeps if duration > 0.0 else 0.0
+    if restrict:
+        t0 = time.perf_counter()
+        pad = reach(between.max_speed(), foam_speed, duration, h, p.alpha, ctx.gravity)
+        lower = foam.x.min(axis=0) - pad if n else np.full(3, np.inf)
+        upper = foam.x.max(axis=0) + pad if n else np.full(3, -np.inf)
+        between.keep_near(lower, upper)
+        _add(timings, match=time.perf_counter() - t0)
     out = transfer.Sample.empty(n)
     heun = p.integrator == "heun"
     if heun:
