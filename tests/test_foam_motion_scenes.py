@@ -113,9 +113,16 @@ def test_sampling_only_the_water_within_reach_of_the_foam_changes_nothing(water_
     foam = foam_at(foam.x[near_first])
     whole = foam_at(foam.x.copy())
     # at the start the clump's reach holds part of the water only: the restriction has work to save
-    first = motion.WaterBetween(frames[1], frames[2], motion.kernel_support(ctx))
-    pad = motion.reach(first.max_speed(), 0.0, first.duration, motion.kernel_support(ctx), 10.0, ctx.gravity)
-    assert first.keep_near(foam.x.min(axis=0) - pad, foam.x.max(axis=0) + pad) < len(frames[1].id)
+    h = motion.kernel_support(ctx)
+    duration = frames[2].time - frames[1].time
+
+    def box(speed):
+        pad = motion.reach(speed, 0.0, duration, h, 10.0, ctx.gravity)
+        return foam.x.min(axis=0) - pad, foam.x.max(axis=0) + pad
+
+    first = motion.WaterBetween(frames[1], frames[2], h, box=box)
+    assert 0 < len(first) < len(frames[1].id)
+    assert first.max_speed() == motion.WaterBetween(frames[1], frames[2], h).max_speed()
     for a, b in zip(frames[1:-1], frames[2:]):
         stats = motion.advance(foam, a, b, ctx)
         motion.advance(whole, a, b, ctx, restrict=False)

@@ -81,6 +81,12 @@ def _match_dense(id0, id1, size):
     return both0, both1, np.flatnonzero(~found), np.flatnonzero(~in1)
 
 
+def _largest_speed(v, omega, h):
+    if not v.shape[0]:
+        return 0.0
+    return float((np.sqrt((v * v).sum(axis=1)) + h * np.sqrt((omega * omega).sum(axis=1))).max())
+
+
 class WaterField:
     """The water at one instant, ready for the foam-water pass.
 
@@ -114,7 +120,10 @@ class WaterField:
 class WaterBetween:
     """Water frames ``prev`` and ``next`` (foamfx.foam.water.WaterFrame) merged by id."""
 
-    def __init__(self, prev, next_, h):
+    def __init__(self, prev, next_, h, box=None):
+        """``box``: None for all of the water, or a function of the water's largest speed
+        (:meth:`max_speed`, m/s) returning (lower, upper) (m): only the water inside that box
+        at either frame is merged (the foam's reach, foamfx.foam.motion.reach)."""
         t0 = time.perf_counter()
         self.h = float(h)
         self.time0 = float(prev.time)
@@ -126,8 +135,19 @@ class WaterBetween:
             both0, both1, only0, only1 = match_ids(prev.id, next_.id)
         except ValueError as e:
             raise CacheError(f"water frames {prev.frame} and {next_.frame}: {e}") from None
-        parts0 = (both0, only0, only1)
         self.counts = {"both": int(both0.size), "removed": int(only0.size), "born": int(only1.size)}
+        # the largest |v| + h |omega| of either frame: every merged row is a row of one of them
+        self._max_speed = max(_largest_speed(prev.v, prev.omega, self.h), _largest_speed(next_.v, next_.omega, self.h))
+        if box is not None:
+            lower, upper = box(self._max_speed)
+
+            def inside(x):
+                return ((x >= lower) & (x <= upper)).all(axis=1)
+
+            near = inside(prev.x[both0]) | inside(next_.x[both1])
+            both0, both1 = both0[near], both1[near]
+            only0, only1 = only0[inside(prev.x[only0])], only1[inside(next_.x[only1])]
+        parts0 = (both0, only0, only1)
 
         def merged(a0, a1):
             # rows: [in both | first frame only | second frame only]; a missing side copies the other
@@ -147,36 +167,9 @@ class WaterBetween:
     def __len__(self):
         return self.mode.shape[0]
 
-    def keep_near(self, lower, upper):
-        """Drop the water that stays outside the box [lower, upper] (m) at both frames.
-
-        The foam pass calls it with the foam's box padded by how far foam and
-        water can travel in the frame (foamfx.foam.motion.reach), so every water
-        particle within h of a foam particle at any substep is kept and the
-        samples are unchanged; the rows keep their relative order. Returns the
-        number of rows kept.
-        """
-        inside = np.zeros(len(self), dtype=bool)
-        for x in (self.x0, self.x1):
-            inside |= ((x >= lower) & (x <= upper)).all(axis=1)
-        if inside.all():
-            return len(self)
-        keep = np.flatnonzero(inside)
-        for name in ("x0", "x1", "v0", "v1", "o0", "o1", "mode"):
-            setattr(self, name, getattr(self, name)[keep])
-        self._x = self._x[:keep.size]
-        self._water = self._water[:keep.size]
-        return int(keep.size)
-
     def max_speed(self):
-        """Largest |v| + h |omega| of the water in either frame (m/s)."""
-        if not len(self):
-            return 0.0
-        best = 0.0
-        for v, o in ((self.v0, self.o0), (self.v1, self.o1)):
-            speed = np.sqrt((v * v).sum(axis=1)) + self.h * np.sqrt((o * o).sum(axis=1))
-            best = max(best, float(speed.max()))
-        return best
+        """Largest |v| + h |omega| of the water in either frame (m/s), all of it (``box`` or not)."""
+        return self._max_speed
 
     def field(self, s, timings=None):
         """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration)."""

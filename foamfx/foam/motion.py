@@ -124,21 +124,22 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     h = kernel_support(ctx)
     w_full = types.full_weight(h, ctx.dx, ctx.dim)
     timings = {}
-    between = WaterBetween(water_prev, water_next, h)
-    timings["match"] = between.match_seconds
     n = len(foam)
     _check_finite(foam, "before motion")
     foam_speed = float(np.sqrt((foam.v ** 2).sum(axis=1)).max()) if n else 0.0
+    box = None
+    if restrict:
+        def box(water_speed):
+            pad = reach(water_speed, foam_speed, float(water_next.time) - float(water_prev.time), h, p.alpha,
+                        ctx.gravity)
+            if not n:
+                return np.full(3, np.inf), np.full(3, -np.inf)
+            return foam.x.min(axis=0) - pad, foam.x.max(axis=0) + pad
+    between = WaterBetween(water_prev, water_next, h, box=box)
+    timings["match"] = between.match_seconds
     duration = between.duration
     substeps = substep_count(max(between.max_speed(), foam_speed), duration, ctx.dx, p)
     dt = duration / substeps if duration > 0.0 else 0.0
-    if restrict:
-        t0 = time.perf_counter()
-        pad = reach(between.max_speed(), foam_speed, duration, h, p.alpha, ctx.gravity)
-        lower = foam.x.min(axis=0) - pad if n else np.full(3, np.inf)
-        upper = foam.x.max(axis=0) + pad if n else np.full(3, -np.inf)
-        between.keep_near(lower, upper)
-        _add(timings, match=time.perf_counter() - t0)
     out = transfer.Sample.empty(n)
     heun = p.integrator == "heun"
     if heun:
