@@ -140,6 +140,10 @@ class WaterBetween:
         self._max_speed = max(_largest_speed(prev.v, prev.omega, self.h), _largest_speed(next_.v, next_.omega, self.h))
         if box is not None:
             lower, upper = box(self._max_speed)
+            if all(x.shape[0] == 0 or ((x.min(axis=0) >= lower).all() and (x.max(axis=0) <= upper).all())
+                   for x in (prev.x, next_.x)):
+                box = None  # the foam's reach covers all of the water: nothing to leave out
+        if box is not None:
 
             def inside(x):
                 return ((x >= lower) & (x <= upper)).all(axis=1)
