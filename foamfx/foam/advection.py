@@ -64,7 +64,7 @@ def match_ids(id0, id1):
 
 def _match_dense(id0, id1, size):
     """:func:`match_ids` for ids in 0..size-1 with size a few times the count (the solver's and the
-    importer's ids): a lookup table instead of two sorts, O(n) (0.1 s instead of 1.4 s at 2.5 M).
+    importer's ids): a lookup table instead of two sorts, O(n) (0.33 s instead of 1.37 s at 2.5 M).
     Rows come in each frame's own order."""
     rows1 = np.full(size, -1, dtype=np.int64)
     rows1[id1] = np.arange(id1.shape[0], dtype=np.int64)
