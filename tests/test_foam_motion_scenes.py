@@ -6,7 +6,7 @@ import pytest
 from foam_synthetic import FPS, context, foam_at, frame, water_block
 from foamfx import cache
 from foamfx.camera import select_camera
-from foamfx.foam import diagnostics, dissolution, motion, transfer
+from foamfx.foam import diagnostics, dissolution, motion, transfer, types
 from foamfx.foam.context import context_from_water
 from foamfx.foam.params import FoamSection
 from foamfx.foam.water import WaterFrame
@@ -129,3 +129,10 @@ def test_sampling_only_the_water_within_reach_of_the_foam_changes_nothing(water_
         for name in ("x", "v", "omega", "omega_pf", "foam_type"):
             np.testing.assert_array_equal(getattr(foam, name), getattr(whole, name), err_msg=name)
         assert stats["substeps"] >= 1
+    # the speed-ratio diagnostic samples the water near the foam only: the same as over all of it
+    full = transfer.sample(foam.x, foam.v, motion.WaterBetween(b, b, h).field(0.0), ctx.params.motion,
+                           types.full_weight(h, ctx.dx, ctx.dim))
+    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
+    keep = carried & (full.local_speed > diagnostics.RATIO_FLOOR)
+    expected = np.linalg.norm(foam.v[keep], axis=1) / full.local_speed[keep]
+    np.testing.assert_array_equal(diagnostics.speed_ratios(foam, b, ctx), expected)
