@@ -15,6 +15,15 @@ SCENES = ROOT / "houdini_style_scenes"
 TEST_SCENES = ROOT / "tests" / "scenes"
 
 
+def assert_one_line(status, err, *needles):
+    """Exit status 2 and exactly one stderr line, no traceback, containing every needle."""
+    assert status == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
 def scene_with(path, preset=None, **overrides):
     """Load a scene and deep-merge ``overrides`` (section -> dict) into it."""
     base = load(path, preset)

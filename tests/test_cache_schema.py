@@ -10,20 +10,13 @@ import pytest
 import foamfx
 from foamfx.cache import CacheError
 from foamfx.cli import main
+from helpers import assert_one_line
 
 
 def run_inspect(capsys, path):
     status = main(["inspect", str(path), "--json"])
     captured = capsys.readouterr()
     return status, captured.err
-
-
-def assert_one_line(status, err, *needles):
-    assert status == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def edit_manifest(folder, change):

@@ -8,7 +8,7 @@ import pytest
 
 from foamfx.checkpoints import path_for
 from foamfx.cli import main
-from helpers import SCENES
+from helpers import SCENES, assert_one_line
 
 DAM = SCENES / "dam_break.toml"
 
@@ -16,14 +16,6 @@ DAM = SCENES / "dam_break.toml"
 def run(capsys, *args):
     status = main([str(a) for a in args])
     return status, capsys.readouterr().err
-
-
-def assert_one_line(status, err, *needles):
-    assert status == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
 
 
 def test_out_below_a_file_and_a_file_where_the_cache_folder_goes(tmp_path, capsys):
