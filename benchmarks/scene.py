@@ -38,7 +38,7 @@ import numpy as np
 DESCRIPTION = "tornado paper preset (150^3, ~2.4 M water) through sim/foam/export/render: s/frame, peak RSS"
 ROOT = Path(__file__).resolve().parent.parent
 STAGES = ("sim", "foam", "export", "render")
-TARGETS = {"sim": 15.0, "foam": 2.0}  # s per frame (issue 12)
+TARGETS = {"sim": 15.0, "foam": 2.0, "foam (moving)": 2.0}  # s per frame (issue 12)
 
 
 def add_arguments(parser):
@@ -126,6 +126,13 @@ def run(args):
             born = sum(m.get("born", 0) for _, m, _ in rec)
             rows.append(_row("foam", len(steps), statistics.median(steps), wall, cpu, rss, rec[-1][2],
                              f"{born:,} born over {len(rec)} frames"))
+            # the frames that move foam (the previous frame had some): the motion's cost is in these
+            moving = [m["seconds"] for (f, m, _), (_, _, before) in zip(rec[1:], rec[:-1]) if before > 0]
+            if moving:
+                counts = [before for _, _, before in rec[:-1] if before > 0]
+                rows.append(_row("foam (moving)", len(moving), statistics.median(moving), wall, cpu, rss, rec[-1][2],
+                                 f"frames with foam to move ({min(counts):,}-{max(counts):,}); "
+                                 f"slowest {max(moving):.2f} s"))
         n_frames = len(frame_records(out / "water"))
         if "export" in stages:
             wall, cpu, rss = run_stage(fx + ["export", str(out), "--quiet", "--force"], env)

@@ -103,8 +103,8 @@ def test_foam_in_a_strong_swirl_with_mismatched_spin_stays_bounded():
 
 @pytest.mark.parametrize("scene", ["dam_break", "tornado"])
 def test_sampling_only_the_water_within_reach_of_the_foam_changes_nothing(water_caches, scene):
-    """A small clump of foam: the motion over the water near it (restrict=True, the default)
-    equals the motion over all of the water, bit for bit, frame after frame."""
+    """A small clump of foam: the motion over the water that can come near it (restrict=True,
+    the default) equals the motion over all of the water, bit for bit, frame after frame."""
     water = cache.open(water_caches[scene])
     ctx = context_from_water(water, FoamSection(), select_camera(water.manifest))
     frames = [WaterFrame.from_cache_frame(water[f]) for f in water.frames]
@@ -112,17 +112,22 @@ def test_sampling_only_the_water_within_reach_of_the_foam_changes_nothing(water_
     near_first = np.linalg.norm(foam.x - foam.x[0], axis=1) < 6 * ctx.dx  # one clump, not the whole pool
     foam = foam_at(foam.x[near_first])
     whole = foam_at(foam.x.copy())
-    # at the start the clump's reach holds part of the water only: the restriction has work to save
+    # at the start the water near the clump is part of the water only: the selection has work to save
     h = motion.kernel_support(ctx)
-    duration = frames[2].time - frames[1].time
+    first = motion.WaterBetween(frames[1], frames[2], h)
+    near = first.field(0.0, near=foam.x)
+    assert 0 < len(near) < len(first) == len(frames[1].id)
+    whole_water = first.field(0.0)
 
-    def box(speed):
-        pad = motion.reach(speed, 0.0, duration, h, 10.0, ctx.gravity)
-        return foam.x.min(axis=0) - pad, foam.x.max(axis=0) + pad
+    def seen(field, q):  # the water positions within h of q
+        x = field.grid.points_sorted
+        return {tuple(r) for r in x[np.linalg.norm(x - q, axis=1) < h]}
 
-    first = motion.WaterBetween(frames[1], frames[2], h, box=box)
-    assert 0 < len(first) < len(frames[1].id)
-    assert first.max_speed() == motion.WaterBetween(frames[1], frames[2], h).max_speed()
+    assert near.covers(foam.x) and all(seen(near, q) == seen(whole_water, q) for q in foam.x)
+    # a point across the pool: served only if it sees all of its water here
+    far = frames[1].x[np.argmax(np.linalg.norm(frames[1].x - foam.x[0], axis=1))]
+    assert seen(whole_water, far)
+    assert not near.covers(far[None]) or seen(near, far) == seen(whole_water, far)
     for a, b in zip(frames[1:-1], frames[2:]):
         stats = motion.advance(foam, a, b, ctx)
         motion.advance(whole, a, b, ctx, restrict=False)

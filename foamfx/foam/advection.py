@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from foamfx.errors import CacheError, NumericalError
-from foamfx.kernels import foam_sample, foam_water, hashgrid
+from foamfx.kernels import foam_sample, foam_water, hashgrid, water_reach
 
 MODE_BOTH, MODE_REMOVED, MODE_BORN = 0, 1, 2
 
@@ -81,12 +81,6 @@ def _match_dense(id0, id1, size):
     return both0, both1, np.flatnonzero(~found), np.flatnonzero(~in1)
 
 
-def _largest_speed(v, omega, h):
-    if not v.shape[0]:
-        return 0.0
-    return float((np.sqrt((v * v).sum(axis=1)) + h * np.sqrt((omega * omega).sum(axis=1))).max())
-
-
 class WaterField:
     """The water at one instant, ready for the foam-water pass.
 
@@ -94,10 +88,12 @@ class WaterField:
     foam_sample.WATER_COLS) float64, the packed rows the pass reads, in the
     grid's sorted order: position (m), velocity (m/s), omega (rad/s), presence
     weight, |v| + h |omega| (m/s); wv, womega, wpresence, wspeed are views of
-    its columns; h : m.
+    its columns; h : m; s : the frame fraction it is at. ``reach`` (None for
+    all of the water) tells which points it serves exactly
+    (:meth:`WaterBetween.field`); ``near`` : the points it was built for.
     """
 
-    def __init__(self, grid, water, h):
+    def __init__(self, grid, water, h, s=0.0, reach=None, near=None):
         self.grid = grid
         self.water = water
         self.wv = water[:, 3:6]
@@ -105,6 +101,12 @@ class WaterField:
         self.wpresence = water[:, 9]
         self.wspeed = water[:, 10]
         self.h = float(h)
+        self.s = float(s)
+        self.reach = reach
+        self.near = near
+
+    def __len__(self):
+        return self.water.shape[0]
 
     def visit_order(self, x):
         """An order of the points ``x`` (n, 3) by the half-cell they fall in (int64 (n,)).
@@ -116,16 +118,51 @@ class WaterField:
         """
         return hashgrid.half_cell_order(self.grid, x)
 
+    def covers(self, x):
+        """True when every point of ``x`` (n, 3) sees here all the water it would see in all of it."""
+        return self.reach is None or self.reach.covers(x)
+
+
+class _Reach:
+    """The blocks a field's water was taken from (foamfx.kernels.water_reach), for :meth:`covers`."""
+
+    def __init__(self, lattice, marked, radius):
+        self.lattice = lattice
+        self.marked = marked
+        self.radius = radius
+
+    def covers(self, x):
+        if not x.shape[0]:
+            return True
+        ok = np.empty(x.shape[0], dtype=np.bool_)
+        origin, inv_block, bdims = self.lattice
+        water_reach.covered(x, self.radius, origin, inv_block, bdims, self.marked, ok)
+        return bool(ok.all())
+
+
+#: The block lattice of the water's paths has at most this many blocks (the block grows past it).
+MAX_BLOCKS = 1 << 22
+#: Paths longer than this many blocks (half-length) are kept in every field instead of
+#: widening every query's reach (a few fast particles must not make every field the whole water).
+LONG_PATH_BLOCKS = 4.0
+#: Point-by-point marking while it touches at most this many blocks; block dilation past it.
+MARK_BOXES_LIMIT = 1 << 23
+
 
 class WaterBetween:
-    """Water frames ``prev`` and ``next`` (foamfx.foam.water.WaterFrame) merged by id."""
+    """Water frames ``prev`` and ``next`` (foamfx.foam.water.WaterFrame) merged by id.
 
-    def __init__(self, prev, next_, h, box=None):
-        """``box``: None for all of the water, or a function of the water's largest speed
-        (:meth:`max_speed`, m/s) returning (lower, upper) (m): only the water inside that box
-        at either frame is merged (the foam's reach, foamfx.foam.motion.reach)."""
+    Merged rows are [in both frames | in the first only | in the second only],
+    each frame's rows in their own order; they are held as rows of the two
+    frames (``r0``, ``r1``, -1 where a frame lacks the id), so nothing is
+    copied. :meth:`field` gives the water at any frame fraction, all of it or
+    only the rows that can come near a set of points.
+    """
+
+    def __init__(self, prev, next_, h):
         t0 = time.perf_counter()
         self.h = float(h)
+        self.prev, self.next = prev, next_
         self.time0 = float(prev.time)
         self.duration = float(next_.time) - float(prev.time)
         if not self.duration >= 0.0:
@@ -136,64 +173,115 @@ class WaterBetween:
         except ValueError as e:
             raise CacheError(f"water frames {prev.frame} and {next_.frame}: {e}") from None
         self.counts = {"both": int(both0.size), "removed": int(only0.size), "born": int(only1.size)}
+        none0 = np.full(only1.size, -1, dtype=np.int64)
+        none1 = np.full(only0.size, -1, dtype=np.int64)
+        self.r0 = np.concatenate([both0, only0, none0]) if only0.size or only1.size else both0
+        self.r1 = np.concatenate([both1, none1, only1]) if only0.size or only1.size else both1
+        lo0, hi0, speed0 = water_reach.bounds_and_speed(prev.x, prev.v, prev.omega, self.h)
+        lo1, hi1, speed1 = water_reach.bounds_and_speed(next_.x, next_.v, next_.omega, self.h)
         # the largest |v| + h |omega| of either frame: every merged row is a row of one of them
-        self._max_speed = max(_largest_speed(prev.v, prev.omega, self.h), _largest_speed(next_.v, next_.omega, self.h))
-        if box is not None:
-            lower, upper = box(self._max_speed)
-            if all(x.shape[0] == 0 or ((x.min(axis=0) >= lower).all() and (x.max(axis=0) <= upper).all())
-                   for x in (prev.x, next_.x)):
-                box = None  # the foam's reach covers all of the water: nothing to leave out
-        if box is not None:
-
-            def inside(x):
-                return ((x >= lower) & (x <= upper)).all(axis=1)
-
-            near = inside(prev.x[both0]) | inside(next_.x[both1])
-            both0, both1 = both0[near], both1[near]
-            only0, only1 = only0[inside(prev.x[only0])], only1[inside(next_.x[only1])]
-        parts0 = (both0, only0, only1)
-
-        def merged(a0, a1):
-            # rows: [in both | first frame only | second frame only]; a missing side copies the other
-            return (np.concatenate([a0[both0], a0[only0], a1[only1]]),
-                    np.concatenate([a1[both1], a0[only0], a1[only1]]))
-
-        self.x0, self.x1 = merged(prev.x, next_.x)
-        self.v0, self.v1 = merged(prev.v, next_.v)
-        self.o0, self.o1 = merged(prev.omega, next_.omega)
-        self.mode = np.concatenate([np.full(p.size, m, dtype=np.int8)
-                                    for p, m in zip(parts0, (MODE_BOTH, MODE_REMOVED, MODE_BORN))])
-        m = self.mode.shape[0]
-        self._x = np.empty((m, 3))
-        self._water = np.empty((m, foam_sample.WATER_COLS))
+        self._max_speed = max(speed0, speed1)
+        self._lower, self._upper = np.minimum(lo0, lo1), np.maximum(hi0, hi1)
+        self._blocks = None
         self.match_seconds = time.perf_counter() - t0
 
     def __len__(self):
-        return self.mode.shape[0]
+        return self.r0.shape[0]
 
     def max_speed(self):
-        """Largest |v| + h |omega| of the water in either frame (m/s), all of it (``box`` or not)."""
+        """Largest |v| + h |omega| of the water in either frame (m/s)."""
         return self._max_speed
 
-    def field(self, s, timings=None):
-        """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration)."""
+    def _file_rows(self):
+        """File every merged row under its path's block (once, on the first field near points)."""
+        if self._blocks is not None:
+            return self._blocks
+        m = len(self)
+        cell = self.h * (1.0 + hashgrid.CELL_MARGIN)
+        extent = np.maximum(self._upper - self._lower, 0.0) if m else np.zeros(3)
+        block = max(cell, float(np.prod(extent + cell) / MAX_BLOCKS) ** (1.0 / 3.0))
+        bdims = np.maximum(np.ceil(extent / block).astype(np.int64) + 1, 1)
+        origin = self._lower.copy() if m else np.zeros(3)
+        keys = np.empty(m, dtype=np.int64)
+        half = np.empty(m)
+        water_reach.row_blocks(self.r0, self.r1, self.prev.x, self.next.x, self.prev.v, self.next.v,
+                               self.duration, origin, 1.0 / block, bdims, keys, half)
+        longest = float(half.max()) if m else 0.0
+        nblocks = int(np.prod(bdims))
+        if longest > LONG_PATH_BLOCKS * block:
+            # the few long paths go into every field (key nblocks: always marked)
+            longest = LONG_PATH_BLOCKS * block
+            keys[half > longest] = nblocks
+        self._blocks = ((origin, 1.0 / block, bdims), block, keys, longest, nblocks)
+        return self._blocks
+
+    def _near_rows(self, near):
+        """The merged rows that can come within reach of the points ``near``, and the field's _Reach."""
+        lattice, block, keys, longest, nblocks = self._file_rows()
+        origin, inv_block, bdims = lattice
+        # a foam-water pass reads the rows within one cell of the foam's half-cell (edge cell / 2):
+        # 1.5 cells; two, for round-off. The row's path lies within ``longest`` of its anchor
+        cell = self.h * (1.0 + hashgrid.CELL_MARGIN)
+        radius = 2.0 * cell + longest
+        marked = np.zeros(nblocks + 1, dtype=np.bool_)
+        marked[nblocks] = True
+        per_point = float(np.prod(np.minimum(2.0 * radius / block + 2.0, bdims)))
+        if near.shape[0] * per_point <= MARK_BOXES_LIMIT:
+            water_reach.mark_boxes(near, radius, origin, inv_block, bdims, marked)
+        else:
+            occupied = np.zeros(nblocks + 1, dtype=np.bool_)
+            water_reach.mark_dilated(near, int(radius / block) + 1, origin, inv_block, bdims, occupied, marked)
+        rows = np.flatnonzero(marked[keys])
+        return rows, _Reach(lattice, marked, radius)
+
+    def field(self, s, timings=None, near=None):
+        """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration).
+
+        near : None for all of the water, or points (n, 3) m: then only the rows that can
+        come within reach of them (the same result for those points, less work when they
+        cover part of the water; :meth:`WaterField.covers` tells which other points it serves).
+        """
         t0 = time.perf_counter()
         s = float(min(max(s, 0.0), 1.0))
-        foam_water.interpolate_positions(self.x0, self.x1, self.v0, self.v1, self.mode, s,
-                                          self.duration, self._x)
+        reach = None
+        rows = None
+        if near is not None and len(self):
+            near = np.ascontiguousarray(near, dtype=np.float64).reshape(-1, 3)
+            rows, reach = self._near_rows(near)
+            if rows.shape[0] == len(self):
+                rows, reach = None, None
+        if rows is None:
+            rows = np.arange(len(self), dtype=np.int64)
         t1 = time.perf_counter()
-        if len(self) and not np.isfinite(self._x).all():
+        x = np.empty((rows.shape[0], 3))
+        foam_water.interpolate_rows(rows, self.r0, self.r1, self.prev.x, self.next.x, self.prev.v,
+                                    self.next.v, s, self.duration, x)
+        t2 = time.perf_counter()
+        if rows.shape[0] and not np.isfinite(x).all():
             raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
         # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
-        grid = hashgrid.build(self._x, self.h, snap=True)
-        t2 = time.perf_counter()
-        foam_water.gather_water(grid.order, grid.points_sorted, self.v0, self.v1, self.o0, self.o1,
-                                self.mode, s, self.h, self._water)
+        grid = hashgrid.build(x, self.h, snap=True)
         t3 = time.perf_counter()
+        water = np.empty((rows.shape[0], foam_sample.WATER_COLS))
+        foam_water.gather_water(grid.order, grid.points_sorted, rows, self.r0, self.r1, self.prev.v,
+                                self.next.v, self.prev.omega, self.next.omega, s, self.h, water)
+        t4 = time.perf_counter()
         if timings is not None:
-            timings["interpolate"] = timings.get("interpolate", 0.0) + (t1 - t0) + (t3 - t2)
-            timings["grid"] = timings.get("grid", 0.0) + (t2 - t1)
-        return WaterField(grid, self._water, self.h)
+            timings["select"] = timings.get("select", 0.0) + (t1 - t0)
+            timings["interpolate"] = timings.get("interpolate", 0.0) + (t2 - t1) + (t4 - t3)
+            timings["grid"] = timings.get("grid", 0.0) + (t3 - t2)
+        return WaterField(grid, water, self.h, s, reach, near)
+
+    def field_for(self, field, s, x, timings=None):
+        """``field`` when it is the water at ``s`` and serves the points ``x``; else a new field near
+        ``x`` and the points ``field`` was built for (when it is at ``s`` too)."""
+        s = float(min(max(s, 0.0), 1.0))
+        if field is not None and field.s == s:
+            if field.covers(x):
+                return field
+            if field.near is not None:
+                x = np.concatenate([field.near, x])
+        return self.field(s, timings, near=x)
 
 
 def substep_count(max_speed, duration, dx, params):

@@ -134,8 +134,7 @@ def speed_ratios(foam, water, ctx):
     if len(foam) == 0:
         return np.zeros(0)
     h = kernel_support(ctx)
-    lower, upper = foam.x.min(axis=0) - 2.0 * h, foam.x.max(axis=0) + 2.0 * h  # every water within h
-    field = WaterBetween(water, water, h, box=lambda speed: (lower, upper)).field(0.0)
+    field = WaterBetween(water, water, h).field(0.0, near=foam.x)  # the water near the foam only
     sample = transfer.sample(foam.x, foam.v, field, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim))
     carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
     keep = carried & (sample.local_speed > RATIO_FLOOR)

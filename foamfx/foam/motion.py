@@ -26,7 +26,6 @@ positions. ``age`` grows by the frame's duration. Samples per frame: n + 2
 with Heun, n + 1 with Euler.
 """
 
-import math
 import time
 
 import numpy as np
@@ -90,28 +89,14 @@ def _check_finite(foam, where):
             raise NumericalError(f"foam motion: {bad} foam particle {name} values are NaN or Inf {where}")
 
 
-def reach(water_speed, foam_speed, duration, h, alpha, gravity):
-    """How far from where it starts a foam particle can find water within h during a frame (m).
-
-    The water moves at most ``water_speed`` (m/s, |v| + h |omega| at either
-    end); foam at most (1 + sqrt(alpha)) times the faster of the two (the
-    transfer's bound, docs/foam_motion.md) plus what gravity adds in the frame,
-    and a frame's collisions and type changes stay within a few h: twice that,
-    plus 3 h. Water beyond the foam's box padded by this never enters a sample.
-    """
-    speed = max(water_speed, foam_speed)
-    g = float(np.sqrt((np.asarray(gravity, dtype=np.float64) ** 2).sum()))
-    travel = duration * (water_speed + (1.0 + math.sqrt(alpha)) * speed + g * duration)
-    return 2.0 * travel + 3.0 * h
-
-
 def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     """Move ``foam`` (FoamParticles, in place) from ``water_prev.time`` to ``water_next.time``.
 
     water_prev, water_next : foamfx.foam.water.WaterFrame; ctx : FoamContext;
     rng : unused (the motion is deterministic), accepted for the stage interface.
-    restrict : sample only the water within :func:`reach` of the foam's box (the
-    same result, less work where foam covers part of the water; False: all of it).
+    restrict : build each substep's water from only the rows that can come near the foam
+    (foamfx.foam.advection.WaterBetween.field with ``near``: the same result, less work
+    where foam covers part of the water; False: all of it).
     The rows keep their order, but ``foam``'s arrays may be replaced by new
     ones (the frame works on them in grid-cell order): re-read them afterwards.
     Updates x, v, foam_type, omega, L, omega_pf and age. Returns stats: counts
@@ -127,19 +112,18 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     n = len(foam)
     _check_finite(foam, "before motion")
     foam_speed = float(np.sqrt((foam.v ** 2).sum(axis=1)).max()) if n else 0.0
-    box = None
-    if restrict:
-        def box(water_speed):
-            pad = reach(water_speed, foam_speed, float(water_next.time) - float(water_prev.time), h, p.alpha,
-                        ctx.gravity)
-            if not n:
-                return np.full(3, np.inf), np.full(3, -np.inf)
-            return foam.x.min(axis=0) - pad, foam.x.max(axis=0) + pad
-    between = WaterBetween(water_prev, water_next, h, box=box)
+    between = WaterBetween(water_prev, water_next, h)
     timings["match"] = between.match_seconds
     duration = between.duration
     substeps = substep_count(max(between.max_speed(), foam_speed), duration, ctx.dx, p)
     dt = duration / substeps if duration > 0.0 else 0.0
+
+    def water_at(field, s, x):
+        """The water at frame fraction s serving the points x (``field`` again when it does)."""
+        if restrict:
+            return between.field_for(field, s, x, timings)
+        return field if field is not None and field.s == s else between.field(s, timings)
+
     out = transfer.Sample.empty(n)
     heun = p.integrator == "heun"
     if heun:
@@ -149,7 +133,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         type_pred = np.empty_like(foam.foam_type)
     max_ratio = 0.0
     steps = substeps if dt > 0.0 else 0
-    field = between.field(0.0 if steps else 1.0, timings)
+    field = water_at(None, 0.0 if steps else 1.0, foam.x)
     t0 = time.perf_counter()
     # rows in half-cell order for the frame (near-sequential memory access in every pass);
     # the caller's order is restored at the end. Each later sample visits the rows in the
@@ -164,7 +148,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=steps == 0, out=out)
     _add(timings, order=t1 - t0, sample=time.perf_counter() - t1)
     for k in range(steps):
-        field = between.field((k + 1) / substeps, timings)  # the end of this substep
+        s_end = (k + 1) / substeps  # the end of this substep
         final = k == steps - 1
         if heun:
             # predictor: an Euler step; corrector: the mean of the carrier velocities at both ends
@@ -172,6 +156,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             x_pred[...] = foam.x
             v_pred[...] = foam.v
             types.integrate(x_pred, v_pred, type_pred, out, dt, ctx, h)
+            _add(timings, integrate=time.perf_counter() - t0)
+            field = water_at(field, s_end, x_pred)  # times itself
             t1 = time.perf_counter()
             transfer.sample(x_pred, v_pred, field, p, w_full, visit=field.visit_order(x_pred), out=ahead)
             t2 = time.perf_counter()
@@ -180,7 +166,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             out.u[found] = 0.5 * (out.u[found] + ahead.u[found])
             # the mean is bounded by the larger speed scale of the two ends
             np.maximum(out.local_speed, ahead.local_speed, out=out.local_speed, where=found)
-            _add(timings, integrate=t1 - t0, sample=t2 - t1)
+            _add(timings, sample=t2 - t1)
         t0 = time.perf_counter()
         types.integrate(foam.x, foam.v, foam.foam_type, out, dt, ctx, h)
         t1 = time.perf_counter()
@@ -196,9 +182,13 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             out, ahead = ahead, out
             off = ((foam.x - x_pred) ** 2).sum(axis=1) > (REUSE_TOLERANCE * h) ** 2
             if off.any():
+                field = water_at(field, s_end, foam.x[off])
+                t2 = time.perf_counter()
                 now = field.visit_order(foam.x)
                 transfer.sample(foam.x, foam.v, field, p, w_full, visit=now[off[now]], out=out)
         else:
+            field = water_at(field, s_end, foam.x)
+            t2 = time.perf_counter()
             transfer.sample(foam.x, foam.v, field, p, w_full, visit=field.visit_order(foam.x),
                             attributes=final, out=out)
         _add(timings, sample=time.perf_counter() - t2)
@@ -215,4 +205,4 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     _check_finite(foam, "after motion")
     return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": substeps,
             "dt": dt, "max_speed_ratio": max_ratio, "speed_ratio_bound": transfer.speed_ratio_bound(p.alpha),
-            "water": dict(between.counts), "seconds": timings}
+            "water": dict(between.counts), "water_sampled": len(field), "seconds": timings}

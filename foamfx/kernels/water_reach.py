@@ -1,0 +1,177 @@
+"""Which water rows can reach a set of foam points during one frame (kernels).
+
+The foam pass merges two cached water frames by id (foamfx.foam.advection)
+and needs, at each substep, only the water that can come close to the foam.
+Every merged row moves along a straight path during the frame; it is filed
+once per frame under the *block* (a cube of a fixed lattice) of its path's
+midpoint, with the path's half-length. A row then lies, at any time of the
+frame, within ``half`` of its anchor, so a query point q can only see rows
+whose anchor is within R + D of q (R: the search reach, D: the largest
+half-length): marking every block that box overlaps, and taking the rows of
+the marked blocks, gives a superset of the water the query can see.
+
+Rows are addressed through the merge's index maps: ``r0[p]`` is row p's row
+in the first frame (-1 if it was born during the frame), ``r1[p]`` its row in
+the second (-1 if it was removed). Block keys are linear, ``(i * ny + j) * nz
++ k`` on a lattice of ``bdims`` blocks; coordinates outside are clamped to the
+edge blocks on both sides (the row's and the query's), which keeps the
+selection a superset because clamping never increases a distance in blocks.
+"""
+
+import math
+
+import numpy as np
+
+from foamfx._jit import REDUCTION_BLOCK, njit, njit_inline, njit_parallel, prange
+
+
+@njit_inline
+def _block(x, origin, inv_block, n):
+    c = math.floor((x - origin) * inv_block)
+    if c < 0.0:
+        return 0
+    if c > n - 1:
+        return n - 1
+    return int(c)
+
+
+@njit_parallel
+def frame_bounds(x, v, omega, h, partial):
+    """Per block of REDUCTION_BLOCK rows: lower corner, upper corner and largest |v| + h |omega|.
+
+    x, v, omega : (n, 3) float64 (m, m/s, rad/s); h : m;
+    partial : (nblocks, 7) float64, written: lo (3), hi (3), speed (m/s).
+    """
+    for b in prange(partial.shape[0]):
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        top = 0.0
+        for p in range(b * REDUCTION_BLOCK, min((b + 1) * REDUCTION_BLOCK, x.shape[0])):
+            lo0 = min(lo0, x[p, 0])
+            lo1 = min(lo1, x[p, 1])
+            lo2 = min(lo2, x[p, 2])
+            hi0 = max(hi0, x[p, 0])
+            hi1 = max(hi1, x[p, 1])
+            hi2 = max(hi2, x[p, 2])
+            speed = (math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
+                     + h * math.sqrt(omega[p, 0] * omega[p, 0] + omega[p, 1] * omega[p, 1]
+                                     + omega[p, 2] * omega[p, 2]))
+            top = max(top, speed)
+        partial[b, 0] = lo0
+        partial[b, 1] = lo1
+        partial[b, 2] = lo2
+        partial[b, 3] = hi0
+        partial[b, 4] = hi1
+        partial[b, 5] = hi2
+        partial[b, 6] = top
+
+
+def bounds_and_speed(x, v, omega, h):
+    """(lower (3,), upper (3,), largest |v| + h |omega| in m/s) of one frame's water; one pass."""
+    n = x.shape[0]
+    if n == 0:
+        return np.full(3, np.inf), np.full(3, -np.inf), 0.0
+    partial = np.empty(((n + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
+    frame_bounds(x, v, omega, float(h), partial)
+    return partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0), float(partial[:, 6].max())
+
+
+@njit_inline
+def _midpoint(a, b, c, x0, x1, v0, v1, duration):
+    """(midpoint, length) along axis c of a merged row's path over the frame (m)."""
+    if a >= 0 and b >= 0:
+        d = x1[b, c] - x0[a, c]
+        return x0[a, c] + 0.5 * d, d
+    if a >= 0:
+        return x0[a, c] + v0[a, c] * (0.5 * duration), v0[a, c] * duration
+    return x1[b, c] - v1[b, c] * (0.5 * duration), v1[b, c] * duration
+
+
+@njit_parallel
+def row_blocks(r0, r1, x0, x1, v0, v1, duration, origin, inv_block, bdims, keys_out, half_out):
+    """Block key of each merged row's path midpoint, and the path's half-length.
+
+    r0, r1 : (m,) int64 rows in the first / second frame (-1: not there);
+    x0, v0 / x1, v1 : (n0, 3) / (n1, 3) float64, the frames' positions (m) and
+    velocities (m/s); duration : s; origin : (3,) m; inv_block : 1/m;
+    bdims : (3,) int64. A row in both frames goes from x0 to x1; one removed
+    during the frame coasts from x0 along v0; one born arrives along v1 at x1
+    (foamfx.kernels.foam_water.interpolate_rows).
+    keys_out : (m,) int64; half_out : (m,) float64, m (written).
+    """
+    for p in prange(r0.shape[0]):
+        a = r0[p]
+        b = r1[p]
+        m0, d0 = _midpoint(a, b, 0, x0, x1, v0, v1, duration)
+        m1, d1 = _midpoint(a, b, 1, x0, x1, v0, v1, duration)
+        m2, d2 = _midpoint(a, b, 2, x0, x1, v0, v1, duration)
+        half_out[p] = 0.5 * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        i = _block(m0, origin[0], inv_block, bdims[0])
+        j = _block(m1, origin[1], inv_block, bdims[1])
+        k = _block(m2, origin[2], inv_block, bdims[2])
+        keys_out[p] = (i * bdims[1] + j) * bdims[2] + k
+
+
+@njit
+def mark_boxes(q, reach, origin, inv_block, bdims, marked):
+    """Mark every block the box [q - reach, q + reach] of each query point overlaps.
+
+    q : (n, 3) float64, m; reach : m; marked : (nblocks + 1,) bool (updated).
+    """
+    ny, nz = bdims[1], bdims[2]
+    for p in range(q.shape[0]):
+        i0 = _block(q[p, 0] - reach, origin[0], inv_block, bdims[0])
+        i1 = _block(q[p, 0] + reach, origin[0], inv_block, bdims[0])
+        j0 = _block(q[p, 1] - reach, origin[1], inv_block, bdims[1])
+        j1 = _block(q[p, 1] + reach, origin[1], inv_block, bdims[1])
+        k0 = _block(q[p, 2] - reach, origin[2], inv_block, bdims[2])
+        k1 = _block(q[p, 2] + reach, origin[2], inv_block, bdims[2])
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    marked[(i * ny + j) * nz + k] = True
+
+
+@njit
+def mark_dilated(q, rings, origin, inv_block, bdims, occupied, marked):
+    """Mark the blocks within ``rings`` blocks (per axis) of every block holding a query point.
+
+    For many queries: one pass over the points (``occupied``, (nblocks + 1,)
+    bool, updated), then one dilation per occupied block. With rings =
+    floor(reach / block) + 1 it marks a superset of :func:`mark_boxes`.
+    """
+    ny, nz = bdims[1], bdims[2]
+    for p in range(q.shape[0]):
+        i = _block(q[p, 0], origin[0], inv_block, bdims[0])
+        j = _block(q[p, 1], origin[1], inv_block, bdims[1])
+        k = _block(q[p, 2], origin[2], inv_block, bdims[2])
+        occupied[(i * ny + j) * nz + k] = True
+    for key in range(occupied.shape[0] - 1):
+        if not occupied[key]:
+            continue
+        i = key // (ny * nz)
+        j = (key // nz) % ny
+        k = key % nz
+        for a in range(max(i - rings, 0), min(i + rings, bdims[0] - 1) + 1):
+            for b in range(max(j - rings, 0), min(j + rings, ny - 1) + 1):
+                for c in range(max(k - rings, 0), min(k + rings, nz - 1) + 1):
+                    marked[(a * ny + b) * nz + c] = True
+
+
+@njit_parallel
+def covered(q, reach, origin, inv_block, bdims, marked, out):
+    """out[p] = every block the box [q_p - reach, q_p + reach] overlaps is marked (bool (n,))."""
+    ny, nz = bdims[1], bdims[2]
+    for p in prange(q.shape[0]):
+        i0 = _block(q[p, 0] - reach, origin[0], inv_block, bdims[0])
+        i1 = _block(q[p, 0] + reach, origin[0], inv_block, bdims[0])
+        j0 = _block(q[p, 1] - reach, origin[1], inv_block, bdims[1])
+        j1 = _block(q[p, 1] + reach, origin[1], inv_block, bdims[1])
+        k0 = _block(q[p, 2] - reach, origin[2], inv_block, bdims[2])
+        k1 = _block(q[p, 2] + reach, origin[2], inv_block, bdims[2])
+        ok = True
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    ok = ok and marked[(i * ny + j) * nz + k]
+        out[p] = ok
