@@ -47,30 +47,47 @@ def test_the_solver_alone_keeps_the_blobs_angular_momentum(metrics):
     assert np.all(without["energy"] <= 1.0 + 1e-12) and without["energy"][-1] > 0.6
 
 
-def test_feedback_moves_spin_to_the_flow_and_keeps_the_total(metrics):
-    w = {k: np.array(v) for k, v in metrics["with_feedback"].items()}
-    without = np.array(metrics["without_feedback"]["retained"])
-    assert w["retained"][0] == 1.0 and w["total"][0] == 1.0
-    # orbital + sub-cell + spin: kept from both sides at every frame
-    assert np.all(np.abs(w["total"] - 1.0) <= COARSE_TOTAL)
-    # what the exchange gave the flow it took from the spins, at every frame
+def _exchange_accounted(w, without, spin0):
+    """What the flow gained over the run without feedback is what the exchange moved off the spins."""
     assert np.abs(w["exchanged_orbital"] + w["exchanged_spin"]).max() < 1e-9
-    assert 0.05 < w["exchanged_orbital"][-1] < 0.2  # spin -> flow, a share of the spin's 1.2 L0
-    # so the flow turns faster than without the spin, by about what was exchanged
+    assert 0.0 < w["exchanged_orbital"][-1] < spin0  # spin -> flow, never more than the spins held
     assert np.all(w["retained"] >= without - 0.005)
     gain = w["retained"][-1] - without[-1]
     assert 0.5 * w["exchanged_orbital"][-1] < gain < 1.5 * w["exchanged_orbital"][-1]
-    assert np.all(w["retained"] >= 0.9) and np.all(w["retained"] <= 1.0 + 0.25)
-    # no energy source: the water's energy is checked by the experiment, and at the paper's
-    # inertia the spin's energy added to it stays below the start too
+    assert np.all(w["exchange_work"][1:] < 0.0)
+
+
+def test_feedback_moves_spin_to_the_flow_and_keeps_the_total(metrics):
+    w = {k: np.array(v) for k, v in metrics["with_feedback"].items()}
+    without = np.array(metrics["without_feedback"]["retained"])
+    spin0 = metrics["spin0_over_orbital0"]["with"]
+    assert w["retained"][0] == 1.0 and w["total"][0] == 1.0
+    # flow + sub-cell + spin: kept from both sides at every frame
+    assert np.all(np.abs(w["total"] - 1.0) <= COARSE_TOTAL)
+    # the default inertia's spin holds a few % of L0; the exchange hands the flow about half of it
+    assert 0.03 < spin0 < 0.1 and 0.3 * spin0 < w["exchanged_orbital"][-1] < 0.9 * spin0
+    _exchange_accounted(w, without, spin0)
+    assert np.all(w["retained"] >= 0.9) and np.all(w["retained"] <= without.max() + spin0)
+    # no energy source: the water's energy is checked by the experiment, and the spin's energy
+    # added to it stays below the start too
     assert np.all(w["energy"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
     assert np.all(w["energy_with_spin"] <= 1.0 + fig5.ENERGY_ROUNDOFF) and w["energy_with_spin"][-1] > 0.6
-    assert np.all(w["exchange_work"][1:] < 0.0)
+
+
+def test_at_the_papers_inertia_the_spin_is_larger_than_the_flow_and_still_only_exchanged(metrics):
+    w = {k: np.array(v) for k, v in metrics["with_feedback_paper_inertia"].items()}
+    without = np.array(metrics["without_feedback"]["retained"])
+    spin0 = metrics["spin0_over_orbital0"]["with_paper_inertia"]
+    assert 1.1 < spin0 < 1.3  # I = m / 30: each particle with the inertia of a 0.29 m ball
+    assert np.all(np.abs(w["total"] - 1.0) <= COARSE_TOTAL)
+    _exchange_accounted(w, without, spin0)
+    assert np.all(w["energy"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
+    assert np.all(w["energy_with_spin"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
 
 
 def test_no_particle_reaches_a_wall(metrics):
     margin = fig5.WALL_MARGIN_CELLS * fig5.DOMAIN / COARSE
-    for run in ("with", "without"):
+    for run in ("with", "with_paper_inertia", "without"):
         assert margin < metrics["closest_wall_m"][run] < 0.5 * fig5.DOMAIN
 
 
@@ -118,8 +135,24 @@ def test_smallest_accepted_inertia_stays_bounded_for_two_seconds(inertia):
 @pytest.mark.parametrize("resolution", [fig5.RESOLUTION, 800])
 @pytest.mark.parametrize("feedback", [False, True])
 def test_total_angular_momentum_within_one_percent_at_three_resolutions(resolution, feedback):
+    """dx = 3.3 and 2.5 cm here, 5 cm in the fast tier: the flow keeps its angular momentum
+    (0.9 <= retained <= 1.02), with the spins the total within 1 %, no energy source, no wall."""
     run = fig5.run_one(feedback, resolution=resolution)
-    assert run["total"][0] == 1.0
+    assert run["total"][0] == 1.0 and run["retained"][0] == 1.0
     assert np.all(np.abs(run["total"] - 1.0) <= 0.01)
+    assert np.all(run["retained"] >= 0.9) and np.all(run["retained"] <= 1.02)
     assert np.all(run["energy"] <= 1.0 + fig5.ENERGY_ROUNDOFF) and run["energy"][-1] > 0.8
     assert run["closest_wall_m"] > fig5.WALL_MARGIN_CELLS * fig5.DOMAIN / resolution
+    if feedback:
+        assert np.all(run["energy_with_spin"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
+        assert np.all(run["exchange_work"][1:] < 0.0)
+
+
+@pytest.mark.slow
+def test_at_the_papers_inertia_the_total_is_kept_within_one_percent():
+    run = fig5.run_one(True, inertia="paper")
+    without = fig5.run_one(False)["retained"]
+    assert np.all(np.abs(run["total"] - 1.0) <= 0.01)
+    _exchange_accounted(run, without, run["spin0_over_orbital0"])
+    assert np.all(run["energy"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
+    assert run["closest_wall_m"] > fig5.WALL_MARGIN_CELLS * fig5.DOMAIN / fig5.RESOLUTION

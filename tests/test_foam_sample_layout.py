@@ -105,3 +105,66 @@ def test_both_half_cell_sorts_give_the_same_order(monkeypatch):
     monkeypatch.setattr(hashgrid, "ONE_SORT_BUCKETS", 0)
     two_sorts = hashgrid.half_cell_order(grid, x)
     np.testing.assert_array_equal(one_sort, two_sorts)
+
+
+def _merged_frames(seed=5):
+    """Two frames with removed, born, fast and teleported water (paths of every length)."""
+    rng = np.random.default_rng(seed)
+    x0 = water_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), 0.05, seed=seed)
+    n = x0.shape[0]
+    v0 = rng.normal(0, 1, x0.shape)
+    v0[:20] *= 30.0  # a few fast ones
+    x1 = x0 + v0 / 30.0
+    x1[20:25] = rng.uniform(0, 1, (5, 3))  # teleported between the frames: paths across the box
+    ids0 = np.arange(n)
+    keep = rng.random(n) > 0.05  # 5 % removed, 3 % born, the order shuffled
+    born = np.arange(n, n + n // 30)
+    ids1 = np.concatenate([ids0[keep], born])
+    x1 = np.concatenate([x1[keep], rng.uniform(0, 1, (born.size, 3))])
+    v1 = np.concatenate([v0[keep], rng.normal(0, 1, (born.size, 3))])
+    order = rng.permutation(ids1.size)
+    om0, om1 = rng.normal(0, 5, x0.shape), rng.normal(0, 5, x1.shape)
+    return (frame(1, x0, v=v0, omega=om0, ids=ids0),
+            frame(2, x1[order], v=v1[order], omega=om1[order], ids=ids1[order]))
+
+
+def _seen(field, q, radius):
+    """Rows (position, velocity, presence) of ``field`` within ``radius`` of q, in the field's order."""
+    near = np.linalg.norm(field.water[:, :3] - q, axis=1) < radius
+    return field.water[near][:, [0, 1, 2, 3, 4, 5, 9]]
+
+
+@pytest.mark.parametrize("dilate", [False, True])
+def test_a_field_near_points_holds_every_row_they_can_see_in_the_same_order(monkeypatch, dilate):
+    if dilate:  # the many-points path: blocks around the occupied blocks instead of a box per point
+        from foamfx.foam import advection
+        monkeypatch.setattr(advection, "MARK_BOXES_LIMIT", 0)
+    prev, nxt = _merged_frames()
+    ctx = context(0.05, lower=(-1, -1, -1), upper=(2, 2, 2))
+    h = motion.kernel_support(ctx)
+    between = WaterBetween(prev, nxt, h)
+    assert between.counts["removed"] > 0 and between.counts["born"] > 0
+    rng = np.random.default_rng(1)
+    points = rng.uniform([0.1, 0.1, 0.1], [0.3, 0.3, 0.3], (40, 3))  # a clump in one corner
+    elsewhere = points[rng.integers(0, 40, 200)] + rng.uniform(-0.5, 0.5, (200, 3))
+    for s in (0.0, 0.37, 1.0):
+        whole = between.field(s)
+        near = between.field(s, near=points)
+        assert 0 < len(near) < 0.5 * len(whole)
+        assert near.covers(points) and whole.covers(elsewhere)
+        served = [near.covers(q[None]) for q in elsewhere]
+        assert any(served) and not all(served)
+        # every point it serves sees the same water, in the same order, as in all of the water
+        for q in np.concatenate([points, elsewhere[served]]):
+            np.testing.assert_array_equal(_seen(near, q, 1.5 * h), _seen(whole, q, 1.5 * h))
+        # and the foam-water pass gives the same bits
+        vf = rng.normal(0, 1, points.shape)
+        a = transfer.sample(points, vf, near, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
+                            attributes=True)
+        b = transfer.sample(points, vf, whole, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
+                            attributes=True)
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    # served() is what covers() sums up, point by point
+    np.testing.assert_array_equal(near.served(elsewhere), served)
+    assert whole.served(elsewhere).all()

@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from foamfx.errors import CacheError, NumericalError
-from foamfx.kernels import foam_sample, foam_water, hashgrid, water_reach
+from foamfx.kernels import foam_sample, foam_water, hashgrid, particles, water_reach
 
 MODE_BOTH, MODE_REMOVED, MODE_BORN = 0, 1, 2
 
@@ -81,6 +81,28 @@ def _match_dense(id0, id1, size):
     return both0, both1, np.flatnonzero(~found), np.flatnonzero(~in1)
 
 
+def _in_merged_order(frame, rows, scratch, side):
+    """(x, v, omega, rows) to read ``frame``'s water through merged ``rows`` (-1: not in it).
+
+    The frame's own arrays while the rows it is read at keep its order; otherwise
+    (the solver re-sorts its particles by cell every step, so the next frame's
+    rows of the same ids jump about) copies in merged order, so every field of
+    the frame reads them in sequence, and rows become p or -1. ``scratch``: a
+    dict of reused buffers or None.
+    """
+    present = rows >= 0
+    valid = rows[present]
+    if valid.size < 2 or bool((valid[1:] >= valid[:-1]).all()):
+        return frame.x, frame.v, frame.omega, rows
+    source = np.where(present, rows, 0)
+    copies = []
+    for name in ("x", "v", "omega"):
+        out = hashgrid.scratch_array(scratch, f"merged_{side}_{name}", (rows.shape[0], 3), np.float64)
+        particles.gather_rows(getattr(frame, name), source, out)
+        copies.append(out)
+    return (*copies, np.where(present, np.arange(rows.shape[0], dtype=np.int64), -1))
+
+
 class WaterField:
     """The water at one instant, ready for the foam-water pass.
 
@@ -118,9 +140,15 @@ class WaterField:
         """
         return hashgrid.half_cell_order(self.grid, x)
 
+    def served(self, x):
+        """(n,) bool: the points of ``x`` (n, 3) that see here all the water they would see in all of it."""
+        if self.reach is None:
+            return np.ones(x.shape[0], dtype=np.bool_)
+        return self.reach.served(x)
+
     def covers(self, x):
-        """True when every point of ``x`` (n, 3) sees here all the water it would see in all of it."""
-        return self.reach is None or self.reach.covers(x)
+        """True when every point of ``x`` (n, 3) is :meth:`served`."""
+        return bool(self.served(x).all())
 
 
 class _Reach:
@@ -131,20 +159,20 @@ class _Reach:
         self.marked = marked
         self.radius = radius
 
-    def covers(self, x):
-        if not x.shape[0]:
-            return True
+    def served(self, x):
         ok = np.empty(x.shape[0], dtype=np.bool_)
         origin, inv_block, bdims = self.lattice
-        water_reach.covered(x, self.radius, origin, inv_block, bdims, self.marked, ok)
-        return bool(ok.all())
+        water_reach.covered(np.ascontiguousarray(x, dtype=np.float64), self.radius, origin, inv_block, bdims,
+                            self.marked, ok)
+        return ok
 
 
 #: The block lattice of the water's paths has at most this many blocks (the block grows past it).
 MAX_BLOCKS = 1 << 22
-#: Paths longer than this many blocks (half-length) are kept in every field instead of
-#: widening every query's reach (a few fast particles must not make every field the whole water).
-LONG_PATH_BLOCKS = 4.0
+#: This share of the water, the rows with the longest paths in the frame (and only paths longer
+#: than a block), is kept in every field instead of widening every point's reach by their length:
+#: a few fast particles must not make every field the whole water.
+LONG_PATH_SHARE = 1e-3
 #: Point-by-point marking while it touches at most this many blocks; block dilation past it.
 MARK_BOXES_LIMIT = 1 << 23
 
@@ -159,10 +187,14 @@ class WaterBetween:
     only the rows that can come near a set of points.
     """
 
-    def __init__(self, prev, next_, h):
+    def __init__(self, prev, next_, h, scratch=None):
+        """scratch : None, or a dict of buffers to reuse (kept by the caller from frame to frame):
+        the merge's copies and every :meth:`field` built with ``scratch=True`` write them (the
+        previous such field is then overwritten: a frame's substeps need one at a time; so does
+        a WaterBetween made later with the same dict)."""
         t0 = time.perf_counter()
+        self._scratch = scratch
         self.h = float(h)
-        self.prev, self.next = prev, next_
         self.time0 = float(prev.time)
         self.duration = float(next_.time) - float(prev.time)
         if not self.duration >= 0.0:
@@ -177,6 +209,10 @@ class WaterBetween:
         none1 = np.full(only0.size, -1, dtype=np.int64)
         self.r0 = np.concatenate([both0, only0, none0]) if only0.size or only1.size else both0
         self.r1 = np.concatenate([both1, none1, only1]) if only0.size or only1.size else both1
+        t_order = time.perf_counter()
+        self.x0, self.v0, self.o0, self.r0 = _in_merged_order(prev, self.r0, scratch, 0)
+        self.x1, self.v1, self.o1, self.r1 = _in_merged_order(next_, self.r1, scratch, 1)
+        self.order_seconds = time.perf_counter() - t_order
         lo0, hi0, speed0 = water_reach.bounds_and_speed(prev.x, prev.v, prev.omega, self.h)
         lo1, hi1, speed1 = water_reach.bounds_and_speed(next_.x, next_.v, next_.omega, self.h)
         # the largest |v| + h |omega| of either frame: every merged row is a row of one of them
@@ -204,20 +240,22 @@ class WaterBetween:
         origin = self._lower.copy() if m else np.zeros(3)
         keys = np.empty(m, dtype=np.int64)
         half = np.empty(m)
-        water_reach.row_blocks(self.r0, self.r1, self.prev.x, self.next.x, self.prev.v, self.next.v,
+        water_reach.row_blocks(self.r0, self.r1, self.x0, self.x1, self.v0, self.v1,
                                self.duration, origin, 1.0 / block, bdims, keys, half)
         longest = float(half.max()) if m else 0.0
         nblocks = int(np.prod(bdims))
-        if longest > LONG_PATH_BLOCKS * block:
-            # the few long paths go into every field (key nblocks: always marked)
-            longest = LONG_PATH_BLOCKS * block
+        if longest > block:
+            # the longest LONG_PATH_SHARE of the paths go into every field (key nblocks: always
+            # marked) instead of widening every point's box by their length
+            longest = max(block, float(np.quantile(half, 1.0 - LONG_PATH_SHARE)))
             keys[half > longest] = nblocks
-        self._blocks = ((origin, 1.0 / block, bdims), block, keys, longest, nblocks)
+        per_block = np.bincount(keys, minlength=nblocks + 1)
+        self._blocks = ((origin, 1.0 / block, bdims), block, keys, longest, nblocks, per_block)
         return self._blocks
 
     def _near_rows(self, near):
         """The merged rows that can come within reach of the points ``near``, and the field's _Reach."""
-        lattice, block, keys, longest, nblocks = self._file_rows()
+        lattice, block, keys, longest, nblocks, per_block = self._file_rows()
         origin, inv_block, bdims = lattice
         # a foam-water pass reads the rows within one cell of the foam's half-cell (edge cell / 2):
         # 1.5 cells; two, for round-off. The row's path lies within ``longest`` of its anchor
@@ -229,18 +267,22 @@ class WaterBetween:
         if near.shape[0] * per_point <= MARK_BOXES_LIMIT:
             water_reach.mark_boxes(near, radius, origin, inv_block, bdims, marked)
         else:
-            occupied = np.zeros(nblocks + 1, dtype=np.bool_)
-            water_reach.mark_dilated(near, int(radius / block) + 1, origin, inv_block, bdims, occupied, marked)
+            water_reach.mark_dilated(near, int(radius / block) + 1, origin, inv_block, bdims, marked)
+        if int(per_block[marked].sum()) == len(self):
+            return None, None  # every row: the field is all of the water
         rows = np.flatnonzero(marked[keys])
         return rows, _Reach(lattice, marked, radius)
 
-    def field(self, s, timings=None, near=None):
+    def field(self, s, timings=None, near=None, scratch=False):
         """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration).
 
         near : None for all of the water, or points (n, 3) m: then only the rows that can
         come within reach of them (the same result for those points, less work when they
-        cover part of the water; :meth:`WaterField.covers` tells which other points it serves).
+        cover part of the water; :meth:`WaterField.served` tells which other points it serves).
+        scratch : write the buffers of the constructor's ``scratch`` dict, overwriting the last
+        field built so.
         """
+        bufs = self._scratch if scratch else None
         t0 = time.perf_counter()
         s = float(min(max(s, 0.0), 1.0))
         reach = None
@@ -248,40 +290,30 @@ class WaterBetween:
         if near is not None and len(self):
             near = np.ascontiguousarray(near, dtype=np.float64).reshape(-1, 3)
             rows, reach = self._near_rows(near)
-            if rows.shape[0] == len(self):
-                rows, reach = None, None
         if rows is None:
             rows = np.arange(len(self), dtype=np.int64)
         t1 = time.perf_counter()
-        x = np.empty((rows.shape[0], 3))
-        foam_water.interpolate_rows(rows, self.r0, self.r1, self.prev.x, self.next.x, self.prev.v,
-                                    self.next.v, s, self.duration, x)
+        x = hashgrid.scratch_array(bufs, "x", (rows.shape[0], 3), np.float64)
+        foam_water.interpolate_rows(rows, self.r0, self.r1, self.x0, self.x1, self.v0, self.v1, s,
+                                    self.duration, x)
         t2 = time.perf_counter()
-        if rows.shape[0] and not np.isfinite(x).all():
-            raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
-        # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
-        grid = hashgrid.build(x, self.h, snap=True)
+        try:
+            # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
+            grid = hashgrid.build(x, self.h, snap=True, scratch=bufs)
+        except ValueError:
+            raise NumericalError("foam motion: interpolated water positions are NaN or Inf") from None
         t3 = time.perf_counter()
-        water = np.empty((rows.shape[0], foam_sample.WATER_COLS))
-        foam_water.gather_water(grid.order, grid.points_sorted, rows, self.r0, self.r1, self.prev.v,
-                                self.next.v, self.prev.omega, self.next.omega, s, self.h, water)
+        water = hashgrid.scratch_array(bufs, "water", (rows.shape[0], foam_sample.WATER_COLS), np.float64)
+        foam_water.gather_water(grid.order, grid.points_sorted, rows, self.r0, self.r1, self.v0, self.v1,
+                                self.o0, self.o1, s, self.h, water)
         t4 = time.perf_counter()
         if timings is not None:
+            timings["fields"] = timings.get("fields", 0) + 1
             timings["select"] = timings.get("select", 0.0) + (t1 - t0)
-            timings["interpolate"] = timings.get("interpolate", 0.0) + (t2 - t1) + (t4 - t3)
+            timings["interpolate"] = timings.get("interpolate", 0.0) + (t2 - t1)
+            timings["gather"] = timings.get("gather", 0.0) + (t4 - t3)
             timings["grid"] = timings.get("grid", 0.0) + (t3 - t2)
         return WaterField(grid, water, self.h, s, reach, near)
-
-    def field_for(self, field, s, x, timings=None):
-        """``field`` when it is the water at ``s`` and serves the points ``x``; else a new field near
-        ``x`` and the points ``field`` was built for (when it is at ``s`` too)."""
-        s = float(min(max(s, 0.0), 1.0))
-        if field is not None and field.s == s:
-            if field.covers(x):
-                return field
-            if field.near is not None:
-                x = np.concatenate([field.near, x])
-        return self.field(s, timings, near=x)
 
 
 def substep_count(max_speed, duration, dx, params):

@@ -8,7 +8,7 @@ particle radius and mass, gravity, the domain box and the scene's solids.
 foam pass never imports the solver.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
@@ -38,6 +38,9 @@ class FoamContext:
     lower, upper : (3,) float64, m  the domain box (walls)
     dim : int                       2 or 3
     colliders : ColliderSet or None the scene's solids (foamfx.solids)
+    scratch : dict                  buffers the motion stage writes again every frame (hundreds
+                                    of MB at 2.5 M water: fresh memory each frame costs its page
+                                    faults); no setting, not compared
     """
 
     params: FoamSection
@@ -54,6 +57,7 @@ class FoamContext:
     dim: int = 3
     colliders: Optional[object] = None
     particle_inertia: Optional[float] = None
+    scratch: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def frame_dt(self):

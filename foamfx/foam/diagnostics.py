@@ -134,7 +134,8 @@ def speed_ratios(foam, water, ctx):
     if len(foam) == 0:
         return np.zeros(0)
     h = kernel_support(ctx)
-    field = WaterBetween(water, water, h).field(0.0, near=foam.x)  # the water near the foam only
+    # the water near the foam only, in the motion stage's reused buffers (it is done with them)
+    field = WaterBetween(water, water, h, scratch=ctx.scratch).field(0.0, near=foam.x, scratch=True)
     sample = transfer.sample(foam.x, foam.v, field, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim))
     carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
     keep = carried & (sample.local_speed > RATIO_FLOOR)

@@ -112,17 +112,30 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     n = len(foam)
     _check_finite(foam, "before motion")
     foam_speed = float(np.sqrt((foam.v ** 2).sum(axis=1)).max()) if n else 0.0
-    between = WaterBetween(water_prev, water_next, h)
+    between = WaterBetween(water_prev, water_next, h, scratch=ctx.scratch)
     timings["match"] = between.match_seconds
     duration = between.duration
     substeps = substep_count(max(between.max_speed(), foam_speed), duration, ctx.dx, p)
     dt = duration / substeps if duration > 0.0 else 0.0
 
-    def water_at(field, s, x):
-        """The water at frame fraction s serving the points x (``field`` again when it does)."""
-        if restrict:
-            return between.field_for(field, s, x, timings)
-        return field if field is not None and field.s == s else between.field(s, timings)
+    def water_at(s, x):
+        """The water at frame fraction s for the points x (reused buffers: the last field is gone)."""
+        return between.field(s, timings, near=x if restrict else None, scratch=True)
+
+    def sample(x, v, field, visit, attributes, out):
+        """transfer.sample of the rows ``visit`` of x; those ``field`` does not serve (the corrector
+        or a solid moved them away from where it was built for) over a field of their own."""
+        t0 = time.perf_counter()
+        if restrict and visit.size:
+            ok = field.served(x[visit])
+            if not ok.all():
+                rest = visit[~ok]
+                extra = between.field(field.s, timings, near=x[rest])
+                t0 = time.perf_counter()
+                transfer.sample(x, v, extra, p, w_full, visit=rest, attributes=attributes, out=out)
+                visit = visit[ok]
+        transfer.sample(x, v, field, p, w_full, visit=visit, attributes=attributes, out=out)
+        _add(timings, sample=time.perf_counter() - t0)
 
     out = transfer.Sample.empty(n)
     heun = p.integrator == "heun"
@@ -133,7 +146,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         type_pred = np.empty_like(foam.foam_type)
     max_ratio = 0.0
     steps = substeps if dt > 0.0 else 0
-    field = water_at(None, 0.0 if steps else 1.0, foam.x)
+    field = water_at(0.0 if steps else 1.0, foam.x)
     t0 = time.perf_counter()
     # rows in half-cell order for the frame (near-sequential memory access in every pass);
     # the caller's order is restored at the end. Each later sample visits the rows in the
@@ -143,10 +156,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     reordered = n > 1 and bool((order[1:] < order[:-1]).any())
     if reordered:
         permute_rows(foam, order)
-    visit = np.arange(n, dtype=np.int64)
-    t1 = time.perf_counter()
-    transfer.sample(foam.x, foam.v, field, p, w_full, visit=visit, attributes=steps == 0, out=out)
-    _add(timings, order=t1 - t0, sample=time.perf_counter() - t1)
+    _add(timings, order=time.perf_counter() - t0)
+    sample(foam.x, foam.v, field, np.arange(n, dtype=np.int64), steps == 0, out)
     for k in range(steps):
         s_end = (k + 1) / substeps  # the end of this substep
         final = k == steps - 1
@@ -157,24 +168,20 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             v_pred[...] = foam.v
             types.integrate(x_pred, v_pred, type_pred, out, dt, ctx, h)
             _add(timings, integrate=time.perf_counter() - t0)
-            field = water_at(field, s_end, x_pred)  # times itself
-            t1 = time.perf_counter()
-            transfer.sample(x_pred, v_pred, field, p, w_full, visit=field.visit_order(x_pred), out=ahead)
-            t2 = time.perf_counter()
+            field = water_at(s_end, x_pred)
+            sample(x_pred, v_pred, field, field.visit_order(x_pred), False, ahead)
             # where the predicted point sees no water, keep the start's velocity (Euler)
             found = ahead.frac > 0.0
             out.u[found] = 0.5 * (out.u[found] + ahead.u[found])
             # the mean is bounded by the larger speed scale of the two ends
             np.maximum(out.local_speed, ahead.local_speed, out=out.local_speed, where=found)
-            _add(timings, sample=t2 - t1)
         t0 = time.perf_counter()
         types.integrate(foam.x, foam.v, foam.foam_type, out, dt, ctx, h)
         t1 = time.perf_counter()
         types.keep_out_of_solids(foam, ctx, between.time0 + (k + 1) * dt)
         foam.age += dt
         max_ratio = max(max_ratio, _max_ratio(foam, out))
-        t2 = time.perf_counter()
-        _add(timings, integrate=t1 - t0, solids=t2 - t1)
+        _add(timings, integrate=t1 - t0, solids=time.perf_counter() - t1)
         # the water at the start of the next substep
         if heun and not final:
             # the predicted points' sample serves, except where the corrector or a solid
@@ -182,16 +189,12 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             out, ahead = ahead, out
             off = ((foam.x - x_pred) ** 2).sum(axis=1) > (REUSE_TOLERANCE * h) ** 2
             if off.any():
-                field = water_at(field, s_end, foam.x[off])
-                t2 = time.perf_counter()
                 now = field.visit_order(foam.x)
-                transfer.sample(foam.x, foam.v, field, p, w_full, visit=now[off[now]], out=out)
+                sample(foam.x, foam.v, field, now[off[now]], False, out)
         else:
-            field = water_at(field, s_end, foam.x)
-            t2 = time.perf_counter()
-            transfer.sample(foam.x, foam.v, field, p, w_full, visit=field.visit_order(foam.x),
-                            attributes=final, out=out)
-        _add(timings, sample=time.perf_counter() - t2)
+            if not heun:
+                field = water_at(s_end, foam.x)
+            sample(foam.x, foam.v, field, field.visit_order(foam.x), final, out)
     types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
     foam.omega[...] = out.omega
     foam.omega_pf[...] = out.omega_pf
@@ -205,4 +208,5 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     _check_finite(foam, "after motion")
     return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": substeps,
             "dt": dt, "max_speed_ratio": max_ratio, "speed_ratio_bound": transfer.speed_ratio_bound(p.alpha),
-            "water": dict(between.counts), "water_sampled": len(field), "seconds": timings}
+            "water": dict(between.counts), "water_sampled": len(field),
+            "seconds": timings}

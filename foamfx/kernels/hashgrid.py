@@ -28,7 +28,7 @@ import math
 import numpy as np
 
 from foamfx._jit import njit, njit_inline, njit_parallel, prange
-from foamfx.kernels.particles import gather_rows
+from foamfx.kernels.particles import bounds, gather_rows
 
 #: A dense layout is used while the bounding box has at most max(n, this) cells.
 DENSE_MIN_CELLS = 1 << 20
@@ -151,7 +151,17 @@ def counting_sort(keys, nkeys, start_out, order_out):
         cursor[c] += 1
 
 
-def build(points, radius, mode="auto", snap=False):
+def scratch_array(scratch, name, shape, dtype):
+    """np.empty(shape), or a view of ``scratch[name]`` (grown as needed) when ``scratch`` is a dict."""
+    if scratch is None:
+        return np.empty(shape, dtype=dtype)
+    held = scratch.get(name)
+    if held is None or held.shape[0] < shape[0]:
+        held = scratch[name] = np.empty((max(shape[0], 1),) + shape[1:], dtype=dtype)
+    return held[:shape[0]]
+
+
+def build(points, radius, mode="auto", snap=False, scratch=None):
     """Build a neighbour grid over ``points`` for searches within ``radius``.
 
     Parameters
@@ -164,6 +174,10 @@ def build(points, radius, mode="auto", snap=False):
         (instead of the points' lower corner), so grids built over moving
         points keep the same cell boundaries and a sort by cell made on one
         stays a sort by cell on the next
+    scratch : None, or a dict whose arrays the grid reuses (grown as needed): a
+        series of grids over large point sets then writes the same memory
+        instead of fresh pages each time; a grid built with it is overwritten
+        by the next one built with the same dict
 
     Returns
     -------
@@ -176,11 +190,12 @@ def build(points, radius, mode="auto", snap=False):
     if mode not in ("auto", "dense", "hashed"):
         raise ValueError(f"hashgrid: unknown mode {mode!r}")
     n = points.shape[0]
-    if n and not np.isfinite(points).all():
+    lo, hi, bad = bounds(points)
+    if bad:
         raise ValueError("hashgrid: points contain NaN or Inf")
+    if not n:
+        lo, hi = np.zeros(3), np.zeros(3)
     cell = radius * (1.0 + CELL_MARGIN)
-    lo = points.min(axis=0) if n else np.zeros(3)
-    hi = points.max(axis=0) if n else np.zeros(3)
     origin = lo.astype(np.float64)
     if snap:
         origin = np.floor(origin / cell) * cell
@@ -197,12 +212,12 @@ def build(points, radius, mode="auto", snap=False):
     else:
         table_size = max(MIN_TABLE_SIZE, 1 << max(0, n - 1).bit_length())
         nkeys = table_size
-    keys = np.empty(n, dtype=np.int64)
+    keys = scratch_array(scratch, "keys", (n,), np.int64)
     point_keys(points, origin, 1.0 / cell, dims, table_size, keys)
     cell_start = np.empty(nkeys + 1, dtype=np.int64)
-    order = np.empty(n, dtype=np.int64)
+    order = scratch_array(scratch, "order", (n,), np.int64)
     counting_sort(keys, nkeys, cell_start, order)
-    points_sorted = np.empty_like(points)
+    points_sorted = scratch_array(scratch, "points_sorted", (n, 3), np.float64)
     gather_rows(points, order, points_sorted)
     return HashGrid(cell, origin, dims, table_size, cell_start, order, points_sorted)
 

@@ -116,6 +116,34 @@ def _max_norm_blocks(v, partial):
         partial[b] = m
 
 
+@njit_parallel
+def _bounds_blocks(x, partial):
+    for b in prange(partial.shape[0]):
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        bad = 0
+        for i in range(b * REDUCTION_BLOCK, min((b + 1) * REDUCTION_BLOCK, x.shape[0])):
+            a, c, d = x[i, 0], x[i, 1], x[i, 2]
+            if not (math.isfinite(a) and math.isfinite(c) and math.isfinite(d)):
+                bad += 1
+                continue
+            lo0, lo1, lo2 = min(lo0, a), min(lo1, c), min(lo2, d)
+            hi0, hi1, hi2 = max(hi0, a), max(hi1, c), max(hi2, d)
+        partial[b, 0], partial[b, 1], partial[b, 2] = lo0, lo1, lo2
+        partial[b, 3], partial[b, 4], partial[b, 5] = hi0, hi1, hi2
+        partial[b, 6] = bad
+
+
+def bounds(x):
+    """(lower (3,), upper (3,), rows with a NaN or Inf) of an (n, 3) float64 array; one parallel pass
+    (numpy's axis-0 min, max and isfinite take several times longer on (n, 3) rows)."""
+    if x.shape[0] == 0:
+        return np.full(3, np.inf), np.full(3, -np.inf), 0
+    partial = np.empty(((x.shape[0] + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
+    _bounds_blocks(np.ascontiguousarray(x, dtype=np.float64), partial)
+    return partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0), int(partial[:, 6].sum())
+
+
 def max_speed(v):
     """max |v| over rows of an (n, 3) array, m/s."""
     if v.shape[0] == 0:

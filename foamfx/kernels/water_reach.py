@@ -133,29 +133,58 @@ def mark_boxes(q, reach, origin, inv_block, bdims, marked):
 
 
 @njit
-def mark_dilated(q, rings, origin, inv_block, bdims, occupied, marked):
-    """Mark the blocks within ``rings`` blocks (per axis) of every block holding a query point.
-
-    For many queries: one pass over the points (``occupied``, (nblocks + 1,)
-    bool, updated), then one dilation per occupied block. With rings =
-    floor(reach / block) + 1 it marks a superset of :func:`mark_boxes`.
-    """
+def mark_occupied(q, origin, inv_block, bdims, marked):
+    """Mark the block holding each query point (q : (n, 3) float64, m; marked updated)."""
     ny, nz = bdims[1], bdims[2]
     for p in range(q.shape[0]):
         i = _block(q[p, 0], origin[0], inv_block, bdims[0])
         j = _block(q[p, 1], origin[1], inv_block, bdims[1])
         k = _block(q[p, 2], origin[2], inv_block, bdims[2])
-        occupied[(i * ny + j) * nz + k] = True
-    for key in range(occupied.shape[0] - 1):
-        if not occupied[key]:
-            continue
-        i = key // (ny * nz)
-        j = (key // nz) % ny
-        k = key % nz
-        for a in range(max(i - rings, 0), min(i + rings, bdims[0] - 1) + 1):
-            for b in range(max(j - rings, 0), min(j + rings, ny - 1) + 1):
-                for c in range(max(k - rings, 0), min(k + rings, nz - 1) + 1):
-                    marked[(a * ny + b) * nz + c] = True
+        marked[(i * ny + j) * nz + k] = True
+
+
+@njit
+def dilate_axis(marked, rings, n0, n1, n2):
+    """Mark every block within ``rings`` blocks of a marked one along the last axis of the
+    (n0, n1, n2) block array ``marked`` (a flat bool view, updated): a sliding window count."""
+    window = np.zeros(n2, dtype=np.bool_)
+    for a in range(n0):
+        for b in range(n1):
+            base = (a * n1 + b) * n2
+            count = 0
+            for k in range(min(rings, n2)):
+                count += marked[base + k]
+            for k in range(n2):
+                if k + rings < n2:
+                    count += marked[base + k + rings]
+                window[k] = count > 0
+                if k - rings >= 0:
+                    count -= marked[base + k - rings]
+            for k in range(n2):
+                marked[base + k] = window[k]
+
+
+def mark_dilated(q, rings, origin, inv_block, bdims, marked):
+    """Mark the blocks within ``rings`` blocks (per axis) of every block holding a query point.
+
+    For many queries: one pass over the points, then a separable box dilation
+    of the block array (three sliding-window passes). With rings =
+    floor(reach / block) + 1 it marks a superset of :func:`mark_boxes`.
+    marked : (nblocks + 1,) bool, updated (the last entry is left alone).
+    """
+    n0, n1, n2 = (int(d) for d in bdims)
+    grid = np.zeros(n0 * n1 * n2, dtype=np.bool_)
+    mark_occupied(q, origin, inv_block, bdims, grid)
+    # the three axes in turn, each brought last by a transposed copy
+    cube = grid.reshape(n0, n1, n2)
+    dilate_axis(cube.reshape(-1), rings, n0, n1, n2)
+    side = np.ascontiguousarray(cube.transpose(0, 2, 1))
+    dilate_axis(side.reshape(-1), rings, n0, n2, n1)
+    cube = np.ascontiguousarray(side.transpose(0, 2, 1))
+    front = np.ascontiguousarray(cube.transpose(2, 1, 0))
+    dilate_axis(front.reshape(-1), rings, n2, n1, n0)
+    cube = front.transpose(2, 1, 0)
+    marked[:-1] |= cube.reshape(-1)
 
 
 @njit_parallel

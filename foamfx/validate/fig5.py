@@ -6,14 +6,24 @@ about the centre of mass x0, and every particle's initial omega = omega0. Two
 runs of the same FLIP solver: with the particles' spin acting on the water
 (``angular.feedback = true``, paper Fig. 5a) and without it (the angular stage
 off, the plain particle fluid of Fig. 5b). The metric ("retained") is the
-water's orbital angular momentum about its centre of mass, normalised by its
-initial value; with feedback the run also records the spin sum L_p, the
-kinetic energy (translational, and with the spin's |L|^2 / 2I) and what the
-exchange moved between spin and flow.
+water's angular momentum about its centre of mass -- the orbital part
+sum m (x - x_cm) x v plus APIC's sub-cell part, together the particles'
+angular momentum under APIC (Jiang et al. 2015) -- normalised by its initial
+value; the orbital part alone (the paper's literal metric) is ``orbital``.
+With feedback the run also records the spin sum L_p, the kinetic energy
+(translational, and with the spin's |L|^2 / 2I) and what the exchange moved
+between spin and flow.
 
-The experiment uses the paper's inertia I = k m, k = 1/30 (``inertia =
-"paper"``): it reproduces the paper's figure, and it gives the blob a spin
-1.2 times its orbital angular momentum.
+The experiment uses foamfx's default inertia, I = k m h^2 (``inertia =
+"scaled"``), and reports a third run with the paper's I = k m, k = 1/30 m^2
+(``inertia = "paper"``). The paper's value gives every particle, 3 cm apart,
+the moment of inertia of a 0.29 m ball (I = 2/5 m r^2): the blob's spin then
+holds 1.2 times its orbital angular momentum, and the share of it the
+exchange hands to the flow in 2 s depends on the resolution (8.6, 3.5 and
+1.7 % at dx = 5, 3.3 and 2.5 cm; the flow gains 10, 4 and 2 % of L0). With the
+scaled inertia the spin holds 6.0, 2.7 and 1.5 % of L0 and the exchange
+passes the same share of it, 64, 58 and 53 %, at every resolution
+(docs/angular_momentum.md, "Fig. 5").
 
 The solver set-up is part of the experiment, chosen by measurement so that
 the solver itself keeps the blob's angular momentum and the feedback can be
@@ -56,8 +66,8 @@ FPS = 60.0
 #: particles leave at about 4 m/s (measured: 7.6 m from the centre after 2 s),
 #: so the walls are 10 m away.
 DOMAIN = 20.0  # m
-#: The paper's moment of inertia (see the module docstring).
-INERTIA = "paper"
+#: foamfx's default moment of inertia; ``run`` adds a run with the paper's (module docstring).
+INERTIA = "scaled"
 RESOLUTION = 600  # dx = 3.3 cm: 3.6 cells per sigma (docs/angular_momentum.md, "Fig. 5")
 #: Closest a particle may come to a wall, in cells: the wall's zero normal
 #: velocity reaches one cell in, the torque kernel two.
@@ -139,9 +149,10 @@ def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia
             inertia_factor=None):
     """One run; returns a dict of per-frame series (t = 0 first) and the closest wall approach.
 
-    Series: ``time_s``, ``retained`` (orbital L = sum m (x - x_cm) x v over its
-    initial value, the paper's metric), ``affine`` (APIC's sub-cell angular
-    momentum over the initial orbital L), ``spin`` (sum of L_p over the initial
+    Series: ``time_s``, ``retained`` ((orbital + sub-cell) / its initial value:
+    the water's angular momentum), ``orbital`` (orbital L = sum m (x - x_cm) x v
+    over its initial value, the paper's literal metric), ``affine`` (APIC's
+    sub-cell angular momentum over the initial orbital L), ``spin`` (sum of L_p over the initial
     orbital L), ``total`` ((orbital + sub-cell + spin) / its initial value, what
     the solver and the exchange conserve), ``energy`` (translational / initial), ``energy_with_spin``
     (translational + spin / initial), and with feedback ``exchanged_orbital``,
@@ -162,7 +173,7 @@ def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia
     margin = WALL_MARGIN_CELLS * g.dx
     lower, upper = g.origin_array[:2], g.upper[:2]
     orbital0, affine0, spin0, energy0, spin_energy0 = _state(solver)
-    series = {k: [] for k in ("time_s", "retained", "affine", "spin", "total", "energy", "energy_with_spin",
+    series = {k: [] for k in ("time_s", "retained", "orbital", "affine", "spin", "total", "energy", "energy_with_spin",
                               "exchanged_orbital", "exchanged_spin", "exchange_work_flow",
                               "exchange_work")}
     closest = np.inf
@@ -170,7 +181,8 @@ def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia
     def record():
         orbital, affine, spin, energy, spin_energy = _state(solver)
         series["time_s"].append(solver.time)
-        series["retained"].append(orbital / orbital0)
+        series["retained"].append((orbital + affine) / (orbital0 + affine0))
+        series["orbital"].append(orbital / orbital0)
         series["affine"].append(affine / orbital0)
         series["spin"].append(spin / orbital0)
         series["total"].append((orbital + affine + spin) / (orbital0 + affine0 + spin0))
@@ -207,40 +219,55 @@ def run_one(feedback, resolution=RESOLUTION, frames=None, domain=DOMAIN, inertia
 
 
 def run(out, quiet=False, resolution=RESOLUTION):
-    """Both runs; writes fig5.json and fig5.png under ``out``; returns the metrics."""
+    """The three runs (with feedback, with it at the paper's inertia, without); writes fig5.json
+    and fig5.png under ``out``; returns the metrics."""
     with_am = run_one(True, resolution)
+    with_paper = run_one(True, resolution, inertia="paper")
     without = run_one(False, resolution)
     t = with_am["time_s"]
     at = {f"{s:.1f}s": {"with": float(np.interp(s, t, with_am["retained"])),
+                        "with_paper_inertia": float(np.interp(s, t, with_paper["retained"])),
                         "without": float(np.interp(s, without["time_s"], without["retained"]))}
           for s in (0.5, 1.0, 1.5, 2.0)}
+
+    def series(run):
+        return {k: v.tolist() for k, v in run.items() if isinstance(v, np.ndarray) and k != "time_s"}
+
     metrics = {
         "experiment": "paper Fig. 5: spinning 2D blob",
         "particles": PARTICLES, "omega0": OMEGA0, "sigma_m": SIGMA, "resolution": resolution,
         "domain_m": DOMAIN, "inertia": INERTIA, "inertia_kg_m2": with_am["inertia_kg_m2"],
+        "paper_inertia_kg_m2": with_paper["inertia_kg_m2"],
         "time_s": t.tolist(),
         "normalised_angular_momentum": {"with": with_am["retained"].tolist(),
+                                        "with_paper_inertia": with_paper["retained"].tolist(),
                                         "without": without["retained"].tolist()},
-        "with_feedback": {k: v.tolist() for k, v in with_am.items() if isinstance(v, np.ndarray)
-                          and k != "time_s"},
-        "without_feedback": {k: without[k].tolist() for k in ("retained", "affine", "total", "energy")},
-        "spin0_over_orbital0": with_am["spin0_over_orbital0"],
-        "closest_wall_m": {"with": with_am["closest_wall_m"], "without": without["closest_wall_m"]},
+        "with_feedback": series(with_am),
+        "with_feedback_paper_inertia": series(with_paper),
+        "without_feedback": {k: without[k].tolist() for k in ("retained", "orbital", "affine", "total", "energy")},
+        "spin0_over_orbital0": {"with": with_am["spin0_over_orbital0"],
+                                "with_paper_inertia": with_paper["spin0_over_orbital0"]},
+        "closest_wall_m": {"with": with_am["closest_wall_m"], "with_paper_inertia": with_paper["closest_wall_m"],
+                           "without": without["closest_wall_m"]},
         "at": at,
-        "final": {"with": float(with_am["retained"][-1]), "without": float(without["retained"][-1])},
+        "final": {"with": float(with_am["retained"][-1]), "with_paper_inertia": float(with_paper["retained"][-1]),
+                  "without": float(without["retained"][-1])},
     }
     fig, (ax, ax_e) = new_figure(ncols=2, width=5.5)
     ax.plot(t, with_am["retained"], label="with angular momentum (feedback)", color="tab:blue")
-    ax.plot(t, with_am["total"], label="with: orbital + sub-cell + spin", color="tab:blue", ls="--")
+    ax.plot(t, with_am["total"], label="with: flow + spin", color="tab:blue", ls="--")
+    ax.plot(t, with_paper["retained"], label="with, paper inertia I = m/30", color="tab:green")
+    ax.plot(t, with_paper["total"], label="with, paper inertia: flow + spin", color="tab:green", ls="--")
     ax.plot(without["time_s"], without["retained"], label="without", color="tab:red")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("angular momentum / initial")
     ax.set_title("Fig. 5: rotation of a 2D particle blob")
-    ax.set_ylim(0.0, max(1.2, float(with_am["retained"].max()) * 1.05))
+    ax.set_ylim(0.0, max(1.2, float(max(with_am["retained"].max(), with_paper["retained"].max())) * 1.05))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax_e.plot(t, with_am["energy"], label="with: translational", color="tab:blue")
     ax_e.plot(t, with_am["energy_with_spin"], label="with: + spin", color="tab:blue", ls="--")
+    ax_e.plot(t, with_paper["energy"], label="with, paper inertia", color="tab:green")
     ax_e.plot(without["time_s"], without["energy"], label="without", color="tab:red")
     ax_e.set_xlabel("time (s)")
     ax_e.set_ylabel("kinetic energy / initial")
