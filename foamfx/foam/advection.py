@@ -26,6 +26,7 @@ import time
 
 import numpy as np
 
+from foamfx._jit import REDUCTION_BLOCK
 from foamfx.errors import CacheError, NumericalError
 from foamfx.kernels import foam_sample, foam_water, hashgrid, particles, water_reach
 
@@ -97,7 +98,7 @@ def _in_merged_order(frame, rows, scratch, side):
     source = np.where(present, rows, 0)
     copies = []
     for name in ("x", "v", "omega"):
-        out = hashgrid.scratch_array(scratch, f"merged_{side}_{name}", (rows.shape[0], 3), np.float64)
+        out = particles.scratch(scratch, f"merged_{side}_{name}", (rows.shape[0], 3), np.float64)
         particles.gather_rows(getattr(frame, name), source, out)
         copies.append(out)
     return (*copies, np.where(present, np.arange(rows.shape[0], dtype=np.int64), -1))
@@ -173,6 +174,9 @@ MAX_BLOCKS = 1 << 22
 #: than a block), is kept in every field instead of widening every point's reach by their length:
 #: a few fast particles must not make every field the whole water.
 LONG_PATH_SHARE = 1e-3
+#: A field near points that would hold this share of the water holds all of it (a superset
+#: gives the same samples, and saves picking the rows out).
+WHOLE_SHARE = 0.9
 #: Point-by-point marking while it touches at most this many blocks; block dilation past it.
 MARK_BOXES_LIMIT = 1 << 23
 
@@ -268,8 +272,8 @@ class WaterBetween:
             water_reach.mark_boxes(near, radius, origin, inv_block, bdims, marked)
         else:
             water_reach.mark_dilated(near, int(radius / block) + 1, origin, inv_block, bdims, marked)
-        if int(per_block[marked].sum()) == len(self):
-            return None, None  # every row: the field is all of the water
+        if int(per_block[marked].sum()) >= WHOLE_SHARE * len(self):
+            return None, None  # (nearly) every row: all of the water, without picking them out
         rows = np.flatnonzero(marked[keys])
         return rows, _Reach(lattice, marked, radius)
 
@@ -293,19 +297,22 @@ class WaterBetween:
         if rows is None:
             rows = np.arange(len(self), dtype=np.int64)
         t1 = time.perf_counter()
-        x = hashgrid.scratch_array(bufs, "x", (rows.shape[0], 3), np.float64)
+        k = rows.shape[0]
+        x = particles.scratch(bufs, "x", (k, 3), np.float64, len(self))
+        partial = np.empty(((k + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
         foam_water.interpolate_rows(rows, self.r0, self.r1, self.x0, self.x1, self.v0, self.v1, s,
-                                    self.duration, x)
+                                    self.duration, x, partial)
+        if partial[:, 6].sum():
+            raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
         t2 = time.perf_counter()
-        try:
-            # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
-            grid = hashgrid.build(x, self.h, snap=True, scratch=bufs)
-        except ValueError:
-            raise NumericalError("foam motion: interpolated water positions are NaN or Inf") from None
+        # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
+        corners = (partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0)) if k else None
+        grid = hashgrid.build(x, self.h, snap=True, scratch=bufs, bounds=corners, sort_points=False)
         t3 = time.perf_counter()
-        water = hashgrid.scratch_array(bufs, "water", (rows.shape[0], foam_sample.WATER_COLS), np.float64)
-        foam_water.gather_water(grid.order, grid.points_sorted, rows, self.r0, self.r1, self.v0, self.v1,
-                                self.o0, self.o1, s, self.h, water)
+        water = particles.scratch(bufs, "water", (k, foam_sample.WATER_COLS), np.float64, len(self))
+        foam_water.gather_water(grid.order, x, rows, self.r0, self.r1, self.v0, self.v1, self.o0, self.o1,
+                                s, self.h, water)
+        grid.points_sorted = water[:, :3]  # the positions in grid order, as a view
         t4 = time.perf_counter()
         if timings is not None:
             timings["fields"] = timings.get("fields", 0) + 1

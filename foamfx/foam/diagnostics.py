@@ -29,7 +29,7 @@ import numpy as np
 from foamfx.foam import transfer, types
 from foamfx.foam.advection import WaterBetween
 from foamfx.foam.dissolution import screen_positions
-from foamfx.foam.motion import RATIO_FLOOR, foam_inertia, kernel_support
+from foamfx.foam.motion import LAST_FIELD, RATIO_FLOOR, foam_inertia, kernel_support, sample_over
 from foamfx.kernels import foam_nearest, hashgrid
 
 #: Nearest-neighbour queries per clumping index at most (a seeded random subset beyond).
@@ -130,13 +130,25 @@ def rotational_energy(foam, ctx):
 
 
 def speed_ratios(foam, water, ctx):
-    """|v_f| / U_loc (n_carried,) of surface and wave foam against the water frame ``water``."""
+    """|v_f| / U_loc (n_carried,) of surface and wave foam against the water frame ``water``.
+
+    U_loc is a maximum over the water within h, so any field holding that water
+    gives the same bits: the motion stage's last field when it ended on ``water``
+    (ctx.scratch), else one built over the water near the foam.
+    """
     if len(foam) == 0:
         return np.zeros(0)
     h = kernel_support(ctx)
-    # the water near the foam only, in the motion stage's reused buffers (it is done with them)
-    field = WaterBetween(water, water, h, scratch=ctx.scratch).field(0.0, near=foam.x, scratch=True)
-    sample = transfer.sample(foam.x, foam.v, field, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim))
+    held = ctx.scratch.get(LAST_FIELD)
+    if held is not None and held[0] is water:
+        between, field = held[1], held[2]
+    else:  # the water near the foam only, in the motion stage's reused buffers (the held field's)
+        ctx.scratch.pop(LAST_FIELD, None)
+        between = WaterBetween(water, water, h, scratch=ctx.scratch)
+        field = between.field(0.0, near=foam.x, scratch=True)
+    sample = transfer.Sample.empty(len(foam))
+    sample_over(between, field, foam.x, foam.v, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
+                np.asarray(field.visit_order(foam.x)), False, sample)
     carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
     keep = carried & (sample.local_speed > RATIO_FLOOR)
     speed = np.sqrt((foam.v[keep] ** 2).sum(axis=1))

@@ -89,6 +89,28 @@ def _check_finite(foam, where):
             raise NumericalError(f"foam motion: {bad} foam particle {name} values are NaN or Inf {where}")
 
 
+#: ctx.scratch key of (water frame, WaterBetween, field at that frame) the last frame's motion
+#: ended on, for the frame's diagnostics.
+LAST_FIELD = "motion_last_field"
+
+
+def sample_over(between, field, x, v, params, w_full, visit, attributes, out, timings=None):
+    """transfer.sample of the rows ``visit`` of ``x`` over ``field`` (a field of ``between``); the
+    points it does not serve (moved away from where it was built for) over a field of their own."""
+    t0 = time.perf_counter()
+    if visit.size and field.reach is not None:
+        ok = field.served(x[visit])
+        if not ok.all():
+            rest = visit[~ok]
+            extra = between.field(field.s, timings, near=x[rest])
+            t0 = time.perf_counter()
+            transfer.sample(x, v, extra, params, w_full, visit=rest, attributes=attributes, out=out)
+            visit = visit[ok]
+    transfer.sample(x, v, field, params, w_full, visit=visit, attributes=attributes, out=out)
+    if timings is not None:
+        _add(timings, sample=time.perf_counter() - t0)
+
+
 def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     """Move ``foam`` (FoamParticles, in place) from ``water_prev.time`` to ``water_next.time``.
 
@@ -112,6 +134,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     n = len(foam)
     _check_finite(foam, "before motion")
     foam_speed = float(np.sqrt((foam.v ** 2).sum(axis=1)).max()) if n else 0.0
+    ctx.scratch.pop(LAST_FIELD, None)  # its buffers are about to be written
     between = WaterBetween(water_prev, water_next, h, scratch=ctx.scratch)
     timings["match"] = between.match_seconds
     duration = between.duration
@@ -123,19 +146,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         return between.field(s, timings, near=x if restrict else None, scratch=True)
 
     def sample(x, v, field, visit, attributes, out):
-        """transfer.sample of the rows ``visit`` of x; those ``field`` does not serve (the corrector
-        or a solid moved them away from where it was built for) over a field of their own."""
-        t0 = time.perf_counter()
-        if restrict and visit.size:
-            ok = field.served(x[visit])
-            if not ok.all():
-                rest = visit[~ok]
-                extra = between.field(field.s, timings, near=x[rest])
-                t0 = time.perf_counter()
-                transfer.sample(x, v, extra, p, w_full, visit=rest, attributes=attributes, out=out)
-                visit = visit[ok]
-        transfer.sample(x, v, field, p, w_full, visit=visit, attributes=attributes, out=out)
-        _add(timings, sample=time.perf_counter() - t0)
+        sample_over(between, field, x, v, p, w_full, visit, attributes, out, timings)
 
     out = transfer.Sample.empty(n)
     heun = p.integrator == "heun"
@@ -206,6 +217,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         _add(timings, order=time.perf_counter() - t0)
     foam.L[...] = foam_inertia(ctx) * foam.omega
     _check_finite(foam, "after motion")
+    ctx.scratch[LAST_FIELD] = (water_next, between, field)
     return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": substeps,
             "dt": dt, "max_speed_ratio": max_ratio, "speed_ratio_bound": transfer.speed_ratio_bound(p.alpha),
             "water": dict(between.counts), "water_sampled": len(field),

@@ -43,27 +43,11 @@ import numpy as np
 from foamfx._jit import njit_inline, njit_parallel, prange
 from foamfx.errors import NumericalError
 from foamfx.kernels import hashgrid
+from foamfx.kernels.particles import scratch  # noqa: F401  (re-exported: angular.scratch)
 
 #: Weight-sum floor below which a particle gets zero torque (cannot happen
 #: with the particle itself in its neighbourhood; guards degenerate input).
 _TINY = 1e-300
-
-
-def scratch(work, name, shape, dtype=np.float64):
-    """A scratch array of ``shape``, a view into storage kept in ``work`` (a dict).
-
-    The storage grows by 25 % when too small and is otherwise reused, so the
-    bounding box or particle count changing between substeps does not
-    reallocate (and page-fault) every time. ``work=None`` allocates.
-    """
-    size = int(np.prod(shape))
-    if work is None:
-        return np.empty(shape, dtype=dtype)
-    store = work.get(name)
-    if store is None or store.dtype != dtype or store.shape[0] < size:
-        store = np.empty(size + size // 4, dtype=dtype)
-        work[name] = store
-    return store[:size].reshape(shape)
 
 
 # -- force -------------------------------------------------------------------

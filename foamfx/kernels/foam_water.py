@@ -10,15 +10,17 @@ rule); ``rows`` picks which merged particles a kernel evaluates.
 
 import math
 
-from foamfx._jit import njit_parallel, prange
+import numpy as np
+
+from foamfx._jit import REDUCTION_BLOCK, njit_parallel, prange
 
 
 @njit_parallel
-def gather_water(order, points_sorted, rows, r0, r1, v0, v1, o0, o1, s, h, water_out):
+def gather_water(order, x, rows, r0, r1, v0, v1, o0, o1, s, h, water_out):
     """The packed water rows the foam-water pass reads, at frame fraction ``s``, in grid order.
 
     Row j is merged water particle ``rows[order[j]]`` (``order``: the grid's
-    sort of ``rows``), at ``points_sorted[j]`` (m). r0, r1 : (m,) int64 rows in
+    sort of ``rows``), at ``x[order[j]]`` (m; x : the positions of ``rows``). r0, r1 : (m,) int64 rows in
     the two frames (-1: not there); v0, o0 / v1, o1 : the frames' velocities
     (m/s) and omega (rad/s); s in [0, 1]; h : m. In both frames: velocity and
     omega linear in s, presence 1; first frame only: held, presence 1 - s;
@@ -28,7 +30,8 @@ def gather_water(order, points_sorted, rows, r0, r1, v0, v1, o0, o1, s, h, water
     contiguous row per particle, so the pass copies candidates row by row.
     """
     for j in prange(order.shape[0]):
-        p = rows[order[j]]
+        i = order[j]
+        p = rows[i]
         a = r0[p]
         b = r1[p]
         # weights of the two frames' velocity and omega; a row in one frame only holds its own
@@ -53,7 +56,7 @@ def gather_water(order, points_sorted, rows, r0, r1, v0, v1, o0, o1, s, h, water
             else:
                 vc = wa * v0[a, c] + s * v1[b, c]
                 oc = wa * o0[a, c] + s * o1[b, c]
-            water_out[j, c] = points_sorted[j, c]
+            water_out[j, c] = x[i, c]
             water_out[j, 3 + c] = vc
             water_out[j, 6 + c] = oc
             vv += vc * vc
@@ -63,23 +66,39 @@ def gather_water(order, points_sorted, rows, r0, r1, v0, v1, o0, o1, s, h, water
 
 
 @njit_parallel
-def interpolate_rows(rows, r0, r1, x0, x1, v0, v1, s, duration, x_out):
-    """Positions (m) at frame fraction ``s`` of the merged water particles ``rows``.
+def interpolate_rows(rows, r0, r1, x0, x1, v0, v1, s, duration, x_out, partial):
+    """Positions (m) at frame fraction ``s`` of the merged water particles ``rows``, and their bounds.
 
     In both frames: (1 - s) x0 + s x1. First frame only (removed during the
     frame): x0 + v0 s duration. Second only (born during it): x1 - v1 (1 - s)
     duration. rows : (k,) int64; r0, r1 : (m,) int64 (-1: not there);
     x0, v0 / x1, v1 : the frames' positions (m) and velocities (m/s);
-    duration : s; x_out : (k, 3) float64.
+    duration : s; x_out : (k, 3) float64. partial : (ceil(k / REDUCTION_BLOCK), 7)
+    float64, written per block of rows: lower corner (3), upper corner (3) and
+    the count of non-finite rows (left out of the corners).
     """
-    for j in prange(rows.shape[0]):
-        p = rows[j]
-        a = r0[p]
-        b = r1[p]
-        for c in range(3):
-            if a >= 0 and b >= 0:
-                x_out[j, c] = (1.0 - s) * x0[a, c] + s * x1[b, c]
-            elif a >= 0:
-                x_out[j, c] = x0[a, c] + v0[a, c] * (s * duration)
-            else:
-                x_out[j, c] = x1[b, c] - v1[b, c] * ((1.0 - s) * duration)
+    k = rows.shape[0]
+    for blk in prange(partial.shape[0]):
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        bad = 0
+        for j in range(blk * REDUCTION_BLOCK, min((blk + 1) * REDUCTION_BLOCK, k)):
+            p = rows[j]
+            a = r0[p]
+            b = r1[p]
+            for c in range(3):
+                if a >= 0 and b >= 0:
+                    x_out[j, c] = (1.0 - s) * x0[a, c] + s * x1[b, c]
+                elif a >= 0:
+                    x_out[j, c] = x0[a, c] + v0[a, c] * (s * duration)
+                else:
+                    x_out[j, c] = x1[b, c] - v1[b, c] * ((1.0 - s) * duration)
+            e0, e1, e2 = x_out[j, 0], x_out[j, 1], x_out[j, 2]
+            if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(e2)):
+                bad += 1
+                continue
+            lo0, lo1, lo2 = min(lo0, e0), min(lo1, e1), min(lo2, e2)
+            hi0, hi1, hi2 = max(hi0, e0), max(hi1, e1), max(hi2, e2)
+        partial[blk, 0], partial[blk, 1], partial[blk, 2] = lo0, lo1, lo2
+        partial[blk, 3], partial[blk, 4], partial[blk, 5] = hi0, hi1, hi2
+        partial[blk, 6] = bad

@@ -27,8 +27,9 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
-from foamfx.kernels.particles import bounds, gather_rows
+from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.kernels.particles import bounds as point_bounds, gather_rows, scratch as scratch_array
+from foamfx.kernels.sorting import counting_sort  # noqa: F401  (the solver imports it from here)
 
 #: A dense layout is used while the bounding box has at most max(n, this) cells.
 DENSE_MIN_CELLS = 1 << 20
@@ -131,37 +132,7 @@ def point_keys(points, origin, inv_cell, dims, table_size, keys_out):
         keys_out[p] = cell_key(i, j, k, dims, table_size)
 
 
-@njit
-def counting_sort(keys, nkeys, start_out, order_out):
-    """Stable counting sort of ``keys`` in ``[0, nkeys)``.
-
-    keys : (n,) int64; start_out : (nkeys + 1,) int64, run starts (written);
-    order_out : (n,) int64, indices sorted by key, ties in input order (written).
-    Serial: the scatter order is what makes the sort stable.
-    """
-    start_out[:] = 0
-    for p in range(keys.shape[0]):
-        start_out[keys[p] + 1] += 1
-    for c in range(nkeys):
-        start_out[c + 1] += start_out[c]
-    cursor = start_out[:-1].copy()
-    for p in range(keys.shape[0]):
-        c = keys[p]
-        order_out[cursor[c]] = p
-        cursor[c] += 1
-
-
-def scratch_array(scratch, name, shape, dtype):
-    """np.empty(shape), or a view of ``scratch[name]`` (grown as needed) when ``scratch`` is a dict."""
-    if scratch is None:
-        return np.empty(shape, dtype=dtype)
-    held = scratch.get(name)
-    if held is None or held.shape[0] < shape[0]:
-        held = scratch[name] = np.empty((max(shape[0], 1),) + shape[1:], dtype=dtype)
-    return held[:shape[0]]
-
-
-def build(points, radius, mode="auto", snap=False, scratch=None):
+def build(points, radius, mode="auto", snap=False, scratch=None, bounds=None, sort_points=True):
     """Build a neighbour grid over ``points`` for searches within ``radius``.
 
     Parameters
@@ -178,6 +149,10 @@ def build(points, radius, mode="auto", snap=False, scratch=None):
         series of grids over large point sets then writes the same memory
         instead of fresh pages each time; a grid built with it is overwritten
         by the next one built with the same dict
+    bounds : None, or the points' (lower (3,), upper (3,)) when the caller has them
+        (finite points only: they are not checked again)
+    sort_points : False leaves ``points_sorted`` None (the caller writes the
+        points in grid order itself)
 
     Returns
     -------
@@ -190,9 +165,12 @@ def build(points, radius, mode="auto", snap=False, scratch=None):
     if mode not in ("auto", "dense", "hashed"):
         raise ValueError(f"hashgrid: unknown mode {mode!r}")
     n = points.shape[0]
-    lo, hi, bad = bounds(points)
-    if bad:
-        raise ValueError("hashgrid: points contain NaN or Inf")
+    if bounds is None:
+        lo, hi, bad = point_bounds(points)
+        if bad:
+            raise ValueError("hashgrid: points contain NaN or Inf")
+    else:
+        lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
     if not n:
         lo, hi = np.zeros(3), np.zeros(3)
     cell = radius * (1.0 + CELL_MARGIN)
@@ -212,13 +190,15 @@ def build(points, radius, mode="auto", snap=False, scratch=None):
     else:
         table_size = max(MIN_TABLE_SIZE, 1 << max(0, n - 1).bit_length())
         nkeys = table_size
-    keys = scratch_array(scratch, "keys", (n,), np.int64)
+    keys = scratch_array(scratch, "grid_keys", (n,), np.int64)
     point_keys(points, origin, 1.0 / cell, dims, table_size, keys)
     cell_start = np.empty(nkeys + 1, dtype=np.int64)
-    order = scratch_array(scratch, "order", (n,), np.int64)
+    order = scratch_array(scratch, "grid_order", (n,), np.int64)
     counting_sort(keys, nkeys, cell_start, order)
-    points_sorted = scratch_array(scratch, "points_sorted", (n, 3), np.float64)
-    gather_rows(points, order, points_sorted)
+    points_sorted = None
+    if sort_points:
+        points_sorted = scratch_array(scratch, "grid_points_sorted", (n, 3), np.float64)
+        gather_rows(points, order, points_sorted)
     return HashGrid(cell, origin, dims, table_size, cell_start, order, points_sorted)
 
 

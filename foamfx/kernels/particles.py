@@ -7,6 +7,25 @@ import numpy as np
 from foamfx._jit import REDUCTION_BLOCK, njit_parallel, prange
 
 
+def scratch(work, name, shape, dtype=np.float64, capacity=0):
+    """A scratch array of ``shape``, a view into storage kept in ``work`` (a dict).
+
+    The storage grows by 25 % when too small (to at least ``capacity`` rows when
+    given: the most a caller will ask for) and is otherwise reused, so the
+    bounding box or particle count changing between substeps does not
+    reallocate (and page-fault) every time. ``work=None`` allocates.
+    """
+    size = int(np.prod(shape))
+    if work is None:
+        return np.empty(shape, dtype=dtype)
+    store = work.get(name)
+    if store is None or store.dtype != dtype or store.shape[0] < size:
+        rest = int(np.prod(shape[1:])) if len(shape) > 1 else 1
+        store = np.empty(max(size + size // 4, int(capacity) * rest), dtype=dtype)
+        work[name] = store
+    return store[:size].reshape(shape)
+
+
 @njit_parallel
 def cell_index(x, origin, dx, nx, ny, nz, out):
     """Flat cell index ``(i * ny + j) * nz + k`` of each particle (clamped into the grid).
