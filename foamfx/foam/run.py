@@ -240,10 +240,13 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
     started = time.perf_counter()
     bar = tqdm(total=len(chosen), initial=len(chosen) - len(todo), unit="frame", disable=quiet,
                desc=f"foam {foam_dir}", dynamic_ncols=True, leave=True)
-    water_prev = None if resume is None else WaterFrame.from_cache_frame(water[resume])
-    for f in todo:
+    # two sets of buffers for the water frames, taken in turn: a frame is read into the set the
+    # frame before the previous one used (fresh memory for 2.5 M particles costs its page faults)
+    slots = ({}, {})
+    water_prev = None if resume is None else WaterFrame.from_cache_frame(water[resume], slots[1])
+    for i, f in enumerate(todo):
         t0 = time.perf_counter()
-        water_now = WaterFrame.from_cache_frame(water[f])
+        water_now = WaterFrame.from_cache_frame(water[f], slots[i % 2])
         stats = {}
         if water_prev is not None:
             for name, stage in stages:

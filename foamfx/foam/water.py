@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foamfx.errors import NumericalError
+from foamfx.kernels import particles
 
 
 @dataclass
@@ -37,13 +38,19 @@ class WaterFrame:
         return self.id.shape[0]
 
     @classmethod
-    def from_cache_frame(cls, frame):
-        """From a :class:`foamfx.cache.Frame`; NaN/Inf raise :class:`NumericalError` naming the file."""
+    def from_cache_frame(cls, frame, scratch=None):
+        """From a :class:`foamfx.cache.Frame`; NaN/Inf raise :class:`NumericalError` naming the file.
+
+        scratch : None, or a dict of buffers the float64 copies are written into (kept by the
+        caller: a frame read with it is overwritten by the next one read with the same dict).
+        """
         arrays = {}
         for name, key in (("x", "position"), ("v", "velocity"), ("omega", "omega"),
                           ("acceleration", "acceleration")):
-            a = np.ascontiguousarray(frame[key], dtype=np.float64)
-            if not np.isfinite(a).all():
+            src = frame[key]
+            a = particles.scratch(scratch, f"water_{name}", src.shape, np.float64)
+            np.copyto(a, src, casting="same_kind")
+            if particles.count_nonfinite(a):
                 raise NumericalError(f"{frame.path}: {key}: NaN/Inf in the water cache")
             arrays[name] = a
         ids = np.ascontiguousarray(frame["id"], dtype=np.int64)
