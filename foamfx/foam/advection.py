@@ -302,11 +302,12 @@ class WaterBetween:
         partial = np.empty(((k + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
         foam_water.interpolate_rows(rows, self.r0, self.r1, self.x0, self.x1, self.v0, self.v1, s,
                                     self.duration, x, partial)
-        if partial[:, 6].sum():
+        lo, hi, bad = particles.box_result(partial)
+        if bad:
             raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
         t2 = time.perf_counter()
         # cells on a fixed lattice: the foam's half-cell order of the frame stays valid
-        corners = (partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0)) if k else None
+        corners = (lo, hi) if k else None
         grid = hashgrid.build(x, self.h, snap=True, scratch=bufs, bounds=corners, sort_points=False)
         t3 = time.perf_counter()
         water = particles.scratch(bufs, "water", (k, foam_sample.WATER_COLS), np.float64, len(self))

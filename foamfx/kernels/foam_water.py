@@ -10,9 +10,8 @@ rule); ``rows`` picks which merged particles a kernel evaluates.
 
 import math
 
-import numpy as np
-
 from foamfx._jit import REDUCTION_BLOCK, njit_parallel, prange
+from foamfx.kernels.particles import box_add, box_init
 
 
 @njit_parallel
@@ -79,9 +78,7 @@ def interpolate_rows(rows, r0, r1, x0, x1, v0, v1, s, duration, x_out, partial):
     """
     k = rows.shape[0]
     for blk in prange(partial.shape[0]):
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        bad = 0
+        box_init(partial, blk)
         for j in range(blk * REDUCTION_BLOCK, min((blk + 1) * REDUCTION_BLOCK, k)):
             p = rows[j]
             a = r0[p]
@@ -93,12 +90,4 @@ def interpolate_rows(rows, r0, r1, x0, x1, v0, v1, s, duration, x_out, partial):
                     x_out[j, c] = x0[a, c] + v0[a, c] * (s * duration)
                 else:
                     x_out[j, c] = x1[b, c] - v1[b, c] * ((1.0 - s) * duration)
-            e0, e1, e2 = x_out[j, 0], x_out[j, 1], x_out[j, 2]
-            if not (math.isfinite(e0) and math.isfinite(e1) and math.isfinite(e2)):
-                bad += 1
-                continue
-            lo0, lo1, lo2 = min(lo0, e0), min(lo1, e1), min(lo2, e2)
-            hi0, hi1, hi2 = max(hi0, e0), max(hi1, e1), max(hi2, e2)
-        partial[blk, 0], partial[blk, 1], partial[blk, 2] = lo0, lo1, lo2
-        partial[blk, 3], partial[blk, 4], partial[blk, 5] = hi0, hi1, hi2
-        partial[blk, 6] = bad
+            box_add(partial, blk, x_out[j, 0], x_out[j, 1], x_out[j, 2])

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit_parallel, prange
+from foamfx._jit import REDUCTION_BLOCK, njit_inline, njit_parallel, prange
 
 
 def scratch(work, name, shape, dtype=np.float64, capacity=0):
@@ -135,22 +135,40 @@ def _max_norm_blocks(v, partial):
         partial[b] = m
 
 
+@njit_inline
+def box_init(partial, b):
+    """Row b of a (nblocks, 7) bounds table: an empty box (lower 3, upper 3) and no bad rows."""
+    for c in range(3):
+        partial[b, c] = np.inf
+        partial[b, 3 + c] = -np.inf
+    partial[b, 6] = 0.0
+
+
+@njit_inline
+def box_add(partial, b, x0, x1, x2):
+    """Grow row b of a bounds table by the point (x0, x1, x2); a non-finite point counts as bad."""
+    if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)):
+        partial[b, 6] += 1.0
+        return
+    partial[b, 0] = min(partial[b, 0], x0)
+    partial[b, 1] = min(partial[b, 1], x1)
+    partial[b, 2] = min(partial[b, 2], x2)
+    partial[b, 3] = max(partial[b, 3], x0)
+    partial[b, 4] = max(partial[b, 4], x1)
+    partial[b, 5] = max(partial[b, 5], x2)
+
+
+def box_result(partial):
+    """(lower (3,), upper (3,), bad rows) of a bounds table."""
+    return partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0), int(partial[:, 6].sum())
+
+
 @njit_parallel
 def _bounds_blocks(x, partial):
     for b in prange(partial.shape[0]):
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        bad = 0
+        box_init(partial, b)
         for i in range(b * REDUCTION_BLOCK, min((b + 1) * REDUCTION_BLOCK, x.shape[0])):
-            a, c, d = x[i, 0], x[i, 1], x[i, 2]
-            if not (math.isfinite(a) and math.isfinite(c) and math.isfinite(d)):
-                bad += 1
-                continue
-            lo0, lo1, lo2 = min(lo0, a), min(lo1, c), min(lo2, d)
-            hi0, hi1, hi2 = max(hi0, a), max(hi1, c), max(hi2, d)
-        partial[b, 0], partial[b, 1], partial[b, 2] = lo0, lo1, lo2
-        partial[b, 3], partial[b, 4], partial[b, 5] = hi0, hi1, hi2
-        partial[b, 6] = bad
+            box_add(partial, b, x[i, 0], x[i, 1], x[i, 2])
 
 
 def bounds(x):
@@ -160,7 +178,26 @@ def bounds(x):
         return np.full(3, np.inf), np.full(3, -np.inf), 0
     partial = np.empty(((x.shape[0] + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
     _bounds_blocks(np.ascontiguousarray(x, dtype=np.float64), partial)
-    return partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0), int(partial[:, 6].sum())
+    return box_result(partial)
+
+
+@njit_parallel
+def _max_speed_scale_blocks(v, omega, h, partial):
+    for b in prange(partial.shape[0]):
+        top = 0.0
+        for p in range(b * REDUCTION_BLOCK, min((b + 1) * REDUCTION_BLOCK, v.shape[0])):
+            top = max(top, math.sqrt(v[p, 0] ** 2 + v[p, 1] ** 2 + v[p, 2] ** 2)
+                      + h * math.sqrt(omega[p, 0] ** 2 + omega[p, 1] ** 2 + omega[p, 2] ** 2))
+        partial[b] = top
+
+
+def max_speed_scale(v, omega, h):
+    """max over rows of |v| + h |omega| (m/s): v, omega (n, 3) m/s and rad/s, h in m."""
+    if v.shape[0] == 0:
+        return 0.0
+    partial = np.zeros((v.shape[0] + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK)
+    _max_speed_scale_blocks(v, omega, float(h), partial)
+    return float(partial.max())
 
 
 def max_speed(v):

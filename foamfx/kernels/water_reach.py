@@ -22,7 +22,8 @@ import math
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit, njit_inline, njit_parallel, prange
+from foamfx._jit import njit, njit_inline, njit_parallel, prange
+from foamfx.kernels import particles
 
 
 @njit_inline
@@ -35,45 +36,10 @@ def _block(x, origin, inv_block, n):
     return int(c)
 
 
-@njit_parallel
-def frame_bounds(x, v, omega, h, partial):
-    """Per block of REDUCTION_BLOCK rows: lower corner, upper corner and largest |v| + h |omega|.
-
-    x, v, omega : (n, 3) float64 (m, m/s, rad/s); h : m;
-    partial : (nblocks, 7) float64, written: lo (3), hi (3), speed (m/s).
-    """
-    for b in prange(partial.shape[0]):
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        top = 0.0
-        for p in range(b * REDUCTION_BLOCK, min((b + 1) * REDUCTION_BLOCK, x.shape[0])):
-            lo0 = min(lo0, x[p, 0])
-            lo1 = min(lo1, x[p, 1])
-            lo2 = min(lo2, x[p, 2])
-            hi0 = max(hi0, x[p, 0])
-            hi1 = max(hi1, x[p, 1])
-            hi2 = max(hi2, x[p, 2])
-            speed = (math.sqrt(v[p, 0] * v[p, 0] + v[p, 1] * v[p, 1] + v[p, 2] * v[p, 2])
-                     + h * math.sqrt(omega[p, 0] * omega[p, 0] + omega[p, 1] * omega[p, 1]
-                                     + omega[p, 2] * omega[p, 2]))
-            top = max(top, speed)
-        partial[b, 0] = lo0
-        partial[b, 1] = lo1
-        partial[b, 2] = lo2
-        partial[b, 3] = hi0
-        partial[b, 4] = hi1
-        partial[b, 5] = hi2
-        partial[b, 6] = top
-
-
 def bounds_and_speed(x, v, omega, h):
-    """(lower (3,), upper (3,), largest |v| + h |omega| in m/s) of one frame's water; one pass."""
-    n = x.shape[0]
-    if n == 0:
-        return np.full(3, np.inf), np.full(3, -np.inf), 0.0
-    partial = np.empty(((n + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
-    frame_bounds(x, v, omega, float(h), partial)
-    return partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0), float(partial[:, 6].max())
+    """(lower (3,), upper (3,), largest |v| + h |omega| in m/s) of one frame's water (finite)."""
+    lo, hi, _ = particles.bounds(x)
+    return lo, hi, particles.max_speed_scale(v, omega, h)
 
 
 @njit_inline
@@ -112,6 +78,17 @@ def row_blocks(r0, r1, x0, x1, v0, v1, duration, origin, inv_block, bdims, keys_
         keys_out[p] = (i * bdims[1] + j) * bdims[2] + k
 
 
+@njit_inline
+def _box_blocks(q, p, reach, origin, inv_block, bdims):
+    """(i0, i1, j0, j1, k0, k1): the blocks the box [q_p - reach, q_p + reach] overlaps, clamped."""
+    return (_block(q[p, 0] - reach, origin[0], inv_block, bdims[0]),
+            _block(q[p, 0] + reach, origin[0], inv_block, bdims[0]),
+            _block(q[p, 1] - reach, origin[1], inv_block, bdims[1]),
+            _block(q[p, 1] + reach, origin[1], inv_block, bdims[1]),
+            _block(q[p, 2] - reach, origin[2], inv_block, bdims[2]),
+            _block(q[p, 2] + reach, origin[2], inv_block, bdims[2]))
+
+
 @njit
 def mark_boxes(q, reach, origin, inv_block, bdims, marked):
     """Mark every block the box [q - reach, q + reach] of each query point overlaps.
@@ -120,12 +97,7 @@ def mark_boxes(q, reach, origin, inv_block, bdims, marked):
     """
     ny, nz = bdims[1], bdims[2]
     for p in range(q.shape[0]):
-        i0 = _block(q[p, 0] - reach, origin[0], inv_block, bdims[0])
-        i1 = _block(q[p, 0] + reach, origin[0], inv_block, bdims[0])
-        j0 = _block(q[p, 1] - reach, origin[1], inv_block, bdims[1])
-        j1 = _block(q[p, 1] + reach, origin[1], inv_block, bdims[1])
-        k0 = _block(q[p, 2] - reach, origin[2], inv_block, bdims[2])
-        k1 = _block(q[p, 2] + reach, origin[2], inv_block, bdims[2])
+        i0, i1, j0, j1, k0, k1 = _box_blocks(q, p, reach, origin, inv_block, bdims)
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
                 for k in range(k0, k1 + 1):
@@ -192,12 +164,7 @@ def covered(q, reach, origin, inv_block, bdims, marked, out):
     """out[p] = every block the box [q_p - reach, q_p + reach] overlaps is marked (bool (n,))."""
     ny, nz = bdims[1], bdims[2]
     for p in prange(q.shape[0]):
-        i0 = _block(q[p, 0] - reach, origin[0], inv_block, bdims[0])
-        i1 = _block(q[p, 0] + reach, origin[0], inv_block, bdims[0])
-        j0 = _block(q[p, 1] - reach, origin[1], inv_block, bdims[1])
-        j1 = _block(q[p, 1] + reach, origin[1], inv_block, bdims[1])
-        k0 = _block(q[p, 2] - reach, origin[2], inv_block, bdims[2])
-        k1 = _block(q[p, 2] + reach, origin[2], inv_block, bdims[2])
+        i0, i1, j0, j1, k0, k1 = _box_blocks(q, p, reach, origin, inv_block, bdims)
         ok = True
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
