@@ -19,6 +19,13 @@ frame fraction s in [0, 1]:
 
 So the water a foam particle sees changes continuously in time, also across
 frames, and particles that exist in one frame only never pop in or out.
+
+A field can hold only the water that can come near given points (the foam
+about to be sampled): every merged row is filed once per frame under the
+block of its path's midpoint (:mod:`foamfx.kernels.water_reach`), and the
+blocks within reach of the points give a superset of what they can see, in
+the same order, so their samples are the same bits as over all of the water
+(docs/foam_motion.md, "Only the water near the foam").
 """
 
 import math
@@ -29,8 +36,6 @@ import numpy as np
 from foamfx._jit import REDUCTION_BLOCK
 from foamfx.errors import CacheError, NumericalError
 from foamfx.kernels import foam_sample, foam_water, hashgrid, particles, water_reach
-
-MODE_BOTH, MODE_REMOVED, MODE_BORN = 0, 1, 2
 
 
 def match_ids(id0, id1):
@@ -113,10 +118,10 @@ class WaterField:
     weight, |v| + h |omega| (m/s); wv, womega, wpresence, wspeed are views of
     its columns; h : m; s : the frame fraction it is at. ``reach`` (None for
     all of the water) tells which points it serves exactly
-    (:meth:`WaterBetween.field`); ``near`` : the points it was built for.
+    (:meth:`WaterBetween.field`).
     """
 
-    def __init__(self, grid, water, h, s=0.0, reach=None, near=None):
+    def __init__(self, grid, water, h, s=0.0, reach=None):
         self.grid = grid
         self.water = water
         self.wv = water[:, 3:6]
@@ -126,7 +131,6 @@ class WaterField:
         self.h = float(h)
         self.s = float(s)
         self.reach = reach
-        self.near = near
 
     def __len__(self):
         return self.water.shape[0]
@@ -213,10 +217,8 @@ class WaterBetween:
         none1 = np.full(only0.size, -1, dtype=np.int64)
         self.r0 = np.concatenate([both0, only0, none0]) if only0.size or only1.size else both0
         self.r1 = np.concatenate([both1, none1, only1]) if only0.size or only1.size else both1
-        t_order = time.perf_counter()
         self.x0, self.v0, self.o0, self.r0 = _in_merged_order(prev, self.r0, scratch, 0)
         self.x1, self.v1, self.o1, self.r1 = _in_merged_order(next_, self.r1, scratch, 1)
-        self.order_seconds = time.perf_counter() - t_order
         lo0, hi0, speed0 = water_reach.bounds_and_speed(prev.x, prev.v, prev.omega, self.h)
         lo1, hi1, speed1 = water_reach.bounds_and_speed(next_.x, next_.v, next_.omega, self.h)
         # the largest |v| + h |omega| of either frame: every merged row is a row of one of them
@@ -321,7 +323,7 @@ class WaterBetween:
             timings["interpolate"] = timings.get("interpolate", 0.0) + (t2 - t1)
             timings["gather"] = timings.get("gather", 0.0) + (t4 - t3)
             timings["grid"] = timings.get("grid", 0.0) + (t3 - t2)
-        return WaterField(grid, water, self.h, s, reach, near)
+        return WaterField(grid, water, self.h, s, reach)
 
 
 def substep_count(max_speed, duration, dx, params):

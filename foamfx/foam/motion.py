@@ -125,7 +125,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     by type, substeps, max_speed_ratio (largest |v_f| / U_loc of surface and
     wave foam over the substeps, U_loc = max over the water neighbours of
     |v_p| + h |omega_p|; bounded by 1 + sqrt(alpha)), water ids matched /
-    removed / born, and seconds per sub-stage.
+    removed / born, water_sampled (rows in the frame's last water field) and
+    seconds per sub-stage (``fields``: how many were built).
     """
     p = ctx.params.motion
     h = kernel_support(ctx)
