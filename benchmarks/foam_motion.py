@@ -6,8 +6,9 @@ Fig. 10 has 3.1 M over 2.5 M. The water here is a 2 x 2 x 2 jittered block
 ids shuffled between the two frames (so matching by id does real work); the
 foam sits in a band of +-1.5 dx around the water's top surface, where foam
 lives. Per substep, where the time goes (medians over ``--repeat``):
-``interpolate`` (water to the substep time, by id), ``grid`` (hash grid over
-the water), ``sample`` (the fused foam-water pass with Eq. 15), ``integrate``
+``interpolate`` (water to the substep time, by id: positions and the packed
+rows the pass reads, in buffers kept from substep to substep as ``advance``
+keeps them), ``grid`` (hash grid over the water), ``sample`` (the fused foam-water pass with Eq. 15), ``integrate``
 (types), ``substep`` (their sum: one substep with ``integrator = "euler"``),
 ``substep_heun`` (plus the predictor's integration: the default; its sample
 is the next substep's start, so it costs no extra sample);
@@ -113,7 +114,7 @@ def time_substeps(ctx, prev, next_, foam, repeat):
 
     h = kernel_support(ctx)
     w_full = types.full_weight(h, ctx.dx, ctx.dim)
-    between = WaterBetween(prev, next_, h)
+    between = WaterBetween(prev, next_, h, scratch={})
     # advance() keeps the foam rows in cell order over a frame: do the same
     from foamfx.foam.motion import permute_rows
 
@@ -126,7 +127,7 @@ def time_substeps(ctx, prev, next_, foam, repeat):
     for k in range(repeat + 1):
         timings = {}
         c0 = time.process_time()
-        field = between.field(0.5, timings)
+        field = between.field(0.5, timings, scratch=True)
         c_field = time.process_time()
         t0 = time.perf_counter()
         visit = field.visit_order(foam.x)  # the sort's cost, once per frame in advance()
@@ -141,7 +142,7 @@ def time_substeps(ctx, prev, next_, foam, repeat):
         c1 = time.process_time()
         if k == 0:
             continue  # warm-up (compilation)
-        rows["interpolate"].append(timings["interpolate"])
+        rows["interpolate"].append(timings["interpolate"] + timings["gather"])
         rows["grid"].append(timings["grid"])
         rows["order"].append(t1 - t0)
         rows["sample"].append(t2 - t1)

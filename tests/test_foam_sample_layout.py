@@ -168,3 +168,27 @@ def test_a_field_near_points_holds_every_row_they_can_see_in_the_same_order(monk
     # served() is what covers() sums up, point by point
     np.testing.assert_array_equal(near.served(elsewhere), served)
     assert whole.served(elsewhere).all()
+
+
+def test_a_field_near_no_points_or_far_points_is_empty_and_still_samples():
+    prev, nxt = _merged_frames()
+    ctx = context(0.05, lower=(-1, -1, -1), upper=(2, 2, 2))
+    h = motion.kernel_support(ctx)
+    between = WaterBetween(prev, nxt, h)
+    for near in (np.zeros((0, 3)), np.array([[50.0, 50.0, 50.0]])):
+        field = between.field(0.5, near=near)
+        assert len(field) <= 0.01 * len(between)  # at most the few longest paths
+        assert field.covers(near)
+    # still water has no long paths: a field near no points holds nothing at all
+    still = frame(1, water_block((0.0, 0.0, 0.0), (0.5, 0.5, 0.5), 0.05))
+    empty = WaterBetween(still, still, h).field(0.0, near=np.zeros((0, 3)))
+    assert len(empty) == 0 and empty.grid.n == 0
+    # foam far from every water particle: spray, the same as over all of the water
+    far = np.array([[50.0, 50.0, 50.0]])
+    a = transfer.sample(far, np.zeros((1, 3)), between.field(0.5, near=far), ctx.params.motion,
+                        types.full_weight(h, ctx.dx, ctx.dim), attributes=True)
+    b = transfer.sample(far, np.zeros((1, 3)), between.field(0.5), ctx.params.motion,
+                        types.full_weight(h, ctx.dx, ctx.dim), attributes=True)
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.frac[0] == 0.0

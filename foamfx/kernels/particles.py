@@ -159,7 +159,9 @@ def box_add(partial, b, x0, x1, x2):
 
 
 def box_result(partial):
-    """(lower (3,), upper (3,), bad rows) of a bounds table."""
+    """(lower (3,), upper (3,), bad rows) of a bounds table (an empty table: an empty box)."""
+    if partial.shape[0] == 0:
+        return np.full(3, np.inf), np.full(3, -np.inf), 0
     return partial[:, :3].min(axis=0), partial[:, 3:6].max(axis=0), int(partial[:, 6].sum())
 
 
@@ -174,8 +176,6 @@ def _bounds_blocks(x, partial):
 def bounds(x):
     """(lower (3,), upper (3,), rows with a NaN or Inf) of an (n, 3) float64 array; one parallel pass
     (numpy's axis-0 min, max and isfinite take several times longer on (n, 3) rows)."""
-    if x.shape[0] == 0:
-        return np.full(3, np.inf), np.full(3, -np.inf), 0
     partial = np.empty(((x.shape[0] + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
     _bounds_blocks(np.ascontiguousarray(x, dtype=np.float64), partial)
     return box_result(partial)
