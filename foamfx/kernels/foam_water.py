@@ -3,7 +3,8 @@
 A merged water particle (one row per id over both frames) is addressed by
 its rows in the two frames: ``r0[p]`` in the first (-1: born during the
 frame), ``r1[p]`` in the second (-1: removed during the frame); the frames'
-own arrays are read through them, nothing is copied per frame. Rows are
+arrays (or a frame's copy in merged order, foamfx.foam.advection) are read
+through them. Rows are
 evaluated at frame fraction s in [0, 1] (foamfx.foam.advection explains the
 rule); ``rows`` picks which merged particles a kernel evaluates.
 """
@@ -19,9 +20,10 @@ def gather_water(order, x, rows, r0, r1, v0, v1, o0, o1, s, h, water_out):
     """The packed water rows the foam-water pass reads, at frame fraction ``s``, in grid order.
 
     Row j is merged water particle ``rows[order[j]]`` (``order``: the grid's
-    sort of ``rows``), at ``x[order[j]]`` (m; x : the positions of ``rows``). r0, r1 : (m,) int64 rows in
-    the two frames (-1: not there); v0, o0 / v1, o1 : the frames' velocities
-    (m/s) and omega (rad/s); s in [0, 1]; h : m. In both frames: velocity and
+    sort of ``rows``) at ``x[order[j]]`` (m; x : (k, 3), the positions of
+    ``rows``). r0, r1 : (m,) int64 rows in the two frames (-1: not there);
+    v0, o0 / v1, o1 : the frames' velocities (m/s) and omega (rad/s);
+    s in [0, 1]; h : m. In both frames: velocity and
     omega linear in s, presence 1; first frame only: held, presence 1 - s;
     second only: held, presence s. water_out : (len(order),
     foam_sample.WATER_COLS) float64, written: x (3), v (3), omega (3),

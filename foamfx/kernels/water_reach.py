@@ -8,7 +8,9 @@ midpoint, with the path's half-length. A row then lies, at any time of the
 frame, within ``half`` of its anchor, so a query point q can only see rows
 whose anchor is within R + D of q (R: the search reach, D: the largest
 half-length): marking every block that box overlaps, and taking the rows of
-the marked blocks, gives a superset of the water the query can see.
+the marked blocks, gives a superset of the water the query can see. (The
+caller files the few rows with the longest paths under an extra key that is
+always marked, so D is the half-length most rows stay within.)
 
 Rows are addressed through the merge's index maps: ``r0[p]`` is row p's row
 in the first frame (-1 if it was born during the frame), ``r1[p]`` its row in
