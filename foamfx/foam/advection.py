@@ -159,16 +159,17 @@ class WaterField:
 class _Reach:
     """The blocks a field's water was taken from (foamfx.kernels.water_reach), for :meth:`covers`."""
 
-    def __init__(self, lattice, marked, radius):
+    def __init__(self, lattice, marked, radius, occupied=None):
         self.lattice = lattice
         self.marked = marked
         self.radius = radius
+        self.occupied = np.zeros(0, dtype=np.bool_) if occupied is None else occupied
 
     def served(self, x):
         ok = np.empty(x.shape[0], dtype=np.bool_)
         origin, inv_block, bdims = self.lattice
         water_reach.covered(np.ascontiguousarray(x, dtype=np.float64), self.radius, origin, inv_block, bdims,
-                            self.marked, ok)
+                            self.marked, self.occupied, ok)
         return ok
 
 
@@ -270,14 +271,15 @@ class WaterBetween:
         marked = np.zeros(nblocks + 1, dtype=np.bool_)
         marked[nblocks] = True
         per_point = float(np.prod(np.minimum(2.0 * radius / block + 2.0, bdims)))
+        occupied = None
         if near.shape[0] * per_point <= MARK_BOXES_LIMIT:
             water_reach.mark_boxes(near, radius, origin, inv_block, bdims, marked)
         else:
-            water_reach.mark_dilated(near, int(radius / block) + 1, origin, inv_block, bdims, marked)
+            occupied = water_reach.mark_dilated(near, int(radius / block) + 1, origin, inv_block, bdims, marked)
         if int(per_block[marked].sum()) >= WHOLE_SHARE * len(self):
             return None, None  # (nearly) every row: all of the water, without picking them out
         rows = np.flatnonzero(marked[keys])
-        return rows, _Reach(lattice, marked, radius)
+        return rows, _Reach(lattice, marked, radius, occupied)
 
     def field(self, s, timings=None, near=None, scratch=False):
         """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration).

@@ -94,11 +94,12 @@ def _check_finite(foam, where):
 LAST_FIELD = "motion_last_field"
 
 
-def sample_over(between, field, x, v, params, w_full, visit, attributes, out, timings=None):
+def sample_over(between, field, x, v, params, w_full, visit, attributes, out, timings=None, built_for=False):
     """transfer.sample of the rows ``visit`` of ``x`` over ``field`` (a field of ``between``); the
-    points it does not serve (moved away from where it was built for) over a field of their own."""
+    points it does not serve (moved away from where it was built for) over a field of their own.
+    built_for : the field was built near exactly these points (nothing to check)."""
     t0 = time.perf_counter()
-    if visit.size and field.reach is not None:
+    if visit.size and field.reach is not None and not built_for:
         ok = field.served(x[visit])
         if not ok.all():
             rest = visit[~ok]
@@ -146,8 +147,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         """The water at frame fraction s for the points x (reused buffers: the last field is gone)."""
         return between.field(s, timings, near=x if restrict else None, scratch=True)
 
-    def sample(x, v, field, visit, attributes, out):
-        sample_over(between, field, x, v, p, w_full, visit, attributes, out, timings)
+    def sample(x, v, field, visit, attributes, out, built_for=False):
+        sample_over(between, field, x, v, p, w_full, visit, attributes, out, timings, built_for)
 
     out = transfer.Sample.empty(n)
     heun = p.integrator == "heun"
@@ -169,7 +170,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     if reordered:
         permute_rows(foam, order)
     _add(timings, order=time.perf_counter() - t0)
-    sample(foam.x, foam.v, field, np.arange(n, dtype=np.int64), steps == 0, out)
+    sample(foam.x, foam.v, field, np.arange(n, dtype=np.int64), steps == 0, out, built_for=True)
     for k in range(steps):
         s_end = (k + 1) / substeps  # the end of this substep
         final = k == steps - 1
@@ -181,7 +182,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             types.integrate(x_pred, v_pred, type_pred, out, dt, ctx, h)
             _add(timings, integrate=time.perf_counter() - t0)
             field = water_at(s_end, x_pred)
-            sample(x_pred, v_pred, field, field.visit_order(x_pred), False, ahead)
+            sample(x_pred, v_pred, field, field.visit_order(x_pred), False, ahead, built_for=True)
             # where the predicted point sees no water, keep the start's velocity (Euler)
             found = ahead.frac > 0.0
             out.u[found] = 0.5 * (out.u[found] + ahead.u[found])
@@ -206,7 +207,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         else:
             if not heun:
                 field = water_at(s_end, foam.x)
-            sample(foam.x, foam.v, field, field.visit_order(foam.x), final, out)
+            sample(foam.x, foam.v, field, field.visit_order(foam.x), final, out, built_for=not heun)
     types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
     foam.omega[...] = out.omega
     foam.omega_pf[...] = out.omega_pf

@@ -145,10 +145,14 @@ def mark_dilated(q, rings, origin, inv_block, bdims, marked):
     of the block array (three sliding-window passes). With rings =
     floor(reach / block) + 1 it marks a superset of :func:`mark_boxes`.
     marked : (nblocks + 1,) bool, updated (the last entry is left alone).
+    Returns the blocks holding a point, (nblocks + 1,) bool: every point in one
+    of them is served (its box lies within ``rings`` blocks of its own).
     """
     n0, n1, n2 = (int(d) for d in bdims)
     grid = np.zeros(n0 * n1 * n2, dtype=np.bool_)
     mark_occupied(q, origin, inv_block, bdims, grid)
+    occupied = np.zeros(grid.shape[0] + 1, dtype=np.bool_)
+    occupied[:-1] = grid
     # the three axes in turn, each brought last by a transposed copy
     cube = grid.reshape(n0, n1, n2)
     dilate_axis(cube.reshape(-1), rings, n0, n1, n2)
@@ -159,13 +163,25 @@ def mark_dilated(q, rings, origin, inv_block, bdims, marked):
     dilate_axis(front.reshape(-1), rings, n2, n1, n0)
     cube = front.transpose(2, 1, 0)
     marked[:-1] |= cube.reshape(-1)
+    return occupied
 
 
 @njit_parallel
-def covered(q, reach, origin, inv_block, bdims, marked, out):
-    """out[p] = every block the box [q_p - reach, q_p + reach] overlaps is marked (bool (n,))."""
+def covered(q, reach, origin, inv_block, bdims, marked, occupied, out):
+    """out[p] = every block the box [q_p - reach, q_p + reach] overlaps is marked (bool (n,)).
+
+    occupied : (nblocks + 1,) bool from :func:`mark_dilated` (a point in one of
+    those blocks is served without looking further), or an empty array.
+    """
     ny, nz = bdims[1], bdims[2]
     for p in prange(q.shape[0]):
+        if occupied.shape[0]:
+            i = _block(q[p, 0], origin[0], inv_block, bdims[0])
+            j = _block(q[p, 1], origin[1], inv_block, bdims[1])
+            k = _block(q[p, 2], origin[2], inv_block, bdims[2])
+            if occupied[(i * ny + j) * nz + k]:
+                out[p] = True
+                continue
         i0, i1, j0, j1, k0, k1 = _box_blocks(q, p, reach, origin, inv_block, bdims)
         ok = True
         for i in range(i0, i1 + 1):
