@@ -88,25 +88,25 @@ def _match_dense(id0, id1, size):
 
 
 def _in_merged_order(frame, rows, scratch, side):
-    """(x, v, omega, rows) to read ``frame``'s water through merged ``rows`` (-1: not in it).
+    """(x, v, omega) of ``frame``'s water in merged order: row p is the frame's row ``rows[p]``
+    (rows where it is -1 are never read).
 
-    The frame's own arrays while the rows it is read at keep its order; otherwise
+    The frame's own arrays when its rows are already there (rows[p] = p, as
+    when both frames hold the same ids in the same order); otherwise copies
     (the solver re-sorts its particles by cell every step, so the next frame's
-    rows of the same ids jump about) copies in merged order, so every field of
-    the frame reads them in sequence, and rows become p or -1. ``scratch``: a
-    dict of reused buffers or None.
+    rows of the same ids jump about): once per frame, and every field then
+    reads them in sequence. ``scratch``: a dict of reused buffers or None.
     """
     present = rows >= 0
-    valid = rows[present]
-    if valid.size < 2 or bool((valid[1:] >= valid[:-1]).all()):
-        return frame.x, frame.v, frame.omega, rows
+    if bool((rows[present] == np.flatnonzero(present)).all()):
+        return frame.x, frame.v, frame.omega
     source = np.where(present, rows, 0)
     copies = []
     for name in ("x", "v", "omega"):
         out = particles.scratch(scratch, f"merged_{side}_{name}", (rows.shape[0], 3), np.float64)
         particles.gather_rows(getattr(frame, name), source, out)
         copies.append(out)
-    return (*copies, np.where(present, np.arange(rows.shape[0], dtype=np.int64), -1))
+    return tuple(copies)
 
 
 class WaterField:
@@ -190,9 +190,9 @@ class WaterBetween:
     """Water frames ``prev`` and ``next`` (foamfx.foam.water.WaterFrame) merged by id.
 
     Merged rows are [in both frames | in the first only | in the second only],
-    each frame's rows in their own order; they are held as rows of the two
-    frames (``r0``, ``r1``, -1 where a frame lacks the id), so nothing is
-    copied. :meth:`field` gives the water at any frame fraction, all of it or
+    each frame's rows in their own order; ``x0, v0, o0`` and ``x1, v1, o1``
+    hold the two frames in that order (a frame's own arrays where its rows are
+    already there), ``mode`` which frames a row is in. :meth:`field` gives the water at any frame fraction, all of it or
     only the rows that can come near a set of points.
     """
 
@@ -216,10 +216,12 @@ class WaterBetween:
         self.counts = {"both": int(both0.size), "removed": int(only0.size), "born": int(only1.size)}
         none0 = np.full(only1.size, -1, dtype=np.int64)
         none1 = np.full(only0.size, -1, dtype=np.int64)
-        self.r0 = np.concatenate([both0, only0, none0]) if only0.size or only1.size else both0
-        self.r1 = np.concatenate([both1, none1, only1]) if only0.size or only1.size else both1
-        self.x0, self.v0, self.o0, self.r0 = _in_merged_order(prev, self.r0, scratch, 0)
-        self.x1, self.v1, self.o1, self.r1 = _in_merged_order(next_, self.r1, scratch, 1)
+        r0 = np.concatenate([both0, only0, none0]) if only0.size or only1.size else both0
+        r1 = np.concatenate([both1, none1, only1]) if only0.size or only1.size else both1
+        self.mode = np.concatenate([np.zeros(both0.size, dtype=np.int8), np.ones(only0.size, dtype=np.int8),
+                                    np.full(only1.size, 2, dtype=np.int8)])
+        self.x0, self.v0, self.o0 = _in_merged_order(prev, r0, scratch, 0)
+        self.x1, self.v1, self.o1 = _in_merged_order(next_, r1, scratch, 1)
         lo0, hi0, speed0 = water_reach.bounds_and_speed(prev.x, prev.v, prev.omega, self.h)
         lo1, hi1, speed1 = water_reach.bounds_and_speed(next_.x, next_.v, next_.omega, self.h)
         # the largest |v| + h |omega| of either frame: every merged row is a row of one of them
@@ -229,7 +231,7 @@ class WaterBetween:
         self.match_seconds = time.perf_counter() - t0
 
     def __len__(self):
-        return self.r0.shape[0]
+        return self.mode.shape[0]
 
     def max_speed(self):
         """Largest |v| + h |omega| of the water in either frame (m/s)."""
@@ -247,7 +249,7 @@ class WaterBetween:
         origin = self._lower.copy() if m else np.zeros(3)
         keys = np.empty(m, dtype=np.int64)
         half = np.empty(m)
-        water_reach.row_blocks(self.r0, self.r1, self.x0, self.x1, self.v0, self.v1,
+        water_reach.row_blocks(self.mode, self.x0, self.x1, self.v0, self.v1,
                                self.duration, origin, 1.0 / block, bdims, keys, half)
         longest = float(half.max()) if m else 0.0
         nblocks = int(np.prod(bdims))
@@ -298,14 +300,15 @@ class WaterBetween:
         if near is not None and len(self):
             near = np.ascontiguousarray(near, dtype=np.float64).reshape(-1, 3)
             rows, reach = self._near_rows(near)
-        if rows is None:
+        whole = rows is None
+        if whole:
             rows = np.arange(len(self), dtype=np.int64)
         t1 = time.perf_counter()
         k = rows.shape[0]
         x = particles.scratch(bufs, "x", (k, 3), np.float64, len(self))
         partial = np.empty(((k + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK, 7))
-        foam_water.interpolate_rows(rows, self.r0, self.r1, self.x0, self.x1, self.v0, self.v1, s,
-                                    self.duration, x, partial)
+        foam_water.interpolate_rows(rows, self.mode, self.x0, self.x1, self.v0, self.v1, s, self.duration,
+                                    x, partial)
         lo, hi, bad = particles.box_result(partial)
         if bad:
             raise NumericalError("foam motion: interpolated water positions are NaN or Inf")
@@ -315,7 +318,7 @@ class WaterBetween:
         grid = hashgrid.build(x, self.h, snap=True, scratch=bufs, bounds=corners, sort_points=False)
         t3 = time.perf_counter()
         water = particles.scratch(bufs, "water", (k, foam_sample.WATER_COLS), np.float64, len(self))
-        foam_water.gather_water(grid.order, x, rows, self.r0, self.r1, self.v0, self.v1, self.o0, self.o1,
+        foam_water.gather_water(grid.order, x, rows, whole, self.mode, self.v0, self.v1, self.o0, self.o1,
                                 s, self.h, water)
         grid.points_sorted = water[:, :3]  # the positions in grid order, as a view
         t4 = time.perf_counter()

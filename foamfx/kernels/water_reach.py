@@ -12,9 +12,8 @@ the marked blocks, gives a superset of the water the query can see. (The
 caller files the few rows with the longest paths under an extra key that is
 always marked, so D is the half-length most rows stay within.)
 
-Rows are addressed through the merge's index maps: ``r0[p]`` is row p's row
-in the first frame (-1 if it was born during the frame), ``r1[p]`` its row in
-the second (-1 if it was removed). Block keys are linear, ``(i * ny + j) * nz
+Merged rows are in merged order in both frames' arrays, with ``mode`` saying
+which frames a row is in (foamfx.kernels.foam_water). Block keys are linear, ``(i * ny + j) * nz
 + k`` on a lattice of ``bdims`` blocks; coordinates outside are clamped to the
 edge blocks on both sides (the row's and the query's), which keeps the
 selection a superset because clamping never increases a distance in blocks.
@@ -45,34 +44,33 @@ def bounds_and_speed(x, v, omega, h):
 
 
 @njit_inline
-def _midpoint(a, b, c, x0, x1, v0, v1, duration):
-    """(midpoint, length) along axis c of a merged row's path over the frame (m)."""
-    if a >= 0 and b >= 0:
-        d = x1[b, c] - x0[a, c]
-        return x0[a, c] + 0.5 * d, d
-    if a >= 0:
-        return x0[a, c] + v0[a, c] * (0.5 * duration), v0[a, c] * duration
-    return x1[b, c] - v1[b, c] * (0.5 * duration), v1[b, c] * duration
+def _midpoint(md, p, c, x0, x1, v0, v1, duration):
+    """(midpoint, length) along axis c of merged row p's path over the frame (m)."""
+    if md == 0:
+        d = x1[p, c] - x0[p, c]
+        return x0[p, c] + 0.5 * d, d
+    if md == 1:
+        return x0[p, c] + v0[p, c] * (0.5 * duration), v0[p, c] * duration
+    return x1[p, c] - v1[p, c] * (0.5 * duration), v1[p, c] * duration
 
 
 @njit_parallel
-def row_blocks(r0, r1, x0, x1, v0, v1, duration, origin, inv_block, bdims, keys_out, half_out):
+def row_blocks(mode, x0, x1, v0, v1, duration, origin, inv_block, bdims, keys_out, half_out):
     """Block key of each merged row's path midpoint, and the path's half-length.
 
-    r0, r1 : (m,) int64 rows in the first / second frame (-1: not there);
-    x0, v0 / x1, v1 : (n0, 3) / (n1, 3) float64, the frames' positions (m) and
-    velocities (m/s); duration : s; origin : (3,) m; inv_block : 1/m;
-    bdims : (3,) int64. A row in both frames goes from x0 to x1; one removed
-    during the frame coasts from x0 along v0; one born arrives along v1 at x1
-    (foamfx.kernels.foam_water.interpolate_rows).
+    mode : (m,) int8, 0 in both frames, 1 in the first only, 2 in the second
+    only; x0, v0 / x1, v1 : (m, 3) float64, the two frames' positions (m) and
+    velocities (m/s) in merged order; duration : s; origin : (3,) m;
+    inv_block : 1/m; bdims : (3,) int64. A row in both frames goes from x0 to
+    x1; one removed during the frame coasts from x0 along v0; one born arrives
+    along v1 at x1 (foamfx.kernels.foam_water.interpolate_rows).
     keys_out : (m,) int64; half_out : (m,) float64, m (written).
     """
-    for p in prange(r0.shape[0]):
-        a = r0[p]
-        b = r1[p]
-        m0, d0 = _midpoint(a, b, 0, x0, x1, v0, v1, duration)
-        m1, d1 = _midpoint(a, b, 1, x0, x1, v0, v1, duration)
-        m2, d2 = _midpoint(a, b, 2, x0, x1, v0, v1, duration)
+    for p in prange(mode.shape[0]):
+        md = mode[p]
+        m0, d0 = _midpoint(md, p, 0, x0, x1, v0, v1, duration)
+        m1, d1 = _midpoint(md, p, 1, x0, x1, v0, v1, duration)
+        m2, d2 = _midpoint(md, p, 2, x0, x1, v0, v1, duration)
         half_out[p] = 0.5 * math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         i = _block(m0, origin[0], inv_block, bdims[0])
         j = _block(m1, origin[1], inv_block, bdims[1])
