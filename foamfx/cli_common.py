@@ -43,6 +43,13 @@ def add_force(parser, what="existing output"):
                                                              "(default: resume / skip what is done)")
 
 
+def add_no_preflight(parser):
+    """``--no-preflight``: run although the memory or disk estimate says the run will not fit."""
+    parser.add_argument("--no-preflight", action="store_true",
+                        help="run even when the memory or disk estimate (foamfx/preflight.py) says the "
+                             "run will not fit (--force only starts over)")
+
+
 def add_shot_dir(parser, help_text="shot folder: OUT (holding water/ and foam/), OUT/water or OUT/foam"):
     """The positional shot folder ``DIR`` of a reading command."""
     parser.add_argument("dir", type=Path, metavar="DIR", help=help_text)

@@ -44,7 +44,8 @@ class Job:
     starts at the scene's first frame and runs to ``last``); force : redo the
     stages that run instead of resuming them; client : a ``distributed.Client``
     (foamfx.farm) the export and render frames run on, None = in this process
-    (the simulation and the foam pass are sequential in time and always run here).
+    (the simulation and the foam pass are sequential in time and always run here);
+    skip_preflight : simulate although the memory / disk estimate says it will not fit.
     """
 
     scene: object
@@ -53,6 +54,7 @@ class Job:
     force: bool = False
     quiet: bool = False
     client: object = None
+    skip_preflight: bool = False
 
     @property
     def water_dir(self):
@@ -86,7 +88,7 @@ def sim_stage(job):
     from foamfx.solver.run import load_scene, simulate
 
     scene = load_scene(job.scene.path, job.scene.preset, job.sim_frames)
-    summary = simulate(scene, job.out, force=job.force, quiet=job.quiet)
+    summary = simulate(scene, job.out, force=job.force, quiet=job.quiet, skip_preflight=job.skip_preflight)
     return {"water": job.water_dir, "particles": summary["particles"], "resumed_from": summary["resumed_from"]}
 
 

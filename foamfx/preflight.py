@@ -185,7 +185,7 @@ def check(scene, out, frames_left=None, force=False):
 
     ``out``: the shot folder (the cache goes to ``out/water``); ``frames_left``:
     frames still to write (None: all of the scene's); ``force``: skip the
-    memory and disk checks (the scene checks still apply).
+    memory and disk checks (``--no-preflight``; the scene checks still apply).
     """
     check_sources(scene)
     warnings = speed_warnings(scene)
@@ -198,12 +198,12 @@ def check(scene, out, frames_left=None, force=False):
             f"{scene.label}: domain.resolution: the run needs about {_gib(need.memory)} of memory "
             f"({need.cells:,} cells x {BYTES_PER_CELL} B + {need.particles:,} particles x "
             f"{BYTES_PER_PARTICLE} B), this machine has {_gib(available)} available of {_gib(total)}; "
-            "lower domain.resolution or use --force")
+            "lower domain.resolution or use --no-preflight")
     free = free_disk(out)
     if need.disk > free:
         raise FoamfxError(
             f"{scene.label}: scene.frames: the cache needs about {_gib(need.disk)} of disk "
             f"({need.frames} frames x {need.particles:,} particles x {DISK_BYTES_PER_PARTICLE} B + "
             f"{CHECKPOINTS_ON_DISK} checkpoints x {_gib(need.checkpoint)}), {Path(out)} has {_gib(free)} free; "
-            "free some space, simulate fewer frames or use --force")
+            "free some space, simulate fewer frames or use --no-preflight")
     return warnings

@@ -24,6 +24,7 @@ def register(sub):
     cli_common.add_threads(p)
     cli_common.add_quiet(p)
     cli_common.add_force(p, "the output of every stage that runs (all, or those named in --stages)")
+    cli_common.add_no_preflight(p)
     add_farm_options(p)
     p.set_defaults(func=_run)
 
@@ -40,7 +41,7 @@ def _run(args):
     frames = pipeline.job_frames(scene, parse_frames(args.frames))
     with farm_client(args, outputs=[args.out]) as client:
         job = pipeline.Job(scene=scene, out=args.out, frames=frames, force=args.force, quiet=args.quiet,
-                           client=client)
+                           client=client, skip_preflight=args.no_preflight)
         pipeline.run(job, names)
     if not args.quiet:
         preset = f" [preset {args.preset}]" if args.preset else ""

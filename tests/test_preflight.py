@@ -122,3 +122,23 @@ def test_machine_figures_are_real():
     assert total == os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     # a folder still to be made is on the file system of its nearest existing ancestor
     assert preflight.free_disk("/nonexistent/deeper/still") == pytest.approx(shutil.disk_usage("/").free, rel=0.01)
+
+
+def test_force_starts_over_but_still_checks_and_no_preflight_skips_the_check(tmp_path, capsys):
+    """--force means start over; only --no-preflight runs past the memory / disk estimate, and a
+    run refused by the check leaves the cache already there alone."""
+    small = scene_file(tmp_path, resolution=8, name="small.toml")
+    status, lines = run_cli(capsys, "sim", small, "--out", tmp_path / "out", "--quiet", "--no-preflight",
+                            "--frames", "1:2")
+    assert status == 0 and (tmp_path / "out" / "water" / "frame_000002.npz").exists(), lines
+    huge = scene_file(tmp_path, resolution=2048)
+    for command in ("sim", "run"):
+        status, lines = run_cli(capsys, command, huge, "--out", tmp_path / "out", "--quiet", "--force")
+        assert status == 2 and len(lines) == 1, lines
+        assert "domain.resolution" in lines[0] and "memory" in lines[0] and "--no-preflight" in lines[0]
+        assert (tmp_path / "out" / "water" / "frame_000002.npz").exists()  # not discarded
+    # the scene checks still apply with --no-preflight
+    empty = tmp_path / "empty.toml"
+    empty.write_text('[scene]\nname = "empty"\n')
+    status, lines = run_cli(capsys, "sim", empty, "--out", tmp_path / "e", "--quiet", "--no-preflight")
+    assert status == 2 and "no water to simulate" in lines[0], lines

@@ -14,6 +14,7 @@ def register(sub):
     p.add_argument("--preset", metavar="NAME", help="a [presets.NAME] of the scene, e.g. tiny")
     cli_common.add_frames(p, "frames to simulate instead of the scene's scene.frames (an open end keeps the scene's)")
     cli_common.add_force(p, "an existing water cache")
+    cli_common.add_no_preflight(p)
     cli_common.add_threads(p)
     cli_common.add_quiet(p)
     p.add_argument("--strict", action="store_true",
@@ -34,7 +35,7 @@ def _run(args):
 
     frames = parse_frames(args.frames)
     summary = simulate(args.scene, args.out, preset=args.preset, frames=frames, force=args.force,
-                       quiet=args.quiet, strict=args.strict, checkpoint_every=args.checkpoint_every,
+                       skip_preflight=args.no_preflight, quiet=args.quiet, strict=args.strict, checkpoint_every=args.checkpoint_every,
                        checkpoint_seconds=args.checkpoint_seconds)
     if not args.quiet:
         a, b = summary["frames"]

@@ -227,12 +227,15 @@ def _interval(name, value, default, minimum):
 
 @locks_output("out", "sim")
 def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, strict=False,
-             checkpoint_every=None, checkpoint_seconds=None):
+             checkpoint_every=None, checkpoint_seconds=None, skip_preflight=False):
     """Run (or resume) a simulation; returns a summary dict.
 
     scene : scene file path, or a loaded :class:`foamfx.scene.LoadedScene`
-    (then ``preset`` and ``frames`` are ignored). strict : stop with
-    NumericalError (exit 3) after the first frame with a solver failure.
+    (then ``preset`` and ``frames`` are ignored). force : discard an existing
+    cache and start over. skip_preflight : run although the memory or disk
+    estimate says it will not fit (``--no-preflight``; the scene checks still
+    apply). strict : stop with NumericalError (exit 3) after the first frame
+    with a solver failure.
     checkpoint_every (frames), checkpoint_seconds (wall seconds, 0 = off):
     override the scene's ``[solver]`` keys. The summary holds the frame range,
     the frame resumed from, the particle count, wall seconds, the failure
@@ -252,12 +255,14 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     water_dir = out / "water"
     if out.exists() and not out.is_dir():
         raise CacheError(f"{out}: --out exists and is not a directory")
+    first, last = scene.model.scene.frames
+    written = len(list(water_dir.glob("frame_*.npz"))) if water_dir.is_dir() and not force else 0
+    # checked before --force discards anything: a run refused here leaves the old cache alone
+    for line in preflight.check(scene, out, frames_left=max(1, last - first + 1 - written),
+                                force=skip_preflight):
+        print(f"foamfx sim: warning: {line}", file=sys.stderr)
     if force:
         _clear(water_dir)
-    first, last = scene.model.scene.frames
-    written = len(list(water_dir.glob("frame_*.npz"))) if water_dir.is_dir() else 0
-    for line in preflight.check(scene, out, frames_left=max(1, last - first + 1 - written), force=force):
-        print(f"foamfx sim: warning: {line}", file=sys.stderr)
     solver = FlipSolver(scene)
     writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)  # cleans its temporaries
     checkpoint.clean(water_dir)
