@@ -222,8 +222,8 @@ class WaterBetween:
                                     np.full(only1.size, 2, dtype=np.int8)])
         self.x0, self.v0, self.o0 = _in_merged_order(prev, r0, scratch, 0)
         self.x1, self.v1, self.o1 = _in_merged_order(next_, r1, scratch, 1)
-        lo0, hi0, speed0 = water_reach.bounds_and_speed(prev.x, prev.v, prev.omega, self.h)
-        lo1, hi1, speed1 = water_reach.bounds_and_speed(next_.x, next_.v, next_.omega, self.h)
+        lo0, hi0, speed0 = prev.extent(self.h)
+        lo1, hi1, speed1 = next_.extent(self.h)
         # the largest |v| + h |omega| of either frame: every merged row is a row of one of them
         self._max_speed = max(speed0, speed1)
         self._lower, self._upper = np.minimum(lo0, lo1), np.maximum(hi0, hi1)

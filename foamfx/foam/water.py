@@ -6,7 +6,7 @@ accelerations, ids), checked for NaN/Inf at this stage boundary. It is all the
 foam pass ever learns about the water: nothing here reaches the solver.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,9 +33,19 @@ class WaterFrame:
     v: np.ndarray
     omega: np.ndarray
     acceleration: np.ndarray
+    #: extent(h) of this frame, kept: a frame is the second of one pair and the first of the next
+    _extents: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __len__(self):
         return self.id.shape[0]
+
+    def extent(self, h):
+        """(lower (3,), upper (3,), largest |v| + h |omega|) of the positions (m) and speeds (m/s),
+        computed once per frame and h (the arrays are not changed after the frame is read)."""
+        if h not in self._extents:
+            lo, hi, _ = particles.bounds(self.x)
+            self._extents[h] = (lo, hi, particles.max_speed_scale(self.v, self.omega, h))
+        return self._extents[h]
 
     @classmethod
     def from_cache_frame(cls, frame, scratch=None):

@@ -24,7 +24,6 @@ import math
 import numpy as np
 
 from foamfx._jit import njit, njit_inline, njit_parallel, prange
-from foamfx.kernels import particles
 
 
 @njit_inline
@@ -35,12 +34,6 @@ def _block(x, origin, inv_block, n):
     if c > n - 1:
         return n - 1
     return int(c)
-
-
-def bounds_and_speed(x, v, omega, h):
-    """(lower (3,), upper (3,), largest |v| + h |omega| in m/s) of one frame's water (finite)."""
-    lo, hi, _ = particles.bounds(x)
-    return lo, hi, particles.max_speed_scale(v, omega, h)
 
 
 @njit_inline
