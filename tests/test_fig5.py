@@ -62,7 +62,7 @@ def test_feedback_moves_spin_to_the_flow_and_keeps_the_total(metrics):
     without = np.array(metrics["without_feedback"]["retained"])
     spin0 = metrics["spin0_over_orbital0"]["with"]
     assert w["retained"][0] == 1.0 and w["total"][0] == 1.0
-    # flow + sub-cell + spin: kept from both sides at every frame
+    # orbital + sub-cell + spin: kept from both sides at every frame
     assert np.all(np.abs(w["total"] - 1.0) <= COARSE_TOTAL)
     # the default inertia's spin holds a few % of L0; the exchange hands the flow about half of it
     assert 0.03 < spin0 < 0.1 and 0.3 * spin0 < w["exchanged_orbital"][-1] < 0.9 * spin0
@@ -81,6 +81,7 @@ def test_at_the_papers_inertia_the_spin_is_larger_than_the_flow_and_still_only_e
     assert 1.1 < spin0 < 1.3  # I = m / 30: each particle with the inertia of a 0.29 m ball
     assert np.all(np.abs(w["total"] - 1.0) <= COARSE_TOTAL)
     _exchange_accounted(w, without, spin0)
+    assert 0.05 < w["exchanged_orbital"][-1] < 0.2  # 10 % of L0 at dx = 5 cm: a small share of 1.2 L0
     assert np.all(w["energy"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
     assert np.all(w["energy_with_spin"] <= 1.0 + fig5.ENERGY_ROUNDOFF)
 
