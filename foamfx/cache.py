@@ -79,9 +79,12 @@ WATER_ATTRIBUTES = {
 }
 
 
-#: Foam particle types (paper §3.1.2 wave / surface foam; spray and bubbles as
-#: in Ihmsen et al. 2012). Stored in ``foam_type``.
-FOAM_TYPES = {"spray": 0, "surface": 1, "wave": 2, "bubble": 3}
+#: Foam motion types (Ihmsen et al. 2012), decided again at every substep of the foam motion
+#: from the water around a particle; stored in ``foam_type``. ``fast_surface`` is surface foam on
+#: water at least ``foam.motion.fast_speed`` fast (code 2, named "wave" in caches of foamfx <= 0.x:
+#: the code is unchanged, so old caches read the same). The paper's wave foam is foam *born* in
+#: C* (Eq. 10): ``birth_criterion`` 1, kept for life.
+FOAM_TYPES = {"spray": 0, "surface": 1, "fast_surface": 2, "bubble": 3}
 #: Why a foam particle was born, stored in ``birth_criterion``: in the
 #: acceleration region C only (Eq. 6), or in the wave region C* (Eq. 10).
 BIRTH_CRITERIA = {"acceleration": 0, "wave": 1}
@@ -94,11 +97,11 @@ FOAM_ATTRIBUTES = {
         Attribute("id", "int64", 1, "", "persistent foam particle id, unique within the foam cache"),
         Attribute("position", "float32", 3, "m", "world-space position"),
         Attribute("velocity", "float32", 3, "m/s", "velocity, Eq. (15) included"),
-        Attribute("foam_type", "int32", 1, "", "0 spray, 1 surface foam, 2 wave foam, 3 bubble (FOAM_TYPES)"),
+        Attribute("foam_type", "int32", 1, "", "motion type: 0 spray, 1 surface, 2 fast surface, 3 bubble (FOAM_TYPES)"),
         Attribute("lifespan", "float32", 1, "s", "remaining life; the particle dissolves at 0 (§3.2.3)"),
         Attribute("age", "float32", 1, "s", "time since birth"),
         Attribute("birth_frame", "int32", 1, "", "frame the particle was born in"),
-        Attribute("birth_criterion", "int32", 1, "", "0 acceleration region C, 1 wave region C* (BIRTH_CRITERIA)"),
+        Attribute("birth_criterion", "int32", 1, "", "0 acceleration region C, 1 wave region C*: wave foam (BIRTH_CRITERIA)"),
         Attribute("omega", "float32", 3, "rad/s", "the water's kernel-weighted angular velocity at the particle"),
         Attribute("angular_momentum", "float32", 3, "kg m^2/s", "L = I_f omega of the foam particle"),
         Attribute("omega_pf", "float32", 3, "rad/s",

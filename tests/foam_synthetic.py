@@ -59,6 +59,6 @@ def foam_at(points, v=None, lifespan=3.0, foam_type=1):
     return foam
 
 
-#: [foam.motion] settings that make every foam particle wave foam (no neighbour-count types):
-#: for isolated water particles in the transfer tests.
-ALL_WAVE = {"spray_fraction": 0.0, "bubble_fraction": 1e9, "wave_speed": 0.0}
+#: [foam.motion] settings that make every foam particle the fast-surface motion type (code 2, no
+#: neighbour-count types): for isolated water particles in the transfer tests.
+ALL_WAVE = {"spray_fraction": 0.0, "bubble_fraction": 1e9, "fast_speed": 0.0}

@@ -57,20 +57,22 @@ def test_samples_are_uniform_inside_the_3d_triangle():
     assert 0.24 < np.mean(bary[:, 0] > 0.5) < 0.26
 
 
-def test_a_fast_sheet_births_rate_times_area_times_dt_of_surface_foam():
-    ctx = context(rate=2.0e5)
+@pytest.mark.parametrize("fps", [30.0, 60.0])
+def test_a_fast_sheet_births_rate_times_area_times_dt_of_surface_foam(fps):
+    rate = 2.0e5 * fps / 24.0  # ~3700 births a frame at either fps: a 1.7 % sd
+    ctx = context(fps=fps, rate=rate)
     water = sheet(0.4, 0.3, 0.005)
     born, stats = Birth(ctx).emit(water, ctx, np.random.default_rng(3), 1000, 5)
     # We at 2 m/s and L = 1 cm: 549 -> Phi = (549 - 12) / (600 - 12)
     phi = (emission.weber_number(4.0, 1000.0, 0.01, 0.0728) - 12.0) / 588.0
     area = 0.8 * 0.6  # m^2; the sheet faces the camera
-    expected = 2.0e5 * phi * area / 24.0
+    expected = rate * phi * area / fps  # per frame: rate * Phi * A * dt
     assert abs(len(born) - expected) < 0.03 * expected  # edges: the splats widen the sheet by ~r
     assert stats["born"] == len(born) and stats["C_nodes"] > 0.9 * stats["water_nodes"]
     np.testing.assert_array_equal(born.id, np.arange(1000, 1000 + len(born)))
     assert np.all(born.birth_frame == 5)
-    assert np.all(born.foam_type == FOAM_TYPES["surface"])  # a flat sheet: f = 0 < beta
-    assert np.all(born.birth_criterion == BIRTH_CRITERIA["acceleration"])
+    assert np.all(born.birth_criterion == BIRTH_CRITERIA["acceleration"])  # a flat sheet: f = 0 < beta
+    assert np.all(born.foam_type == FOAM_TYPES["fast_surface"])  # its motion type: 2 m/s >= fast_speed
     # on the sheet (its particles' fronts, within one radius toward the camera), moving with it
     assert np.all((born.x[:, 2] >= -1e-9) & (born.x[:, 2] <= 0.005 + 1e-9))
     assert np.all(np.abs(born.x[:, 0]) < 0.4 + 0.011) and np.all(np.abs(born.x[:, 1]) < 0.3 + 0.011)
@@ -113,8 +115,9 @@ def test_a_convex_cap_births_wave_foam():
     ctx = context(beta=1.5, rate=1e5)
     born, stats = Birth(ctx).emit(water, ctx, rng, 0, 3)
     assert stats["C_star_nodes"] > 0.8 * stats["C_nodes"]
-    wave = born.foam_type == FOAM_TYPES["wave"]
+    wave = born.birth_criterion == BIRTH_CRITERIA["wave"]
     assert wave.mean() > 0.8
-    assert np.all(born.birth_criterion[wave] == BIRTH_CRITERIA["wave"])
+    # the motion type is the motion stage's for foam on the surface: 3 m/s water is fast surface
+    assert np.all(born.foam_type == FOAM_TYPES["fast_surface"])
     assert np.all(np.abs(np.linalg.norm(born.x, axis=1) - 0.3) < 0.01)  # on the ball's visible surface
     assert np.all(born.x[:, 2] > 0.0)  # the half that faces the camera

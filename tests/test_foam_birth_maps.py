@@ -6,7 +6,11 @@ import pytest
 
 from foamfx.camera import Camera
 from foamfx.foam import projection
-from foamfx.foam.curvature import curvature_flow
+from foamfx.foam.birth import Birth
+from foamfx.foam.context import FoamContext
+from foamfx.foam.curvature import curvature_flow, flow_schedule
+from foamfx.foam.params import FoamSection
+from foamfx.foam.water import WaterFrame
 from foamfx.foam.projection import ProjectiveSpace, depth_maps
 from foamfx.foam.regions import unproject
 
@@ -215,3 +219,49 @@ def test_curvature_flow_keeps_depth_steps_and_background():
     np.testing.assert_allclose(smoothed[finite], dist[finite], atol=1e-12)
     assert np.all(np.isinf(smoothed[~finite])) and np.all(F[~finite] == 0.0)
     assert np.abs(F[finite]).max() < 1e-9
+
+
+def test_flow_schedule_smooths_over_the_length_it_is_given():
+    for length, tau_max in ((4.0, 0.4), (2.0, 0.4), (8.0, 0.4), (3.3, 0.5), (0.5, 0.4)):
+        n, tau = flow_schedule(length, tau_max)
+        assert n * tau == pytest.approx(length ** 2, rel=1e-12)  # variance n tau = length^2 nodes^2
+        assert 0.0 < tau <= tau_max and (n - 1) * tau_max < length ** 2
+    assert flow_schedule(0.0, 0.4) == (0, 0.4)
+
+
+def ball_curvature_spread(nodes, spacing, x, r, R):
+    """(mean, std) of F R over the nodes whose rays pass within 0.6 R of a ball's centre, via Birth.maps."""
+    params = FoamSection.model_validate({"nodes": list(nodes), "spacing": spacing})
+    ctx = FoamContext(params=params, camera=CAM, width=int(nodes[0] * spacing), height=int(nodes[1] * spacing),
+                      fps=30.0, dx=4.0 * r, particle_radius=r, particle_mass=1.0,
+                      gravity=np.array([0.0, -9.81, 0.0]), lower=-np.ones(3), upper=np.ones(3))
+    n = len(x)
+    water = WaterFrame(frame=1, time=0.0, id=np.arange(n, dtype=np.int64), x=x, v=np.zeros((n, 3)),
+                       omega=np.zeros((n, 3)), acceleration=np.zeros(n))
+    maps = Birth(ctx).maps(water, ctx)
+    rays = node_rays(maps.space)
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    closest = np.linalg.norm(np.cross(rays, np.asarray(CAM.position)), axis=-1)
+    f = maps.F[closest < 0.6 * R] * R
+    return f.mean(), f.std()
+
+
+def test_curvature_flow_smooths_over_the_same_part_of_the_picture_at_any_node_count():
+    # one 800 x 600 picture of a particle ball, sampled by 200 x 150 nodes 4 px apart and by
+    # 400 x 300 nodes 2 px apart: the flow irons out the same particle bumps, so F's mean and its
+    # spread over the ball agree. A flow of a fixed step count (4 nodes at either count) smooths
+    # twice the picture length at 200 x 150 and leaves it 8x smoother there.
+    r, R = 0.006, 0.3
+    x = ball(np.zeros(3), R, r)
+    coarse = ball_curvature_spread((200, 150), 4.0, x, r, R)
+    fine = ball_curvature_spread((400, 300), 2.0, x, r, R)
+    for mean, _ in (coarse, fine):
+        assert mean == pytest.approx(1.0, rel=0.1)
+    assert 0.7 < coarse[1] / fine[1] < 1.4
+
+
+def test_old_caches_step_count_reads_as_the_smoothing_it_gave_on_300_rows():
+    old = FoamSection.model_validate({"birth": {"curvature_iterations": 40, "curvature_step": 0.4}}).birth
+    assert old.curvature_smoothing == pytest.approx(4.0 / 300.0, rel=1e-12)
+    assert FoamSection.model_validate({"birth": {"curvature_iterations": 10}}).birth.curvature_smoothing == \
+        pytest.approx(2.0 / 300.0, rel=1e-12)

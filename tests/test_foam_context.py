@@ -100,3 +100,13 @@ def test_nan_in_the_water_cache_stops_at_the_stage_boundary(tmp_path):
     np.savez(path, **arrays)
     with pytest.raises(NumericalError, match=r"frame_000001.npz: velocity: NaN"):
         WaterFrame.from_cache_frame(cache_io.open(tmp_path / "water")[1])
+
+
+def test_old_caches_wave_type_settings_read_as_the_fast_surface_type():
+    # caches written before the rename hold wave_speed / wave_decay in their manifests; code 2 is kept
+    from foamfx.cache import FOAM_TYPES
+    from foamfx.foam.params import FoamSection
+
+    old = FoamSection.model_validate({"motion": {"wave_speed": 2.5}, "dissolution": {"wave_decay": 0.7}})
+    assert old.motion.fast_speed == 2.5 and old.dissolution.fast_surface_decay == 0.7
+    assert FOAM_TYPES["fast_surface"] == 2 and "wave" not in FOAM_TYPES

@@ -81,7 +81,7 @@ def test_foam_at_rest_gains_velocity_in_the_sense_of_omega(spin):
     assert np.sign(s.u[0, 1]) == np.sign(spin) and s.u[0, 0] == 0.0  # along omega x r, normal to r
     foam = foam_at([[d, 0.0, 0.0]], foam_type=WAVE)
     stats = motion.advance(foam, water, frame(2, np.zeros((1, 3)), omega=[0.0, 0.0, spin]), ctx)
-    assert stats["types"]["wave"] == 1
+    assert stats["types"]["fast_surface"] == 1
     assert np.sign(foam.x[0, 1]) == np.sign(spin) and abs(foam.x[0, 1]) > 0.5 * d * abs(spin) / FPS
     # it orbits the water particle: Heun keeps the radius to second order in the turn per substep
     assert abs(np.linalg.norm(foam.x[0]) - d) < 1e-3 * d
@@ -430,13 +430,13 @@ def test_water_frames_out_of_order_or_with_repeated_ids_are_cache_errors():
         motion.advance(foam_at(x), frame(1, x, ids=[4, 4]), frame(2, x, ids=[4, 5]), ctx)
 
 
-def test_wave_only_restricts_the_transfer_to_wave_foam():
+def test_wave_only_restricts_the_transfer_to_fast_surface_foam():
     water = frame(1, np.zeros((1, 3)), omega=[0.0, 0.0, 4.0])
     at = [[0.3, 0.0, 0.0]]
     base = {"spray_fraction": 0.0, "bubble_fraction": 1e9, "support": 2.0, "tangential_surface": False}
-    for wave_speed, wave_only, moved in ((0.0, True, True), (10.0, True, False), (10.0, False, True)):
+    for fast_speed, wave_only, moved in ((0.0, True, True), (10.0, True, False), (10.0, False, True)):
         ctx = context(0.25, lower=(-3, -3, -3), upper=(3, 3, 3),
-                      motion={**base, "wave_speed": wave_speed, "wave_only": wave_only})
+                      motion={**base, "fast_speed": fast_speed, "wave_only": wave_only})
         s = sample_at(at, water, ctx)
-        assert s.foam_type[0] == (WAVE if wave_speed == 0.0 else SURFACE)
+        assert s.foam_type[0] == (WAVE if fast_speed == 0.0 else SURFACE)
         assert (abs(s.u[0, 1]) > 0.1) == moved

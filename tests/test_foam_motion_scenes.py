@@ -137,7 +137,7 @@ def test_sampling_only_the_water_within_reach_of_the_foam_changes_nothing(water_
     # the speed-ratio diagnostic samples the water near the foam only: the same as over all of it
     full = transfer.sample(foam.x, foam.v, motion.WaterBetween(b, b, h).field(0.0), ctx.params.motion,
                            types.full_weight(h, ctx.dx, ctx.dim))
-    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
+    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["fast_surface"])
     keep = carried & (full.local_speed > diagnostics.RATIO_FLOOR)
     expected = np.linalg.norm(foam.v[keep], axis=1) / full.local_speed[keep]
     np.testing.assert_array_equal(diagnostics.speed_ratios(foam, b, ctx), expected)

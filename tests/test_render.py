@@ -279,7 +279,7 @@ def test_color_by_type_gives_each_foam_type_its_colour(foam_cache):
     np.testing.assert_array_equal(foam_layer.colors, expected)
     assert len(set(map(tuple, colormap.TYPE_COLORS.values())) | {colormap.WATER_COLOR, colormap.FOAM_COLOR}) == 6
     key = render.color_key(shots, options, lo_hi)
-    assert [label for label, _ in key.entries] == ["water", "spray", "surface", "wave", "bubble"]
+    assert [label for label, _ in key.entries] == ["water", "spray", "surface", "fast_surface", "bubble"]
     np.testing.assert_array_equal(colormap.category_colors("foam_type", [0, 3, 4, -1, 1.5]),
                                   np.array([colormap.TYPE_COLORS["spray"], colormap.TYPE_COLORS["bubble"]]
                                            + [colormap.OTHER_COLOR] * 3, np.float32))

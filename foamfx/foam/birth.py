@@ -23,6 +23,7 @@ import numpy as np
 
 from foamfx.errors import FoamfxError
 from foamfx.foam import curvature, emission, projection, regions
+from foamfx.foam.params import REFERENCE_ROWS
 from foamfx.foam.projection import ProjectiveSpace
 from foamfx.foam.state import FoamParticles
 
@@ -60,6 +61,16 @@ class BirthMaps:
     @property
     def C_star(self):
         return self.labels == regions.WAVE
+
+
+def depth_jump(birth, particle_radius, rows):
+    """m: the depth step between neighbouring nodes that is an edge, for ``rows`` node rows.
+
+    ``depth_jump`` water radii per 1/300 of the picture height: a slope in
+    picture units, so the same surfaces count as edges at any node count (a
+    fixed step per node would cut four times the slopes at half the node count).
+    """
+    return float(birth.depth_jump) * float(particle_radius) * REFERENCE_ROWS / float(rows)
 
 
 def load_mask(path, nodes, where="mask"):
@@ -116,9 +127,10 @@ class Birth:
         depth = projection.depth_maps(space, water.x, water.acceleration, radius, seconds)
         t1 = time.perf_counter()
         distance = space.distance(depth.Z)
-        jump = self.params.depth_jump * ctx.particle_radius
-        smoothed, F = curvature.curvature_flow(distance, space, self.params.curvature_iterations,
-                                               self.params.curvature_step, jump)
+        jump = depth_jump(self.params, ctx.particle_radius, space.ny)
+        iterations, tau = curvature.flow_schedule(self.params.curvature_smoothing * space.ny,
+                                                  self.params.curvature_step)
+        smoothed, F = curvature.curvature_flow(distance, space, iterations, tau, jump)
         t2 = time.perf_counter()
         labels = regions.region_labels(depth.D, F, self.gamma, self.beta)
         seconds["curvature"] = seconds.get("curvature", 0.0) + t2 - t1
@@ -133,7 +145,7 @@ class Birth:
         joins = regions.saddle_centres(maps.labels, maps.D, maps.F, self.gamma, self.beta)
         parts, stats = [], {"water_nodes": int(maps.water.sum()), "C_nodes": int(maps.C.sum()),
                             "C_star_nodes": int(maps.C_star.sum()), "gamma": self.gamma, "beta": self.beta}
-        for label, kind in ((regions.WAVE, "wave"), (regions.SURFACE, "surface")):
+        for label, kind in ((regions.WAVE, "wave"), (regions.SURFACE, "surface")):  # C*, C minus C*
             t1 = time.perf_counter()
             tri_xy, tri_node = regions.triangulate(maps.labels == label, joins[label])
             seconds["triangulate"] = seconds.get("triangulate", 0.0) + time.perf_counter() - t1
@@ -171,5 +183,6 @@ class Birth:
             expected *= self.mask.reshape(-1)[tri_node].mean(axis=1)
         counts = emission.stochastic_round(expected, rng)
         lifespan = (ctx.params.dissolution.lifespan_min, ctx.params.dissolution.lifespan_max)
-        return emission.births(vertices, vertex_v, water.omega[particle], phi, counts, kind, rng, next_id,
-                               frame, lifespan)
+        criterion = "wave" if kind == "wave" else "acceleration"
+        return emission.births(vertices, vertex_v, water.omega[particle], phi, counts, criterion, rng, next_id,
+                               frame, lifespan, ctx.params.motion.fast_speed)

@@ -27,7 +27,9 @@ or into the background, and background nodes are never moved.
 Step. One iteration is ``d <- d + tau (c d)^2 F``: for gentle slopes this is
 ``d <- d + tau/2 * (discrete Laplacian of d)``, explicit diffusion, stable for
 ``tau <= 0.5``; after ``n`` iterations bumps narrower than ~``sqrt(tau n)``
-nodes are gone.
+nodes are gone. :func:`flow_schedule` picks ``n`` and ``tau`` for a smoothing
+length given in nodes; the birth stage gives it as a fixed part of the picture
+height, so the flow irons out the same features at any node count.
 """
 
 import math
@@ -111,6 +113,24 @@ def flow_step(d, c, sx, sy, jump, tau, out):
                 out[j, i] = dc + tau * s * s * _mean_curvature(d, j, i, c, sx, sy, jump)
             else:
                 out[j, i] = dc
+
+
+def flow_schedule(length, tau_max):
+    """(iterations, tau) of a flow that smooths over ``length`` nodes: ``iterations * tau = length^2``.
+
+    For gentle slopes a step is diffusion with coefficient tau / 2, so after n
+    steps a bump of width sigma is damped like a Gaussian of variance
+    ``n tau`` nodes^2: n = ceil(length^2 / tau_max) steps of tau = length^2 / n
+    smooth over ``length`` nodes with the stable step ``tau <= tau_max``. The
+    birth stage gives ``length`` as a fixed fraction of the picture height times
+    the node rows, so the flow smooths over the same part of the picture (and F
+    measures the same features) for any node count.
+    """
+    length2 = float(length) ** 2
+    if length2 <= 0.0:
+        return 0, float(tau_max)
+    iterations = int(math.ceil(length2 / float(tau_max) - 1e-9))
+    return iterations, length2 / iterations
 
 
 def curvature_flow(distance, space, iterations, tau, jump):

@@ -149,7 +149,7 @@ def speed_ratios(foam, water, ctx):
     sample = transfer.Sample.empty(len(foam))
     sample_over(between, field, foam.x, foam.v, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
                 np.asarray(field.visit_order(foam.x)), False, sample)
-    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
+    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["fast_surface"])
     keep = carried & (sample.local_speed > RATIO_FLOOR)
     speed = np.sqrt((foam.v[keep] ** 2).sum(axis=1))
     return speed / sample.local_speed[keep]

@@ -27,7 +27,7 @@ from foamfx.kernels import foam_dissolve
 
 def _decay(params):
     d = params.dissolution
-    by_name = {"spray": d.spray_decay, "surface": d.surface_decay, "wave": d.wave_decay,
+    by_name = {"spray": d.spray_decay, "surface": d.surface_decay, "fast_surface": d.fast_surface_decay,
                "bubble": d.bubble_decay}
     out = np.zeros(len(FOAM_TYPES))
     for name, code in FOAM_TYPES.items():

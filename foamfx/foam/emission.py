@@ -66,12 +66,17 @@ def interpolate(bary, which, per_vertex):
     return np.einsum("nv,nvk->nk", bary, per_vertex[which])
 
 
-def births(vertices, vertex_v, vertex_omega, phi, counts, foam_type, rng, next_id, frame, lifespan):
+def births(vertices, vertex_v, vertex_omega, phi, counts, criterion, rng, next_id, frame, lifespan,
+           fast_speed=1.0):
     """FoamParticles born in triangles (see the module docstring), ids from ``next_id``.
 
     vertices, vertex_v, vertex_omega : (T, 3, 3) float64 (m, m/s, rad/s);
-    phi : (T,) float64; counts : (T,) int64; foam_type : "surface" or "wave";
-    lifespan : (min, max) seconds.
+    phi : (T,) float64; counts : (T,) int64; criterion : "acceleration" (C
+    minus C*) or "wave" (C*, Eq. 10: the paper's wave foam), stored in
+    ``birth_criterion``; lifespan : (min, max) seconds. The motion type a
+    birth starts with is the motion stage's for foam on the surface: surface,
+    or fast_surface where its velocity is at least ``fast_speed`` m/s (the
+    motion stage decides it again from the water at its next substep).
     """
     which, bary = sample_triangles(vertices, counts, rng)
     n = which.shape[0]
@@ -80,9 +85,10 @@ def births(vertices, vertex_v, vertex_omega, phi, counts, foam_type, rng, next_i
     born.x[:] = interpolate(bary, which, vertices)
     born.v[:] = interpolate(bary, which, vertex_v)
     born.omega[:] = interpolate(bary, which, vertex_omega)
-    born.foam_type[:] = FOAM_TYPES[foam_type]
+    fast = (born.v ** 2).sum(axis=1) >= float(fast_speed) ** 2
+    born.foam_type[:] = np.where(fast, FOAM_TYPES["fast_surface"], FOAM_TYPES["surface"])
     born.birth_frame[:] = frame
-    born.birth_criterion[:] = BIRTH_CRITERIA["wave" if foam_type == "wave" else "acceleration"]
+    born.birth_criterion[:] = BIRTH_CRITERIA[criterion]
     lo, hi = lifespan
     born.lifespan[:] = lo + phi[which] * rng.random(n) * (hi - lo)
     return born

@@ -62,7 +62,7 @@ def foam_inertia(ctx):
 
 
 def _max_ratio(foam, sample):
-    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["wave"])
+    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["fast_surface"])
     keep = carried & (sample.local_speed > RATIO_FLOOR)
     if not keep.any():
         return 0.0

@@ -16,6 +16,22 @@ from foamfx.schema import StrictModel as _Model  # strict types, no unknown keys
 
 # -- birth (paper §3.1) ---------------------------------------------------------------------------
 
+#: Node rows of the paper's projective space (Table 1). Lengths given "per node" (depth_jump, the
+#: step counts of old caches) are per node of this many rows: per 1/300 of the picture height.
+REFERENCE_ROWS = 300
+
+
+def _renamed(data, names):
+    """``data`` (the raw section) with old key names moved to their new ones (a new one given wins)."""
+    if not isinstance(data, dict) or not any(old in data for old in names):
+        return data
+    data = dict(data)
+    for old, new in names.items():
+        if old in data:
+            value = data.pop(old)
+            data.setdefault(new, value)
+    return data
+
 class BirthSection(_Model):
     """Where and how much foam is born (projection maps, regions, emission; docs/foam.md)."""
 
@@ -36,9 +52,27 @@ class BirthSection(_Model):
     mask: Optional[str] = None  # PNG scaling emission per pixel (white 1, black 0), scene-relative
     # maps (Eqs. 3-5, 9)
     splat_radius: float = Field(1.0, gt=0)  # r of Eq. (3), in water particle radii
-    curvature_iterations: int = Field(40, ge=0)  # steps of the curvature flow, Eq. (9)
-    curvature_step: float = Field(0.4, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
-    depth_jump: float = Field(5.0, gt=0)  # a depth step above this many water radii is an edge
+    # the curvature flow of Eq. (9) smooths over this length, as a fraction of the picture height
+    # (4 nodes of the paper's 300 rows), whatever the node count: n = ceil((s N_y)^2 / tau) steps
+    curvature_smoothing: float = Field(4.0 / 300.0, ge=0, le=0.25)
+    curvature_step: float = Field(0.4, gt=0, le=0.5)  # largest tau of one flow step (stable <= 0.5)
+    # a depth step between neighbouring nodes above this many water radii per 1/300 of the picture
+    # height is an edge (a slope: the same surfaces are edges at any node count)
+    depth_jump: float = Field(5.0, gt=0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Caches written before the smoothing length: ``curvature_iterations`` n (the flow's steps
+        whatever the node count) reads as the length those steps smooth over on 300 node rows."""
+        if isinstance(data, dict) and "curvature_iterations" in data:
+            data = dict(data)
+            n = data.pop("curvature_iterations")
+            if "curvature_smoothing" not in data and isinstance(n, int) and not isinstance(n, bool) and n >= 0:
+                step = data.get("curvature_step", 0.4)
+                step = step if isinstance(step, (int, float)) and 0 < step <= 0.5 else 0.4
+                data["curvature_smoothing"] = (step * n) ** 0.5 / REFERENCE_ROWS
+        return data
 
     @model_validator(mode="after")
     def _weber_range(self):
@@ -56,7 +90,7 @@ class MotionSection(_Model):
     # sqrt(alpha)/2 times the rms rotational mismatch, so the range is capped where that bound
     # stops being useful)
     alpha: float = Field(10.0, ge=0, le=100)  # angular-momentum transfer constant of Eq. (15)
-    wave_only: bool = False  # apply Eq. (15) to wave foam only (paper §6)
+    wave_only: bool = False  # apply Eq. (15) to the fast_surface motion type only (see docs/foam_motion.md)
     tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
     support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
     # k in the paper's I_f = k m (m^2); default None: I_f = the water cache's particle_inertia
@@ -68,12 +102,18 @@ class MotionSection(_Model):
     # types (re-evaluated every substep) by the water-neighbour fraction phi = sum w / w_full
     spray_fraction: float = Field(0.18, ge=0)  # phi below: spray (ballistic)
     bubble_fraction: float = Field(0.6, gt=0)  # phi above: bubble (buoyancy + drag)
-    wave_speed: float = Field(1.0, ge=0)  # m/s; foam at least this fast is wave foam
+    fast_speed: float = Field(1.0, ge=0)  # m/s; surface foam on water this fast is fast_surface
     spray_drag: float = Field(0.0, ge=0)  # 1/s, air drag of spray
     bubble_buoyancy: float = Field(2.0, ge=0)  # k_b: buoyant acceleration = -k_b * gravity
     bubble_drag: float = Field(80.0, ge=0)  # 1/s, drag of bubbles towards the water velocity
     surface_hold: float = Field(5.0, ge=0)  # 1/s, pull of surface foam to phi = surface_level
     surface_level: float = Field(0.4, gt=0, lt=1)  # the neighbour fraction surface foam sits at
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Caches written before the fast_surface type was named: ``wave_speed`` is ``fast_speed``."""
+        return _renamed(data, {"wave_speed": "fast_speed"})
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -98,12 +138,18 @@ class DissolutionSection(_Model):
     momentum_gain: float = Field(1.5, ge=0)  # s of life gained per s at momentum_speed or faster
     spray_decay: float = Field(1.0, ge=0)  # s of life lost per s, per type
     surface_decay: float = Field(1.0, ge=0)
-    wave_decay: float = Field(1.0, ge=0)
+    fast_surface_decay: float = Field(1.0, ge=0)
     bubble_decay: float = Field(1.0 / 3.0, ge=0)
     fade_in: float = Field(0.25, ge=0)  # s, opacity ramp after birth
     fade_out: float = Field(0.5, ge=0)  # s, opacity ramp before death (fading is irreversible)
     screen_density: float = Field(0.0, ge=0)  # foam particles per pixel above which foam is culled; 0 = off
     screen_cell: int = Field(4, ge=1, le=64)  # pixels, side of the culling cells
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Caches written before the fast_surface type was named: ``wave_decay`` is its decay."""
+        return _renamed(data, {"wave_decay": "fast_surface_decay"})
 
     @model_validator(mode="after")
     def _ordered(self):

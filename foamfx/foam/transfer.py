@@ -74,7 +74,7 @@ def velocity_change_bound(alpha):
 
 
 def speed_ratio_bound(alpha):
-    """|v_f| <= this * U_loc for surface and wave foam, U_loc = max_p |v_p| + h |omega_p|: 1 + sqrt(alpha)."""
+    """|v_f| <= this * U_loc for surface and fast-surface foam, U_loc = max_p |v_p| + h |omega_p|: 1 + sqrt(alpha)."""
     return 1.0 + float(np.sqrt(alpha))
 
 
@@ -124,6 +124,6 @@ def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None):
         x, v, visit, h, g.cell_start, g.origin, 1.0 / g.cell_size, g.dims, g.table_size,
         field.water, float(w_full), float(params.alpha), bool(params.wave_only),
         bool(params.tangential_surface), float(params.spray_fraction), float(params.bubble_fraction),
-        float(params.wave_speed), (EPS_FRACTION * h) ** 2, bool(attributes),
+        float(params.fast_speed), (EPS_FRACTION * h) ** 2, bool(attributes),
         out.u, out.foam_type, out.frac, out.grad, out.local_speed, out.omega, out.omega_pf)
     return out

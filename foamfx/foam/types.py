@@ -14,14 +14,16 @@ type        when                                            motion
 ==========  ==============================================  ======================================
 spray       phi < spray_fraction (0.18)                     ballistic, optional air drag
 bubble      phi > bubble_fraction (0.6)                     buoyancy -k_b g, drag to the water
-wave foam   otherwise, water speed >= wave_speed (1 m/s)    with the water (follows the crest)
+fast surf.  otherwise, water speed >= fast_speed (1 m/s)    with the water, no surface hold
 surface     otherwise                                       with the water, held at surface_level
 ==========  ==============================================  ======================================
 
 The defaults match Ihmsen et al.'s neighbour counts (spray below 6, bubbles
 above 20 of about 33 in a full neighbourhood of support h = 4 r = 1 dx).
-Eq. (15) acts on bubbles, surface and wave foam (``wave_only``: wave foam
-only); surface foam keeps its tangential part (``tangential_surface``).
+Eq. (15) acts on bubbles, surface and fast-surface foam (``wave_only``: the
+fast-surface type only); surface foam keeps its tangential part
+(``tangential_surface``). These are motion types, not the paper's wave foam:
+that is foam born in C* (Eq. 10), ``birth_criterion`` 1, whatever its type.
 
 Solids: after each substep the foam is kept inside the domain box and pushed
 out of the scene's colliders (:meth:`foamfx.solids.ColliderSet.push_out`),
@@ -35,8 +37,8 @@ import numpy as np
 from foamfx.cache import FOAM_TYPES
 from foamfx.kernels import foam_integrate, foam_sample
 
-assert (foam_sample.SPRAY, foam_sample.SURFACE, foam_sample.WAVE, foam_sample.BUBBLE) == (
-    FOAM_TYPES["spray"], FOAM_TYPES["surface"], FOAM_TYPES["wave"], FOAM_TYPES["bubble"])
+assert (foam_sample.SPRAY, foam_sample.SURFACE, foam_sample.FAST_SURFACE, foam_sample.BUBBLE) == (
+    FOAM_TYPES["spray"], FOAM_TYPES["surface"], FOAM_TYPES["fast_surface"], FOAM_TYPES["bubble"])
 
 #: Water particles per cell in the cache (2 x 2 x 2 seeding, kept by the solver).
 PARTICLES_PER_CELL = 8

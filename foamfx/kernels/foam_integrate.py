@@ -9,8 +9,8 @@ own constant coefficients::
   x0 + v0 t + g t^2 / 2);
 - bubble: a = -k_b g (buoyancy), k = bubble drag, u = the transferred water
   velocity at the particle;
-- surface and wave foam carry no inertia: v = u (wave foam follows the crest
-  with the water); surface foam's position is also pulled towards the
+- surface and fast-surface foam carry no inertia: v = u (fast-surface foam
+  moves with the water); surface foam's position is also pulled towards the
   neighbour fraction ``surface_level`` (a correction of x, not part of v).
 
 The exact solution makes the drag stable for any substep (no k dt < 2

@@ -66,7 +66,7 @@ from foamfx._jit import njit_inline, njit_parallel, prange
 from foamfx.kernels import hashgrid
 
 #: foamfx.cache.FOAM_TYPES, repeated as constants the kernels can fold.
-SPRAY, SURFACE, WAVE, BUBBLE = 0, 1, 2, 3
+SPRAY, SURFACE, FAST_SURFACE, BUBBLE = 0, 1, 2, 3
 
 #: |r|^2 below this fraction of h^2 counts as coincident: the particle adds
 #: weight and velocity but no lever arm (Eq. 14 is undefined at r = 0).
@@ -171,7 +171,7 @@ def _no_water(f, attributes, u_out, type_out, frac_out, grad_out, local_out, ome
 
 @njit_inline
 def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full, alpha, wave_only,
-              tangential_surface, spray_fraction, bubble_fraction, wave_speed, eps2, attributes,
+              tangential_surface, spray_fraction, bubble_fraction, fast_speed, eps2, attributes,
               u_out, type_out, frac_out, grad_out, local_out, omega_out, omega_pf_out):
     """Sums over the candidates and the outputs of foam particle f (see sample_water).
 
@@ -278,11 +278,11 @@ def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tin
         t = SPRAY
     elif phi > bubble_fraction:
         t = BUBBLE
-    elif ux * ux + uy * uy + uz * uz >= wave_speed * wave_speed:
-        t = WAVE
+    elif ux * ux + uy * uy + uz * uz >= fast_speed * fast_speed:
+        t = FAST_SURFACE
     else:
         t = SURFACE
-    transfer = alpha > 0.0 and t != SPRAY and (t == WAVE or not wave_only)
+    transfer = alpha > 0.0 and t != SPRAY and (t == FAST_SURFACE or not wave_only)
     if transfer:
         # P = sum W P_r = I - S / sw (sum W = 1); c = b - P v~; (I + alpha P) d = alpha c
         p00 = 1.0 - s00 * inv
@@ -320,7 +320,7 @@ def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tin
         omega_out[f, 1] = soy * inv
         omega_out[f, 2] = soz * inv
         # Eq. (14) weighted: sum W r x (v_f - v_p) / |r|^2 = (A x v_f - C) / sw
-        if t == SURFACE or t == WAVE:
+        if t == SURFACE or t == FAST_SURFACE:
             wx, wy, wz = ux, uy, uz
         else:
             wx, wy, wz = vf[f, 0], vf[f, 1], vf[f, 2]
@@ -331,7 +331,7 @@ def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tin
 
 @njit_parallel(fastmath={"reassoc"})
 def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_size, water, w_full,
-                 alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction, wave_speed,
+                 alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction, fast_speed,
                  eps2, attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out,
                  omega_pf_out):
     """The fused foam-water pass (module doc).
@@ -349,7 +349,7 @@ def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_siz
     ``hashgrid.build(x_water, h)``'s: cells of edge h (1 + 1e-6), so h < cell.
     h : m, kernel support; w_full : sum of w of a full neighbourhood;
     alpha : Eq. (15); wave_only, tangential_surface : bool;
-    spray_fraction, bubble_fraction : phi thresholds; wave_speed : m/s;
+    spray_fraction, bubble_fraction : phi thresholds; fast_speed : m/s;
     eps2 : m^2, floor of |r|^2 in Eq. (14); attributes : bool, also write omega, omega_pf.
 
     Writes u_out (nf, 3) m/s, the base velocity plus the transfer; type_out (nf,)
@@ -405,6 +405,6 @@ def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_siz
             for jj in range(j, stop):
                 _one_foam(visit[jj], xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full,
                           alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction,
-                          wave_speed, eps2, attributes, u_out, type_out, frac_out, grad_out,
+                          fast_speed, eps2, attributes, u_out, type_out, frac_out, grad_out,
                           local_out, omega_out, omega_pf_out)
             j = stop

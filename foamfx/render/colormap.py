@@ -28,7 +28,7 @@ OPACITY = "opacity"
 TYPE_COLORS = {
     "spray": (0.35, 0.70, 0.90),     # sky blue: airborne droplets
     "surface": (0.95, 0.90, 0.25),   # yellow: foam riding the surface
-    "wave": (0.80, 0.40, 0.70),      # reddish purple: foam born on wave crests (C*)
+    "fast_surface": (0.80, 0.40, 0.70),  # reddish purple: surface foam on fast water
     "bubble": (0.0, 0.60, 0.50),     # bluish green: under the surface
 }
 #: A foam_type value that FOAM_TYPES does not name.

@@ -75,7 +75,7 @@ def wave_frame(frame, t, x0, omega_z):
 
 def context(alpha):
     params = FoamSection.model_validate({"motion": {
-        "alpha": alpha, "support": 3.0, "spray_fraction": 0.0, "bubble_fraction": 1e9, "wave_speed": 0.0,
+        "alpha": alpha, "support": 3.0, "spray_fraction": 0.0, "bubble_fraction": 1e9, "fast_speed": 0.0,
         "spray_drag": 5.0, "max_substeps": 16}})
     camera = Camera("fig9", (0.5 * LENGTH + 1.0, 0.0, 16.0), (0.5 * LENGTH + 1.0, 0.0, 0.0), (0.0, 1.0, 0.0), 40.0)
     return FoamContext(params=params, camera=camera, width=1200, height=400, fps=FPS, dx=SPACING,
