@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
+from foam_helpers import foam_pass, shot_water
 from foam_synthetic import context, foam_at, frame, water_block
+from test_foam_birth_shots import RUN_OUT
 from foamfx.foam import diagnostics, motion
 
 
@@ -51,24 +53,79 @@ def test_clark_evans_reads_lattices_as_regular_and_clumps_as_clumped():
     assert line["dim"] == 1 and line["ratio"] == pytest.approx(1.0 / (0.5 * 9.0 / 10.0))  # 1 / (1 / 2 lambda)
 
 
+def eq14_brute_force(xf, vf, xp, vp, h):
+    """Eq. (14) weighted by the Shepard-normalised kernel, every foam-water pair (the stored omega_pf)."""
+    r = xf[:, None, :] - xp[None, :, :]
+    r2 = (r ** 2).sum(-1)
+    w = np.where(r2 < h * h, (1.0 - r2 / (h * h)) ** 3, 0.0)
+    lever = np.cross(r, vf[:, None, :] - vp[None, :, :]) / np.maximum(r2, (0.05 * h) ** 2)[..., None]
+    return (w[..., None] * lever).sum(1) / w.sum(1)[:, None]
+
+
 def test_rotational_energy_and_speed_ratios_of_foam_on_spinning_water():
     dx = 0.05
     ctx = context(dx, gravity=(0, 0, 0), motion={"alpha": 10.0})
     x = water_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), dx)
     spin = np.array([0.0, 3.0, 0.0])
-    water = frame(1, x, v=np.cross(spin, x - [0.5, 0.0, 0.5]), omega=spin)
+    v = np.cross(spin, x - [0.5, 0.0, 0.5])
+    water = frame(1, x, v=v, omega=spin)
     rng = np.random.default_rng(5)
     foam = foam_at(np.stack([rng.uniform(0.2, 0.8, 500), np.full(500, 0.405), rng.uniform(0.2, 0.8, 500)], 1))
     motion.advance(foam, water, water, ctx)  # a zero-length step sets the attributes
+    foam.age[:] = 1.0 / 30.0  # as if moved: the speed ratios count moved foam only
     inertia = motion.foam_inertia(ctx)
+    # Eq. (14) against every foam-water pair, and the energies of its result and of the water's omega
+    np.testing.assert_allclose(foam.omega_pf, eq14_brute_force(foam.x, foam.v, x, v, dx), rtol=1e-9, atol=1e-9)
     own, at_water = diagnostics.rotational_energy(foam, ctx)
-    assert own == pytest.approx(0.5 * inertia * (foam.omega_pf ** 2).sum())
+    assert own > 0.0
+    assert own == pytest.approx(0.5 * inertia * (eq14_brute_force(foam.x, foam.v, x, v, dx) ** 2).sum(), rel=1e-9)
     assert at_water == pytest.approx(0.5 * inertia * 500 * 9.0, rel=1e-9)  # omega = spin everywhere
     np.testing.assert_allclose(foam.L, inertia * foam.omega)
     ratios = diagnostics.speed_ratios(foam, water, ctx)
+    # U_loc = max within h of |v_p| + h |omega_p| (spin r + 3 h), brute force
+    r2 = ((foam.x[:, None, :] - x[None]) ** 2).sum(-1)
+    u_loc = np.where(r2 < dx * dx, np.linalg.norm(v, axis=1)[None] + dx * 3.0, 0.0).max(axis=1)
+    np.testing.assert_allclose(ratios, np.linalg.norm(foam.v, axis=1) / u_loc, rtol=1e-12)
     assert ratios.size == 500 and ratios.max() <= 1.0 + math.sqrt(10.0)
     out = diagnostics.frame_diagnostics(foam, water, ctx)
     json.dumps(out)  # goes into frame meta and the manifest as it is
     assert out["count"] == 500 and out["speed_ratio"]["max"] == pytest.approx(ratios.max())
-    assert out["clumping_screen"] is not None and out["clumping_3d"] is not None
-    assert 0.0 < out["clumping_screen"] < 2.0
+    # uniform random points in a plane (every foam particle at y = 0.405): Clark-Evans 1 in 2D
+    assert out["clumping_3d_detail"]["dim"] == 2
+    assert out["clumping_3d"] == pytest.approx(1.0, abs=0.1)
+    assert out["clumping_screen"] == pytest.approx(diagnostics.clumping_screen(foam, ctx)["ratio"])
+
+
+@pytest.mark.parametrize("alpha", [0.0, 10.0])
+def test_the_speed_ratio_of_moved_foam_stays_within_its_bound_on_every_frame(tmp_path_factory, tmp_path, alpha):
+    # the dam break's run-out: foam born at the front every frame. Eq. (15) keeps moved surface
+    # foam below (1 + sqrt(alpha)) U_loc; the newborn carry their birth triangle's velocity, which
+    # the bound does not cover (counted, a frame read 2.7 at alpha = 0), so they are left out
+    scene, water_dir = shot_water(tmp_path_factory, "dam_break.toml", "run_out", run_out=RUN_OUT)
+    foam = foam_pass(scene, water_dir, tmp_path / "foam", sets=(f"foam.motion.alpha={alpha}",))
+    bound = 1.0 + math.sqrt(alpha)
+    checked = 0
+    for f in foam.frames[1:]:
+        stats = foam[f].meta["diagnostics"]["speed_ratio"]
+        assert stats["bound"] == pytest.approx(bound)
+        assert stats["max"] <= bound * (1.0 + 1e-9), f
+        checked += "p50" in stats
+    assert checked >= len(foam.frames) - 2  # moved foam on (nearly) every frame
+
+
+def test_speed_ratios_leave_out_the_newborn():
+    # newborns carry their birth triangle's velocity, which Eq. (15) never acted on: a fast newborn
+    # on slow water must not read as the motion stage breaking its bound
+    dx = 0.05
+    ctx = context(dx, gravity=(0, 0, 0), motion={"alpha": 0.0})
+    x = water_block((0.0, 0.0, 0.0), (1.0, 0.4, 1.0), dx)
+    water = frame(1, x, v=np.tile([1.0, 0.0, 0.0], (len(x), 1)))
+    rng = np.random.default_rng(6)
+    at = np.stack([rng.uniform(0.2, 0.8, 40), np.full(40, 0.395), rng.uniform(0.2, 0.8, 40)], 1)
+    foam = foam_at(at, v=np.tile([0.5, 0.0, 0.0], (40, 1)))
+    foam.age[:20] = 1.0 / 30.0  # moved one frame
+    foam.v[20:] = [5.0, 0.0, 0.0]  # newborn, five times the water's speed
+    ratios = diagnostics.speed_ratios(foam, water, ctx)
+    assert ratios.size == 20
+    np.testing.assert_allclose(ratios, 0.5, rtol=1e-9)  # the 20 moved ones: |v| / U_loc = 0.5 / 1
+    assert diagnostics.frame_diagnostics(foam, water, ctx)["speed_ratio"]["max"] == pytest.approx(0.5)

@@ -17,7 +17,8 @@
 - **Rotational energy**: sum_f 1/2 I_f |omega_pf|^2 (J), the foam's own
   rotation about the water particles (Eq. 14), I_f = k m as L = I_f omega;
   and sum_f 1/2 I_f |omega|^2, the water's rotation where the foam is.
-- **Speed ratio**: |v_f| / U_loc of surface and wave foam,
+- **Speed ratio**: |v_f| / U_loc of the surface and fast-surface foam that
+  moved this frame (not the newborn),
   U_loc = max over the water neighbours of |v_p| + h |omega_p|; Eq. (15)
   keeps it below 1 + sqrt(alpha).
 """
@@ -130,7 +131,7 @@ def rotational_energy(foam, ctx):
 
 
 def speed_ratios(foam, water, ctx):
-    """|v_f| / U_loc (n_carried,) of surface and wave foam against the water frame ``water``.
+    """|v_f| / U_loc (n_carried,) of moved (age > 0) surface and fast-surface foam against ``water``.
 
     U_loc is a maximum over the water within h, so any field holding that water
     gives the same bits: the motion stage's last field when it ended on ``water``
@@ -150,7 +151,9 @@ def speed_ratios(foam, water, ctx):
     sample_over(between, field, foam.x, foam.v, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
                 np.asarray(field.visit_order(foam.x)), False, sample)
     carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["fast_surface"])
-    keep = carried & (sample.local_speed > RATIO_FLOOR)
+    # moved foam only: a newborn (age 0) has the velocity of its birth triangle's vertices, which
+    # Eq. (15) never acted on, so its ratio says nothing about the motion stage's bound
+    keep = carried & (foam.age > 0.0) & (sample.local_speed > RATIO_FLOOR)
     speed = np.sqrt((foam.v[keep] ** 2).sum(axis=1))
     return speed / sample.local_speed[keep]
 
