@@ -10,6 +10,7 @@ from foamfx.foam.birth import Birth
 from foamfx.foam.context import FoamContext
 from foamfx.foam.params import FoamSection
 from foamfx.foam.water import WaterFrame
+from foamfx.kernels import hashgrid
 
 CAM = Camera("c", (0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 40.0, near=0.05, far=50.0)
 
@@ -121,3 +122,25 @@ def test_a_convex_cap_births_wave_foam():
     assert np.all(born.foam_type == FOAM_TYPES["fast_surface"])
     assert np.all(np.abs(np.linalg.norm(born.x, axis=1) - 0.3) < 0.01)  # on the ball's visible surface
     assert np.all(born.x[:, 2] > 0.0)  # the half that faces the camera
+
+
+def test_births_lie_near_water_where_one_sheet_hides_part_of_another():
+    # a sheet 0.6 m in front of another, their edges overlapping on screen: the marching-squares
+    # cells along the near sheet's silhouette join nodes 0.6 m apart in depth. Foam there would be
+    # born in the air between the sheets; the triangles across that depth jump birth nothing
+    near = sheet(0.3, 0.3, 0.005, z=0.3)
+    far = sheet(0.4, 0.3, 0.005, z=-0.3)
+    far.x[:, 0] += 0.35
+    x = np.concatenate([near.x, far.x])
+    n = len(x)
+    water = WaterFrame(frame=5, time=0.2, id=np.arange(n, dtype=np.int64), x=x, v=np.tile([2.0, 0.0, 0.0], (n, 1)),
+                       omega=np.zeros((n, 3)), acceleration=np.full(n, 8.0))
+    ctx = context(rate=1e5)
+    born, _ = Birth(ctx).emit(water, ctx, np.random.default_rng(4), 0, 5)
+    assert len(born) > 1000
+    h = ctx.dx  # the foam-water kernel radius (support 1)
+    grid = hashgrid.build(x, h)
+    near_water = hashgrid.count_neighbours(grid, born.x, h) > 0
+    assert near_water.all(), f"{(~near_water).sum()} of {len(born)} births have no water within h"
+    # both sheets birth foam: the near one in front, the far one where it is seen
+    assert (born.x[:, 2] > 0.25).sum() > 100 and (born.x[:, 2] < -0.25).sum() > 100

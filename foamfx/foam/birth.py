@@ -176,11 +176,16 @@ class Birth:
         speed2 = np.einsum("tvk,tvk->t", vertex_v, vertex_v) / 3.0
         phi = emission.clamp_potential(emission.weber_number(speed2, self.density, p.weber_length,
                                                              p.surface_tension), p.weber_min, p.weber_max)
-        footprint = space.node_scale * maps.distance.reshape(-1)[tri_node].mean(axis=1)
+        footprint = space.node_scale * maps.distance.reshape(-1)[tri_node].mean(axis=1)  # m per node
         area = regions.triangle_areas(tri_xy) * footprint ** 2
         expected = p.rate * phi * area * ctx.frame_dt
         if self.mask is not None:
             expected *= self.mask.reshape(-1)[tri_node].mean(axis=1)
+        # a triangle across a depth jump (a silhouette over water behind it) would put foam in the air
+        # between the two surfaces: its vertices' depths may differ by no more than an edge of the flow
+        distance = maps.distance.reshape(-1)[tri_node]
+        across = distance.max(axis=1) - distance.min(axis=1) > depth_jump(p, ctx.particle_radius, space.ny)
+        expected[across] = 0.0
         counts = emission.stochastic_round(expected, rng)
         lifespan = (ctx.params.dissolution.lifespan_min, ctx.params.dissolution.lifespan_max)
         criterion = "wave" if kind == "wave" else "acceleration"
