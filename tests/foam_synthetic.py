@@ -33,14 +33,14 @@ def frame(number, x, v=None, omega=None, ids=None):
 
 
 def context(dx, lower=(0.0, 0.0, 0.0), upper=(1.0, 1.0, 1.0), motion=None, dissolution=None,
-            gravity=(0.0, -9.81, 0.0), dim=3, colliders=None, camera=None, width=400, height=300):
+            gravity=(0.0, -9.81, 0.0), dim=3, colliders=None, camera=None, width=400, height=300, fps=FPS):
     """A FoamContext with [foam.motion] / [foam.dissolution] overrides (dicts)."""
     params = FoamSection.model_validate({"motion": motion or {}, "dissolution": dissolution or {}})
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     if camera is None:
         centre = 0.5 * (lower + upper)
         camera = Camera("test", tuple(centre + [0.0, 0.6, 2.5]), tuple(centre), (0.0, 1.0, 0.0), 45.0)
-    return FoamContext(params=params, camera=camera, width=width, height=height, fps=FPS, dx=dx,
+    return FoamContext(params=params, camera=camera, width=width, height=height, fps=fps, dx=dx,
                        particle_radius=0.25 * dx, particle_mass=1000.0 * dx ** 3 / 8.0,
                        gravity=np.asarray(gravity, dtype=float), lower=lower, upper=upper, dim=dim,
                        colliders=colliders)

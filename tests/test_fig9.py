@@ -45,3 +45,22 @@ def test_the_foam_count_is_conserved_and_the_wave_obeys_eq17():
     np.testing.assert_allclose(water.x[:, 0], x, atol=1e-12)
     np.testing.assert_allclose(water.x[:, 1], y, atol=1e-12)
     assert np.all(np.abs(water.omega[:, 2]) <= fig9.OMEGA_MAX) and np.ptp(water.omega[:, 2]) > fig9.OMEGA_MAX
+
+
+def test_without_angular_momentum_the_foam_rides_the_wave_with_the_water():
+    # alpha = 0: base advection only. Every water particle moves along x at V0X, so the Shepard
+    # base velocity of foam with water near it is V0X along x, exactly; with Eq. (15) (alpha = 10)
+    # the foam also turns with the water's omega and leaves that pure translation
+    rng = np.random.default_rng(fig9.SEED)
+    rng.uniform(-fig9.OMEGA_MAX, fig9.OMEGA_MAX, fig9.WATER)  # the spins, drawn first as run_one does
+    start = fig9.initial_foam(np.arange(fig9.WATER) * fig9.SPACING, rng).x.copy()
+    frames = 6
+    moved = {}
+    for alpha in (0.0, fig9.ALPHA):
+        _, rows, foam, _ = fig9.run_one(alpha, frames=frames)
+        moved[alpha] = foam.x[:, 0] - start[:, 0]
+    carried = foam.foam_type != 0  # foam with water within h (spray has none)
+    assert carried.mean() > 0.9
+    np.testing.assert_allclose(np.median(moved[0.0]), fig9.V0X * frames / fig9.FPS, rtol=1e-9)
+    assert np.abs(moved[fig9.ALPHA] - moved[0.0])[carried].mean() > 1e-3  # m: Eq. (15) moved it
+    assert rows[-1]["rotational_energy_J"] > 0.0

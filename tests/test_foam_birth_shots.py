@@ -30,6 +30,11 @@ def test_the_rest_tank_births_no_foam(tmp_path_factory, tmp_path):
         assert all(n == 0 for n in births_per_frame(foam.folder).values())
         assert all(len(foam[f]["id"]) == 0 for f in foam.frames)
     assert foam.manifest["auto"]["gamma"] == pytest.approx(1.0)  # the floor auto_gamma_min
+    # the control: the same still water with every threshold at zero does birth foam (so "no foam"
+    # above is the thresholds' doing, not a birth stage that births nothing)
+    control = foam_pass(scene, water_dir, tmp_path / "control", gamma=0.0,
+                        sets=("foam.birth.weber_min=0.0", "foam.birth.weber_max=1e-9"))
+    assert sum(births_per_frame(control.folder).values()) > 100
 
 
 def test_dam_break_births_concentrate_at_the_front_not_in_the_reservoir(tmp_path_factory, tmp_path):

@@ -82,16 +82,63 @@ def test_a_settling_scene_loses_foam_and_moving_foam_lives_longer():
     assert len(counts) - 1 <= (d.lifespan_max + 2.0) * FPS  # and it still died once the water settled
 
 
-def test_the_lifespan_gain_is_capped_and_fading_is_irreversible():
-    ctx = context(0.05)
+@pytest.mark.parametrize("fps", [24.0, 60.0])
+def test_the_lifespan_gain_is_capped_and_fading_is_irreversible(fps):
+    ctx = context(0.05, fps=fps)
+    DT = 1.0 / fps  # the frame's duration, not 1/30
     d = ctx.params.dissolution
-    foam = foam_at(np.full((3, 3), 0.5), lifespan=[d.lifespan_max - 0.01, 2.0, d.fade_out * 0.5])
+    foam = foam_at(np.full((3, 3), 0.5), lifespan=[d.lifespan_max - 0.001, 2.0, d.fade_out * 0.5])
     foam.v[:, 0] = 10.0 * d.momentum_speed  # very fast: the gain saturates
     dissolution.dissolve(foam, ctx, np.random.default_rng(0))
     assert foam.lifespan[0] == pytest.approx(d.lifespan_max)  # capped at lifespan_max
     gain = DT * d.surface_decay * (d.momentum_gain - 1.0)
     assert foam.lifespan[1] == pytest.approx(2.0 + gain)
     assert foam.lifespan[2] == pytest.approx(d.fade_out * 0.5 - DT)  # fading: no gain any more
+
+
+@pytest.mark.parametrize("fps", [24.0, 60.0])
+def test_a_fast_decay_reaches_the_fade_and_never_jumps_over_it(fps):
+    # still foam of a type that decays at 200 s per s would lose 3.3-8.3 s in one frame, past its
+    # whole fade: it stops one frame into the fade instead, and fades out over fade_out from there
+    ctx = context(0.05, fps=fps, dissolution={"surface_decay": 200.0})
+    d = ctx.params.dissolution
+    dt = 1.0 / fps
+    foam = foam_at(np.full((2, 3), 0.5), lifespan=[3.0, 1.0])
+    foam.age[:] = 1.0
+    stats = dissolution.dissolve(foam, ctx, np.random.default_rng(0))
+    assert len(foam) == 2 and stats["removed"]["lifespan"] == 0
+    np.testing.assert_allclose(foam.lifespan, d.threshold + d.fade_out - dt)
+    np.testing.assert_allclose(foam.opacity, (d.fade_out - dt) / d.fade_out)
+    frames = 1
+    while len(foam):
+        stats = dissolution.dissolve(foam, ctx, np.random.default_rng(0))
+        assert stats["removed_max_opacity"] <= stats["opacity_bound"] + 1e-12
+        frames += 1
+    assert frames == pytest.approx(d.fade_out * fps + 1, abs=1)  # the whole fade, one frame at a time
+
+
+def expected_culls(x, ctx):
+    """(mean, sd) of the number of particles at ``x`` culled in one frame: sum (n - capacity) over cells."""
+    d = ctx.params.dissolution
+    pix, inside = dissolution.screen_positions(x, ctx.camera, ctx.width, ctx.height)
+    cells = (pix[inside] // d.screen_cell).astype(np.int64)
+    _, n = np.unique(cells[:, 1] * 100000 + cells[:, 0], return_counts=True)
+    capacity = d.screen_density * d.screen_cell ** 2
+    p = np.where(n > capacity, 1.0 - capacity / n, 0.0)
+    return float((n * p).sum()), float(np.sqrt((n * p * (1.0 - p)).sum()))
+
+
+def test_screen_density_culling_keeps_each_cells_capacity_on_average():
+    # a patch of foam at about twice the allowed density (64 a cell) over ~50 cells
+    ctx = context(0.05, dissolution={"screen_density": 1.0, "screen_cell": 8})
+    rng = np.random.default_rng(3)
+    x = np.stack([rng.uniform(0.3, 0.7, 6000), np.full(6000, 0.5), rng.uniform(0.3, 0.7, 6000)], axis=1)
+    foam = foam_at(x, lifespan=5.0)
+    foam.age[:] = 1.0
+    mean, sd = expected_culls(x, ctx)
+    assert 1000 < mean < 5000 and sd > 10  # crowded cells with a real chance either way
+    stats = dissolution.dissolve(foam, ctx, rng)
+    assert abs(stats["culled"] - mean) < 4.0 * sd
 
 
 def test_screen_density_culling_fades_crowded_foam_out_without_popping():
@@ -106,6 +153,8 @@ def test_screen_density_culling_fades_crowded_foam_out_without_popping():
     culled = foam.lifespan <= ctx.params.dissolution.fade_out + 1e-12
     assert stats["culled"] == culled.sum() and 0 < stats["culled"] <= 400
     assert not culled[400:].any()  # sparse foam is left alone
+    # a crowded cell of n keeps its capacity on average: n - capacity of its foam start fading
+    assert stats["culled"] == pytest.approx(expected_culls(foam.x[:400], ctx)[0], abs=4.0)
     assert np.all(foam.opacity == 1.0)  # nothing jumps this frame
     kept = culled.sum()
     fading = foam.id[culled]

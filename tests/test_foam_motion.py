@@ -440,3 +440,73 @@ def test_wave_only_restricts_the_transfer_to_fast_surface_foam():
         s = sample_at(at, water, ctx)
         assert s.foam_type[0] == (WAVE if fast_speed == 0.0 else SURFACE)
         assert (abs(s.u[0, 1]) > 0.1) == moved
+
+
+# -- issue 23: the parts a mutation showed untested ---------------------------------------------
+
+def test_one_sided_rigid_water_pulls_foam_to_the_rigid_velocity_by_the_closed_form():
+    # water on one side of the foam only (no mirror symmetry, so a reversed omega x r shows): Eq. (15)
+    # solved implicitly is u = v~ + (I + alpha P)^-1 alpha P (v_rigid - v~), P = sum W (I - r r^T / |r|^2)
+    rng = np.random.default_rng(7)
+    x_f = np.array([0.2, 0.1, -0.1])
+    offsets = rng.normal(0.0, 1.0, (30, 3))
+    offsets[:, 0] = np.abs(offsets[:, 0])  # all on the +x side
+    offsets *= rng.uniform(0.2, 0.9, (30, 1)) / np.linalg.norm(offsets, axis=1, keepdims=True)
+    x_p = x_f + offsets
+    omega, drift = np.array([0.3, -1.2, 2.0]), np.array([0.1, 0.2, -0.3])
+    v_p = np.cross(omega, x_p) + drift
+    alpha = 10.0
+    ctx = context(0.5, lower=(-5, -5, -5), upper=(5, 5, 5), motion={**ALL_WAVE, "support": 2.0, "alpha": alpha})
+    s = sample_at(x_f, frame(1, x_p, v=v_p, omega=omega), ctx)
+    r = x_f - x_p
+    w = (1.0 - (r ** 2).sum(1) / 1.0) ** 3  # h = support dx = 1 m
+    W = w / w.sum()
+    v_base = W @ v_p
+    rhat = r / np.linalg.norm(r, axis=1, keepdims=True)
+    P = np.einsum("p,pij->ij", W, np.eye(3)[None] - rhat[:, :, None] * rhat[:, None, :])
+    v_rigid = np.cross(omega, x_f) + drift
+    expected = v_base + np.linalg.solve(np.eye(3) + alpha * P, alpha * P @ (v_rigid - v_base))
+    assert np.linalg.norm(v_rigid - v_base) > 0.1  # the one-sided base velocity is not the rigid one
+    np.testing.assert_allclose(s.u[0], expected, rtol=0, atol=1e-12)
+
+
+def test_tangential_surface_keeps_only_the_change_along_the_surface():
+    # surface foam on a block of water with random velocities and spins: with tangential_surface the
+    # change Eq. (15) makes is normal to grad phi; without it, it has a normal part
+    rng = np.random.default_rng(8)
+    dx = 0.1
+    x = water_block((0.0, 0.0, 0.0), (1.0, 0.5, 1.0), dx, seed=3)
+    water = frame(1, x, v=rng.normal(0.0, 1.0, x.shape), omega=rng.normal(0.0, 3.0, x.shape))
+    at = np.stack([rng.uniform(0.3, 0.7, 50), np.full(50, 0.5), rng.uniform(0.3, 0.7, 50)], axis=1)
+    base = {"alpha": 0.0, "fast_speed": 100.0, "spray_fraction": 0.05, "bubble_fraction": 0.95}
+    s0 = sample_at(at, water, context(dx, motion=base))
+    assert np.all(s0.foam_type == SURFACE)
+    normal = s0.grad / np.linalg.norm(s0.grad, axis=1, keepdims=True)
+    along = {}
+    for tangential in (True, False):
+        s = sample_at(at, water, context(dx, motion={**base, "alpha": 10.0, "tangential_surface": tangential}))
+        change = s.u - s0.u
+        assert np.linalg.norm(change, axis=1).min() > 1e-3
+        along[tangential] = np.abs((change * normal).sum(1)) / np.linalg.norm(change, axis=1)
+    assert along[True].max() < 1e-12
+    assert np.median(along[False]) > 0.1
+
+
+def test_the_surface_hold_moves_at_most_half_h_and_at_most_the_whole_correction():
+    from foamfx.kernels import foam_integrate
+
+    h, dt, level = 0.2, 0.01, 0.4
+
+    def hold(frac, grad, rate):
+        x = np.zeros((1, 3))
+        v = np.zeros((1, 3))
+        foam_integrate.integrate_types(
+            x, v, np.array([SURFACE], np.int32), np.zeros((1, 3)), np.array([frac]), np.array([grad], float),
+            dt, np.array([0.0, -9.81, 0.0]), 0.0, 2.0, 80.0, rate, level, h, -np.ones(3), np.ones(3), 0.0, 3)
+        return x[0]
+
+    # far off the level with a weak gradient: the Newton step (0.4 / 0.5 = 0.8 m) is cut to h / 2,
+    # and a hold of 1000 / s moves it at most that whole (limited) correction in one substep
+    np.testing.assert_allclose(hold(0.0, [0.0, 0.5, 0.0], 1000.0), [0.0, 0.5 * h, 0.0], rtol=1e-12)
+    # a short step (0.1 / 2 = 0.05 m < h / 2) at 20 / s: 20 dt = 0.2 of it
+    np.testing.assert_allclose(hold(0.3, [0.0, 2.0, 0.0], 20.0), [0.0, 0.2 * 0.05 * 2.0 / 2.0, 0.0], rtol=1e-12)

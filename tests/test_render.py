@@ -97,18 +97,29 @@ def test_equal_depths_are_ordered_by_layer_then_id():
     np.testing.assert_allclose(image[7, 10], composite_by_hand((0, 0, 0), [blue, red], alpha), rtol=1e-6)
 
 
-def reference_render(layers, camera, width, height):
-    """Serial Eq. (16), one particle at a time in (depth desc, layer, id) order; positions from
-    the renderer's own projection kernel so float32 depth ties are the same."""
-    from foamfx.render import splat
+def project_by_hand(positions, view_proj, width, height):
+    """(px, py, depth) of the paper's fixed 3 x 3 splats in numpy, independent of the renderer's kernel:
+    clip = V P x (term by term in float64, as written), pixel = floor of the NDC mapped to the image
+    (row 0 at the top), depth = clip w as float32; depth -1 where culled (clip volume, image)."""
+    x, y, z = (positions[:, k].astype(np.float64) for k in range(3))
+    cx, cy, cz, cw = (view_proj[r, 0] * x + view_proj[r, 1] * y + view_proj[r, 2] * z + view_proj[r, 3]
+                      for r in range(4))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = np.floor((cx / cw + 1.0) * 0.5 * width)
+        py = np.floor((1.0 - cy / cw) * 0.5 * height)
+        ok = (cw > 0) & (np.abs(cz / cw) <= 1.0)
+    ok &= (px + 1 >= 0) & (px - 1 < width) & (py + 1 >= 0) & (py - 1 < height)
+    depth = np.where(ok, cw, -1.0).astype(np.float32)
+    return np.where(ok, px, 0).astype(np.int64), np.where(ok, py, 0).astype(np.int64), depth
 
+
+def reference_render(layers, camera, width, height):
+    """Serial Eq. (16), one particle at a time in (depth desc, layer, id) order, projected by hand."""
     rows = []
     view_proj = camera.view_projection(width, height)
     for k, layer in enumerate(layers):
         n = len(layer.positions)
-        px, py, hw = (np.empty(n, np.int32) for _ in range(3))
-        depth = np.empty(n, np.float32)
-        splat.project_points(layer.positions, view_proj, width, height, 0.0, 1, px, py, hw, depth)
+        px, py, depth = project_by_hand(np.asarray(layer.positions), view_proj, width, height)
         opacity = np.ones(n, np.float32) if layer.opacity is None else layer.opacity
         colors = np.broadcast_to(layer.colors, (n, 3))
         for i in np.flatnonzero(depth >= 0):
