@@ -510,3 +510,27 @@ def test_the_surface_hold_moves_at_most_half_h_and_at_most_the_whole_correction(
     np.testing.assert_allclose(hold(0.0, [0.0, 0.5, 0.0], 1000.0), [0.0, 0.5 * h, 0.0], rtol=1e-12)
     # a short step (0.1 / 2 = 0.05 m < h / 2) at 20 / s: 20 dt = 0.2 of it
     np.testing.assert_allclose(hold(0.3, [0.0, 2.0, 0.0], 20.0), [0.0, 0.2 * 0.05 * 2.0 / 2.0, 0.0], rtol=1e-12)
+
+
+def test_transfer_fraction_is_the_share_of_the_way_eq15_goes_in_an_isotropic_neighbourhood():
+    # water all around the foam (a jittered block), foam at rest among spinning water: the implicit
+    # Eq. (15) change is (I + alpha P)^-1 alpha c; for P ~ (2/3) I it is f c / lambda with
+    # f = transfer_fraction, so doubling the change needs f, not alpha, doubled
+    from foamfx.foam.params import alpha_of_transfer_fraction, transfer_fraction_of
+
+    assert transfer_fraction_of(alpha_of_transfer_fraction(0.37)) == pytest.approx(0.37, rel=1e-12)
+    assert FoamSection.model_validate({"motion": {"transfer_fraction": 0.5}}).motion.alpha == pytest.approx(1.5)
+    with pytest.raises(ValidationError, match="alpha or transfer_fraction"):
+        FoamSection.model_validate({"motion": {"transfer_fraction": 0.5, "alpha": 3.0}})
+    dx = 0.1
+    x = water_block((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), dx, seed=4)
+    water = frame(1, x, omega=[0.0, 0.0, 3.0])
+    at = np.array([[0.5, 0.5, 0.5]])
+    settings = {"spray_fraction": 0.0, "bubble_fraction": 1e9, "fast_speed": 0.0, "support": 2.0}
+    change = {}
+    for f in (0.25, 0.5, 0.75):
+        s = sample_at(at, water, context(dx, motion={**settings, "transfer_fraction": f}))
+        change[f] = np.linalg.norm(s.u[0])
+    big = sample_at(at, water, context(dx, motion={**settings, "alpha": 1e4 / 100}))  # alpha = 100
+    for f, c in change.items():
+        assert c / np.linalg.norm(big.u[0]) == pytest.approx(f / transfer_fraction_of(100.0), rel=0.1)

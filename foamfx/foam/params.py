@@ -83,6 +83,24 @@ class BirthSection(_Model):
 
 # -- motion (paper §3.2.2) ------------------------------------------------------------------------
 
+#: The eigenvalue of an isotropic neighbourhood's P = sum_p W_pf (I - r r^T / |r|^2) in Eq. (15):
+#: 2/3 in 3D. Solved implicitly, Eq. (15) moves the foam the share alpha lambda / (1 + alpha lambda)
+#: of the way from the base velocity to the water's rigid motion, which saturates past alpha ~ 3.
+ISOTROPIC_P = 2.0 / 3.0
+#: Largest transfer_fraction: the one of alpha = 100, the schema's cap.
+MAX_TRANSFER_FRACTION = 100.0 * ISOTROPIC_P / (1.0 + 100.0 * ISOTROPIC_P)
+
+
+def alpha_of_transfer_fraction(fraction):
+    """alpha of a transfer fraction f in [0, 1): f / (lambda (1 - f)), lambda = ISOTROPIC_P."""
+    return float(fraction) / (ISOTROPIC_P * (1.0 - float(fraction)))
+
+
+def transfer_fraction_of(alpha):
+    """The transfer fraction alpha lambda / (1 + alpha lambda) of an alpha >= 0."""
+    return float(alpha) * ISOTROPIC_P / (1.0 + float(alpha) * ISOTROPIC_P)
+
+
 class MotionSection(_Model):
     """How foam moves: base advection, types, angular-momentum transfer (docs/foam_motion.md)."""
 
@@ -90,6 +108,9 @@ class MotionSection(_Model):
     # sqrt(alpha)/2 times the rms rotational mismatch, so the range is capped where that bound
     # stops being useful)
     alpha: float = Field(10.0, ge=0, le=100)  # angular-momentum transfer constant of Eq. (15)
+    # the same control on a scale that changes the look across its whole range: the share of the
+    # way to the water's rigid motion (alpha = f / (2/3 (1 - f)); 0.5 -> 1.5, 0.9 -> 13.5); sets alpha
+    transfer_fraction: Optional[float] = Field(None, ge=0, le=MAX_TRANSFER_FRACTION)
     wave_only: bool = False  # apply Eq. (15) to the fast_surface motion type only (see docs/foam_motion.md)
     tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
     support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
@@ -113,7 +134,17 @@ class MotionSection(_Model):
     @classmethod
     def _legacy_keys(cls, data):
         """Caches written before the fast_surface type was named: ``wave_speed`` is ``fast_speed``."""
-        return _renamed(data, {"wave_speed": "fast_speed"})
+        data = _renamed(data, {"wave_speed": "fast_speed"})
+        if isinstance(data, dict) and data.get("transfer_fraction") is not None:
+            f = data["transfer_fraction"]
+            if isinstance(f, (int, float)) and not isinstance(f, bool) and 0 <= f <= MAX_TRANSFER_FRACTION:
+                alpha = alpha_of_transfer_fraction(f)
+                given = data.get("alpha")
+                if given is not None and not (isinstance(given, (int, float)) and abs(given - alpha) <= 1e-9 *
+                                              max(1.0, alpha)):
+                    raise ValueError("alpha: give alpha or transfer_fraction, not both")
+                data = {**data, "alpha": alpha}
+        return data
 
     @model_validator(mode="after")
     def _ordered(self):
