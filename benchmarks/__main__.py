@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-NAMES = ["water", "angular", "foam", "foam_motion", "export", "render", "farm", "importer", "preflight",
+NAMES = ["water", "angular", "foam", "foam_motion", "foam_source", "export", "render", "farm", "importer", "preflight",
          "threading_layer", "scene"]
 
 

@@ -41,7 +41,7 @@ def foam_particles(n, size, seed=0):
     """Foam particles spread over the domain with every FOAM_ATTRIBUTES array."""
     import numpy as np
 
-    from foamfx.cache import BIRTH_CRITERIA, FOAM_TYPES
+    from foamfx.io.cache import BIRTH_CRITERIA, FOAM_TYPES
 
     rng = np.random.default_rng(seed)
     age = rng.uniform(0.0, 2.0, n).astype(np.float32)
@@ -99,15 +99,15 @@ def water_particles(n, resolution, dx, seed=0):
 
 def _case(case, params):
     """Run one case in this process; return its result row."""
-    from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
-    from foamfx.exporters.layout import ParticleSet
+    from foamfx.io.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
+    from exporters.layout import ParticleSet
 
     out = Path(params["out"])
     dx, res = params["dx"], params["resolution"]
     manifest = {"dx": dx, "particle_radius": 0.5 * dx, "particle_mass": 1000.0 * dx**3 / 8,
                 "domain": {"origin": [0.0, 0.0, 0.0], "resolution": [res] * 3, "size": [res * dx] * 3}}
     if case.startswith("usd"):
-        from foamfx.exporters.usd import write_frame_layer
+        from exporters.usd import write_frame_layer
 
         arrays = foam_particles(params["foam_points"], res * dx)
         pset = ParticleSet("foam", 1, FOAM_ATTRIBUTES, arrays, manifest, Path("synthetic"))
@@ -117,7 +117,7 @@ def _case(case, params):
         def write(timings):
             write_frame_layer(path, 1, [pset], settings, points=case == "usd+points", timings=timings)
     else:
-        from foamfx.exporters.vdb import GridSettings, write_vdb_frame
+        from exporters.vdb import GridSettings, write_vdb_frame
 
         arrays = water_particles(params["water_particles"], res, dx)
         pset = ParticleSet("water", 1, WATER_ATTRIBUTES, arrays, manifest, Path("synthetic"))

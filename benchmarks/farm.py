@@ -6,7 +6,7 @@ and foamed once (or given with ``--shot``). For each worker count a
 thread each) is started outside the timing and warmed up on two frames
 (imports, numba's on-disk cache); then every repeat exports all frames into
 a fresh copy of the shot and renders them into a fresh folder through
-:func:`foamfx.exporters.pipeline.export` and :func:`foamfx.render.job.render_shot`,
+:func:`exporters.pipeline.export` and :func:`foamfx.render.job.render_shot`,
 the calls behind ``foamfx export/render --workers N``. Reported: median
 seconds of the frame tasks and of the serial ends (USD root; MP4 and contact
 sheet from the PNGs), in all, the speed-up against one worker (in all and of
@@ -38,8 +38,8 @@ def add_arguments(parser):
 
 
 def _make_shot(args, scratch):
-    from foamfx.foam.run import run_foam
-    from foamfx.solver.run import simulate
+    from foamfx.foam.foam_pass import run_foam
+    from foamfx.solver.simulate import simulate
 
     shot = scratch / "shot"
     t0 = time.perf_counter()
@@ -69,9 +69,8 @@ def _one_run(client, shot, scratch, size, frames=None):
     frame tasks) and the serial part (USD root; MP4 and contact sheet) are
     timed apart. Also the worker processes' CPU seconds during the frame tasks.
     """
-    from foamfx.exporters import pipeline
-    from foamfx.farm import tasks
-    from foamfx.farm.run import run_stage
+    from exporters import pipeline
+    from foamfx.farm.stage import run_stage
     from foamfx.render import job
 
     work = _fresh_copy(shot, scratch / "work")
@@ -80,14 +79,14 @@ def _one_run(client, shot, scratch, size, frames=None):
     t = [time.perf_counter()]
     cpu = [_worker_cpu(client)]
     plan = pipeline.plan_export(work, frames=frames)
-    run_stage(client, "export", tasks.export_frame, [(plan, f) for f in plan.frames], plan.frames, quiet=True)
+    run_stage(client, "export", pipeline.export_frame, [(plan, f) for f in plan.frames], plan.frames, quiet=True)
     t.append(time.perf_counter())
     cpu.append(_worker_cpu(client))
     pipeline.finish_export(plan)
     t.append(time.perf_counter())
     rplan = job.plan_render(work, images, frames=frames, size=size)
     todo = job.start_render(rplan)
-    run_stage(client, "render", tasks.render_frame, [(rplan, f) for f in todo], todo, quiet=True)
+    run_stage(client, "render", job.render_frame, [(rplan, f) for f in todo], todo, quiet=True)
     t.append(time.perf_counter())
     cpu.append(_worker_cpu(client))
     job.finish_render(rplan)

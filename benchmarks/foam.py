@@ -70,9 +70,9 @@ def synthetic_water(count, seed=0):
 
 
 def context(radius, nodes, view="main"):
-    from foamfx.camera import Camera
+    from foamfx.world.camera import Camera
     from foamfx.foam.context import FoamContext
-    from foamfx.foam.params import FoamSection
+    from foamfx.scene.foam import FoamSection
 
     camera = Camera(view, *VIEWS[view], (0.0, 1.0, 0.0), 40.0)
     params = FoamSection(nodes=list(nodes))

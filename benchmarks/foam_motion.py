@@ -28,7 +28,7 @@ The foam rows are put in half-cell order on the grid at s = 0 and sampled on
 the grid at s = 0.5, as ``advance`` does within a frame (the grid's cells sit
 on a fixed lattice, so the order stays valid).
 
-``--source`` also measures the advection-source decision (docs/foam_motion.md):
+``python -m benchmarks foam_source`` measures the advection-source decision (docs/foam_motion.md):
 the base velocity at foam from the water particles through the hash grid
 (foamfx) against a grid velocity (trilinear particle-to-grid splat, then
 trilinear interpolation), both against the analytic field the water carries,
@@ -51,7 +51,6 @@ def add_arguments(parser):
     parser.add_argument("--repeat", type=int, default=5, help="timed substeps (default 5)")
     parser.add_argument("--substeps", type=int, default=2, help="substeps of the timed frame")
     parser.add_argument("--alpha", type=float, default=10.0)
-    parser.add_argument("--source", action="store_true", help="also compare particle vs grid advection")
 
 
 def swirl(x):
@@ -74,9 +73,9 @@ def water_block(count, seed=0):
 
 
 def scene(count, foam_ratio, alpha, substeps, seed=0):
-    from foamfx.camera import Camera
+    from foamfx.world.camera import Camera
     from foamfx.foam.context import FoamContext
-    from foamfx.foam.params import FoamSection
+    from foamfx.scene.foam import FoamSection
     from foamfx.foam.state import FoamParticles
     from foamfx.foam.water import WaterFrame
 
@@ -108,8 +107,8 @@ def scene(count, foam_ratio, alpha, substeps, seed=0):
 def time_substeps(ctx, prev, next_, foam, repeat):
     import numba
 
-    from foamfx.foam import transfer, types
-    from foamfx.foam.advection import WaterBetween
+    from foamfx.foam import spin_transfer as transfer, types
+    from foamfx.foam.water_field import WaterBetween
     from foamfx.foam.motion import kernel_support
 
     h = kernel_support(ctx)
@@ -194,8 +193,4 @@ def run(args):
         row["ns_per_foam_sample"] = 1e9 * row["sample_s"] / len(foam)
         rows.append(row)
         del foam, prev, next_
-    if args.source:
-        from benchmarks.foam_source import compare_sources
-
-        rows += compare_sources(int(min(args.water)))
     return rows

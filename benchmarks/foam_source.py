@@ -1,6 +1,6 @@
 """Where base advection takes the water velocity from: water particles or a grid (measurement).
 
-Used by ``python -m benchmarks foam_motion --source``. The water block of
+``python -m benchmarks foam_source``. The water block of
 :mod:`benchmarks.foam_motion` carries the analytic velocity ``swirl(x)``
 exactly (no noise), and the velocity at foam points is estimated two ways:
 
@@ -22,7 +22,19 @@ import time
 
 import numpy as np
 
-from foamfx._jit import njit
+from benchmarks.foam_motion import scene, swirl
+from foamfx.core.jit import njit
+
+
+DESCRIPTION = "advection source: water particles vs a velocity grid at the foam (error, seconds)"
+
+
+def add_arguments(parser):
+    parser.add_argument("--water", type=float, default=0.25e6, help="water particle count (default 0.25 M)")
+
+
+def run(args):
+    return compare_sources(int(args.water))
 
 
 @njit
@@ -79,9 +91,8 @@ def _error(estimate, exact):
 
 def compare_sources(count, repeat=3, seed=0):
     """Rows: source, where, relative rms error, median seconds (for the whole foam set)."""
-    from benchmarks.foam_motion import scene, swirl
-    from foamfx.foam import transfer, types
-    from foamfx.foam.advection import WaterBetween
+    from foamfx.foam import spin_transfer as transfer, types
+    from foamfx.foam.water_field import WaterBetween
     from foamfx.foam.motion import kernel_support
 
     ctx, prev, _, foam = scene(count, 1.4, 0.0, 1, seed=seed)

@@ -68,7 +68,7 @@ def write_layers(folder, frames_data, with_ids=True):
 
 
 def run(args):
-    from foamfx.importer.run import import_sequence
+    from foamfx.importer.convert import import_sequence
 
     tmp = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="foamfx-bench-import-"))
     try:

@@ -1,7 +1,7 @@
-"""Memory per grid cell and per particle: the constants of foamfx/preflight.py.
+"""Memory per grid cell and per particle: the constants of foamfx/solver/preflight.py.
 
 Runs the dam break (houdini_style_scenes/dam_break.toml, angular stage on,
-the default solver) through :func:`foamfx.solver.run.simulate` at two grid
+the default solver) through :func:`foamfx.solver.simulate.simulate` at two grid
 sizes and two water fill levels, each in its own process after a warm-up
 that loads every kernel, and records the peak resident memory the run added
 on top of the warmed-up process (frames and checkpoints written). A least
@@ -18,7 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-DESCRIPTION = "peak memory added per grid cell and per particle (fit for foamfx/preflight.py)"
+DESCRIPTION = "peak memory added per grid cell and per particle (fit for foamfx/solver/preflight.py)"
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "houdini_style_scenes" / "dam_break.toml"
 
@@ -44,7 +44,7 @@ def worker(size, fill, frames):
     from helpers import scene_with
 
     from foamfx.solver.flip import FlipSolver
-    from foamfx.solver.run import simulate
+    from foamfx.solver.simulate import simulate
 
     warm = FlipSolver(scene_with(SCENE, "tiny"))
     warm.initialize()

@@ -44,8 +44,8 @@ def make_particles(n, seed=0):
 def run(args):
     import numba
 
-    from foamfx.camera import Camera
-    from foamfx.render.cli import parse_size
+    from foamfx.world.camera import Camera
+    from foamfx.render.job import parse_size
     from foamfx.render.colormap import ALPHA, WATER_COLOR, blue_green_red
     from foamfx.render.render import Layer, Workspace, splat_layers
 

@@ -3,7 +3,7 @@
 Each (layer, threads) runs in its own process (a layer is fixed once the
 first parallel kernel starts), after a warm-up run that fills numba's disk
 cache, ``--repeats`` times; the table holds medians and the load average.
-foamfx picks "workqueue" (foamfx._jit.THREADING_LAYER): on a machine whose
+foamfx picks "workqueue" (foamfx.core.jit.THREADING_LAYER): on a machine whose
 cores are busy with other work, TBB and OpenMP stall at every parallel
 region. Compare rows as ratios within one run.
 """
@@ -19,11 +19,11 @@ DESCRIPTION = "numba threading layers (workqueue, tbb, omp) x threads on a short
 _WORKLOAD = """
 import json, sys, time
 import numba
-from foamfx.scene import LoadedScene, Scene, deep_merge, load
+from foamfx.scene.model import LoadedScene, Scene, deep_merge, load
 from foamfx.solver.flip import FlipSolver
 if sys.argv[1] == "fig6":  # 2D, ~3 000 particles, the torque stage on: many short parallel regions
-    from foamfx.validate import fig6
-    from foamfx.validate.common import scene_from_dict
+    from foamfx.experiments import fig6
+    from foamfx.experiments.common import scene_from_dict
     solver = FlipSolver(scene_from_dict(fig6.scene(), "fig6"))
 else:
     base = load(sys.argv[1], "tiny")
@@ -51,7 +51,7 @@ def add_arguments(parser):
 
 
 def _once(layer, threads, args):
-    from foamfx.scene import load  # noqa: F401 - fail here, not in the child, if foamfx is missing
+    from foamfx.scene.model import load  # noqa: F401 - fail here, not in the child, if foamfx is missing
 
     scene = "fig6" if args.workload == "fig6" else os.path.join(os.path.dirname(__file__), "..",
                                                                  "houdini_style_scenes", "dam_break.toml")

@@ -5,7 +5,7 @@ z in [0, 1], 8 particles per cell, FLIP ratio 0.95, CFL 5, 1-12 substeps, 30 fps
 (houdini_style_scenes/dam_break.toml), 10 frames by default. Each size runs
 in its own process, once without and once with the angular-momentum stage,
 after a small warm-up that compiles every kernel, through the same path as
-``foamfx sim`` (:func:`foamfx.solver.run.simulate`: cache frames written,
+``foamfx sim`` (:func:`foamfx.solver.simulate.simulate`: cache frames written,
 checkpoints on the scene's schedule, into a temporary folder).
 ``--volume-correction none density`` runs each size once per ``[solver]
 volume_correction`` value (the first is the reference) and reports the
@@ -83,7 +83,7 @@ def worker(size, frames, angular, checkpoint_every=None, correction="density"):
     from helpers import scene_with
 
     from foamfx.solver.flip import FlipSolver
-    from foamfx.solver.run import simulate
+    from foamfx.solver.simulate import simulate
 
     solver_keys = {"volume_correction": correction}
     warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}, solver=solver_keys))

@@ -167,6 +167,6 @@ def require_whole(path, final):
     """Raise FoamfxError naming ``final`` when the just-written temporary ``path`` is not whole."""
     why = problem(path)
     if why is not None:
-        from foamfx.errors import OutputError
+        from foamfx.core.errors import OutputError
 
         raise OutputError(f"{final}: the written file is not whole ({why}); is the disk full?")

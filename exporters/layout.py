@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx import cache as fcache
-from foamfx.errors import CacheError, FoamfxError
+from foamfx.io import cache as fcache
+from foamfx.core.errors import CacheError, FoamfxError
 
 STEM = "foamfx"
 ROOT_NAME = f"{STEM}.usda"

@@ -21,15 +21,15 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from foamfx.atomic import remove_stale_temporaries
-from foamfx.cache import shot_root
-from foamfx.exporters.filecheck import is_whole
-from foamfx.lock import locks_output
-from foamfx.errors import FoamfxError
-from foamfx.exporters import layout
-from foamfx.exporters.filecheck import is_whole
-from foamfx.frames import parse_frames, select_frames
-from foamfx.lock import locks_output
+from foamfx.io.atomic import remove_stale_temporaries
+from foamfx.io.cache import shot_root
+from exporters.filecheck import is_whole
+from foamfx.io.lock import locks_output
+from foamfx.core.errors import FoamfxError
+from exporters import layout
+from exporters.filecheck import is_whole
+from foamfx.core.frames import parse_frames, select_frames
+from foamfx.io.lock import locks_output
 
 
 @dataclass
@@ -95,7 +95,7 @@ def plan_export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False,
     span = frames if isinstance(frames, tuple) else parse_frames(frames)
     grid_settings = None
     if vdb:
-        from foamfx.exporters.vdb import GridSettings, require_pyopenvdb
+        from exporters.vdb import GridSettings, require_pyopenvdb
 
         require_pyopenvdb()
         first = next(iter(caches.values())).manifest
@@ -130,15 +130,15 @@ def export_frame(plan, frame, force=False, caches=None):
     sets = {kind: layout.load_set(caches[kind], frame) for kind in plan.kinds}
     for fmt, path, which in todo:
         if fmt == "usd":
-            from foamfx.exporters.usd import write_frame_layer
+            from exporters.usd import write_frame_layer
 
             write_frame_layer(path, frame, [sets[k] for k in which], plan.settings, points=plan.points)
         elif fmt == "vdb":
-            from foamfx.exporters.vdb import write_vdb_frame
+            from exporters.vdb import write_vdb_frame
 
             write_vdb_frame(path, frame, [sets[k] for k in which], plan.grid_settings)
         else:
-            from foamfx.exporters.ply import write_point_cloud
+            from exporters.ply import write_point_cloud
 
             write_point_cloud(path, sets[which[0]], fmt)
     return [(fmt, False) for fmt, _, _ in done] + [(fmt, True) for fmt, _, _ in todo]
@@ -153,7 +153,7 @@ def finish_export(plan):
 
 @locks_output(lambda a: a["out"] if a["out"] is not None else shot_root(a["shot_dir"]), "export", create=False)
 def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
-           voxel_size=None, half=True, force=False, quiet=True, client=None):
+           voxel_size=None, half=True, force=False, quiet=True, run_tasks=None):
     """Export the water and foam caches of the shot ``shot_dir`` (into ``out``, default the shot folder).
 
     Parameters
@@ -168,7 +168,8 @@ def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, poin
     half : store VDB float grids as 16-bit floats.
     force : rewrite frames whose files already exist.
     quiet : no progress bar.
-    client : a ``distributed.Client`` to export the frames on (foamfx.farm); None: here, in order.
+    run_tasks : ``run_tasks(stage, fn, arglists, names)`` runs the frames elsewhere and returns
+        their results in order (the farm's :func:`foamfx.farm.stage.task_runner`); None: here, in order.
 
     Returns an :class:`ExportReport`. Bad input raises FoamfxError.
     """
@@ -176,7 +177,7 @@ def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, poin
                        voxel_size=voxel_size, half=half)
     report = ExportReport(frames=plan.frames)
     try:
-        if client is None:
+        if run_tasks is None:
             from tqdm import tqdm
 
             caches = plan.caches()
@@ -184,11 +185,8 @@ def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, poin
                 for fmt, written in export_frame(plan, frame, force, caches):
                     report._add(fmt, written)
         else:
-            from foamfx.farm import tasks
-            from foamfx.farm.run import run_stage
-
-            results = run_stage(client, "export", tasks.export_frame, [(plan, f, force) for f in plan.frames],
-                                names=[f"frame {f}" for f in plan.frames], quiet=quiet)
+            results = run_tasks("export", export_frame, [(plan, f, force) for f in plan.frames],
+                                [f"frame {f}" for f in plan.frames])
             for outcome in results:
                 for fmt, written in outcome:
                     report._add(fmt, written)
@@ -209,6 +207,6 @@ def _remove_temporaries(out_dir):
 
 
 def _write_root(out_dir, settings):
-    from foamfx.exporters.usd_root import write_root
+    from exporters.usd_root import write_root
 
     return write_root(out_dir, settings)

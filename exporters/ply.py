@@ -13,8 +13,8 @@ Attribute names are the cache's own (``angular_momentum``, ``foam_type``).
 
 import numpy as np
 
-from foamfx.atomic import atomic_path
-from foamfx.exporters.filecheck import require_whole
+from foamfx.io.atomic import atomic_path
+from exporters.filecheck import require_whole
 
 _AXES = ("x", "y", "z")
 

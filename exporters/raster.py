@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit, njit_parallel, prange
+from foamfx.core.jit import REDUCTION_BLOCK, njit, njit_parallel, prange
 
 
 def slab_width(reach):
@@ -362,7 +362,7 @@ def instancer_extent(positions, scales, proto_lo, proto_hi, out):
     proto_lo, proto_hi : (3,) float64, m. Prototype extent.
     out : (2, 3) float64, out. [min, max]; +inf / -inf when n == 0.
 
-    Blocked reduction (foamfx._jit.REDUCTION_BLOCK): the result does not
+    Blocked reduction (foamfx.core.jit.REDUCTION_BLOCK): the result does not
     depend on the thread count.
     """
     n = positions.shape[0]

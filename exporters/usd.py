@@ -20,10 +20,10 @@ import warnings
 import numpy as np
 
 from foamfx import __version__
-from foamfx.atomic import atomic_path
-from foamfx.exporters import raster
-from foamfx.exporters.filecheck import require_whole
-from foamfx.exporters.layout import STEM, timed
+from foamfx.io.atomic import atomic_path
+from exporters import raster
+from exporters.filecheck import require_whole
+from exporters.layout import STEM, timed
 
 #: Cache attributes with a dedicated schema property (everything else is a primvar).
 SCHEMA_ATTRIBUTES = ("position", "velocity", "id")

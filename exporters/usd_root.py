@@ -11,10 +11,10 @@ them by their final relative names.
 import os
 import warnings
 
-from foamfx.atomic import atomic_path
-from foamfx.exporters.layout import (MANIFEST_NAME, ROOT_NAME, STEM, TOPOLOGY_NAME, USD_FRAME_PATTERN,
+from foamfx.io.atomic import atomic_path
+from exporters.layout import (MANIFEST_NAME, ROOT_NAME, STEM, TOPOLOGY_NAME, USD_FRAME_PATTERN,
                                      VDB_FRAME_PATTERN, list_frames)
-from foamfx.exporters.usd import ROOT_PATH, refresh_layer, set_stage_metadata
+from exporters.usd import ROOT_PATH, refresh_layer, set_stage_metadata
 
 VOLUME_PATH = f"{ROOT_PATH}/volume"
 

@@ -24,11 +24,11 @@ import math
 import numpy as np
 
 from foamfx import __version__
-from foamfx.atomic import atomic_path
-from foamfx.errors import FoamfxError
-from foamfx.exporters import raster
-from foamfx.exporters.filecheck import require_whole
-from foamfx.exporters.layout import domain_origin, foam_particle_volume, particle_volume, timed
+from foamfx.io.atomic import atomic_path
+from foamfx.core.errors import FoamfxError
+from exporters import raster
+from exporters.filecheck import require_whole
+from exporters.layout import domain_origin, foam_particle_volume, particle_volume, timed
 
 #: Level-set narrow band, voxels on each side of the surface.
 BAND_VOXELS = 3

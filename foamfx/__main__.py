@@ -1,5 +1,5 @@
 import sys
 
-from foamfx.cli import main
+from foamfx.cli.main import main
 
 sys.exit(main())

@@ -1,10 +1,10 @@
-"""Shared fixtures: small real caches written through foamfx.cache.CacheWriter."""
+"""Shared fixtures: small real caches written through foamfx.io.cache.CacheWriter."""
 
 import numpy as np
 import pytest
 
-from foamfx import __version__
-from foamfx.cache import BIRTH_CRITERIA, FOAM_ATTRIBUTES, FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter
+from foamfx.io.cache import BIRTH_CRITERIA, FOAM_ATTRIBUTES, FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter
+from foamfx.io.water_manifest import water_manifest
 
 #: Synthetic foam: splat radius as a fraction of dx, opacity ramps (s), inertia factor of L = I omega.
 FOAM_RADIUS_FRACTION = 0.2
@@ -21,27 +21,18 @@ def make_manifest(kind, frames, fps=24.0, dx=0.05, resolution=(20, 20, 20), dim=
     water cache it was computed from.
     """
     res = list(resolution)
-    manifest = {
-        "kind": kind,
-        "foamfx_version": __version__,
-        "scene": {"name": "synthetic", "path": "synthetic.toml", "preset": None},
-        "parameters": {},
-        "fps": fps,
-        "frame_start": frames[0],
-        "frame_end": frames[-1],
-        "dx": dx,
-        "dim": dim,
-        "domain": {"origin": [0.0, 0.0, 0.0], "size": [r * dx for r in res], "resolution": res},
-        "particle_radius": 0.5 * dx,
-        "particle_mass": 1000.0 * dx ** 3 / 8,
-        "up_axis": "Y",
-        "meters_per_unit": 1.0,
-        "cameras": [{"name": "main", "position": [0.5, 0.6, 2.5], "look_at": [0.5, 0.3, 0.5],
-                     "up": [0.0, 1.0, 0.0], "fov_deg": 45.0}],
-        "seed": 0,
-    }
+    manifest = water_manifest(
+        scene_name="synthetic", scene_path="synthetic.toml", preset=None, parameters={},
+        fingerprint="synthetic-water-0", fps=fps, frames=(frames[0], frames[-1]), dx=dx, dim=dim,
+        domain={"origin": [0.0, 0.0, 0.0], "size": [r * dx for r in res], "resolution": res},
+        particle_radius=0.5 * dx, particle_volume=dx ** 3 / 8, particle_mass=1000.0 * dx ** 3 / 8,
+        particle_inertia=None, seed=0,
+        cameras=[{"name": "main", "position": [0.5, 0.6, 2.5], "look_at": [0.5, 0.3, 0.5],
+                  "up": [0.0, 1.0, 0.0], "fov_deg": 45.0}])
+    manifest["kind"] = kind
     if kind == "foam":
-        del manifest["particle_mass"]
+        for key in ("particle_mass", "particle_volume", "particle_inertia", "fingerprint", "failures"):
+            del manifest[key]
         manifest["particle_radius"] = FOAM_RADIUS_FRACTION * dx
         manifest["water"] = {"path": "../water", "fingerprint": "synthetic-water-0"}
     return manifest

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx import cache as cache_io
-from foamfx.foam.run import run_foam
-from foamfx.solver.run import simulate
+from foamfx.io import cache as cache_io
+from foamfx.foam.foam_pass import run_foam
+from foamfx.solver.simulate import simulate
 
 from helpers import SCENES
 

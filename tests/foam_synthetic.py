@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from foamfx.camera import Camera
+from foamfx.world.camera import Camera
 from foamfx.foam.context import FoamContext
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 from foamfx.foam.state import FoamParticles
 from foamfx.foam.water import WaterFrame
 

@@ -8,7 +8,7 @@ import numba
 import numpy as np
 import pytest
 
-from foamfx.scene import LoadedScene, Scene, deep_merge, load
+from foamfx.scene.model import LoadedScene, Scene, deep_merge, load
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "houdini_style_scenes"

@@ -8,7 +8,7 @@ import pytest
 
 from helpers import needs_threads
 
-from foamfx.errors import NumericalError, SceneError
+from foamfx.core.errors import NumericalError, SceneError
 from foamfx.kernels import angular as ak
 from foamfx.kernels import angular_grid as ag
 from foamfx.solver.angular import AngularMomentumStage

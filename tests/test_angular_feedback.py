@@ -10,7 +10,7 @@ import pytest
 
 from foamfx.kernels import hashgrid
 from foamfx.kernels.spin_feedback import spin_orbit_exchange, weight_sums
-from foamfx.scene import MIN_INERTIA_FACTOR
+from foamfx.scene.model import MIN_INERTIA_FACTOR
 from foamfx.solver.angular import AngularMomentumStage
 
 DX = 0.02

@@ -12,9 +12,9 @@ import pytest
 
 from helpers import SCENES, run_solver, scene_with
 
-from foamfx.errors import SceneError
-from foamfx.grid import MacGrid
-from foamfx.scene import MIN_INERTIA_FACTOR, Scene
+from foamfx.core.errors import SceneError
+from foamfx.core.grid import MacGrid
+from foamfx.scene.model import MIN_INERTIA_FACTOR, Scene
 from foamfx.solver.angular import AngularMomentumStage
 from foamfx.solver.seeding import cells_in_box, samples_in_cells
 
@@ -166,7 +166,7 @@ def test_schema_defaults_and_floors():
 
 
 def test_scene_file_errors_name_the_key(tmp_path):
-    from foamfx.scene import load
+    from foamfx.scene.model import load
 
     bad = {"inertia = \"sphere\"": "angular.inertia", "inertia_factor = 1e-9": "angular.inertia_factor",
            'source = "apic"\nfeedback = true': "angular.feedback: needs source"}

@@ -1,10 +1,10 @@
-"""foamfx.atomic.BackgroundSync: files appear complete, in order, and errors reach the caller."""
+"""foamfx.io.atomic.BackgroundSync: files appear complete, in order, and errors reach the caller."""
 
 import threading
 
 import pytest
 
-from foamfx.atomic import BackgroundSync
+from foamfx.io.atomic import BackgroundSync
 
 
 def temporaries(folder):

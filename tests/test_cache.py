@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 import foamfx
-from foamfx.cache import WATER_ATTRIBUTES, CacheWriter
-from foamfx.errors import CacheError, NumericalError
+from foamfx.io.cache import WATER_ATTRIBUTES, CacheWriter
+from foamfx.core.errors import CacheError, NumericalError
 
 
 def test_round_trip_equals_what_was_written(water_cache):
     out, written = water_cache
-    cache = foamfx.cache.open(out)
+    cache = foamfx.io.cache.open(out)
     assert cache.frames == sorted(written)
     assert set(cache.attributes) == set(WATER_ATTRIBUTES)
     for f, arrays in written.items():
@@ -23,12 +23,12 @@ def test_round_trip_equals_what_was_written(water_cache):
             assert got.dtype == np.dtype(WATER_ATTRIBUTES[name].dtype)
             np.testing.assert_array_equal(got, array)
     # the folder itself opens too, and iteration is in frame order
-    assert [fr.frame for fr in foamfx.cache.open(out / "water")] == sorted(written)
+    assert [fr.frame for fr in foamfx.io.cache.open(out / "water")] == sorted(written)
 
 
 def test_exported_attributes_are_float32(water_cache):
     out, _ = water_cache
-    frame = foamfx.cache.open(out)[1]
+    frame = foamfx.io.cache.open(out)[1]
     for name in ("position", "velocity", "omega", "angular_momentum", "acceleration"):
         assert frame[name].dtype == np.float32
     assert frame["id"].dtype == np.int64
@@ -46,7 +46,7 @@ def test_damaged_frame_file_names_the_file(water_cache, damage):
     else:
         path.write_bytes(b"")
     with pytest.raises(CacheError) as info:
-        cache = foamfx.cache.open(out)
+        cache = foamfx.io.cache.open(out)
         frame = cache[2]
         for name in frame:
             frame[name]
@@ -61,18 +61,18 @@ def test_pickled_arrays_are_refused_not_executed(tmp_path, water_cache):
     arrays["position"] = np.array([object()] * 3, dtype=object)  # needs pickle to load
     np.savez(path, **arrays)
     with pytest.raises(CacheError, match="frame_000001.npz"):
-        foamfx.cache.open(out)[1]["position"]
+        foamfx.io.cache.open(out)[1]["position"]
 
 
 def test_missing_and_corrupt_manifest(tmp_path, water_cache):
     with pytest.raises(CacheError, match="no such file"):
-        foamfx.cache.open(tmp_path / "nowhere")
+        foamfx.io.cache.open(tmp_path / "nowhere")
     with pytest.raises(CacheError, match="no foamfx cache here"):
-        foamfx.cache.open(tmp_path)
+        foamfx.io.cache.open(tmp_path)
     out, _ = water_cache
     (out / "water" / "manifest.json").write_text("{ half")
     with pytest.raises(CacheError, match="manifest.json: corrupt manifest"):
-        foamfx.cache.open(out)
+        foamfx.io.cache.open(out)
 
 
 def test_writer_refuses_nan_and_wrong_shapes(tmp_path):

@@ -1,4 +1,4 @@
-"""Readers that check (foamfx.cache_schema): every damaged manifest or frame is one line, exit 2, file and field."""
+"""Readers that check (foamfx.io.cache_schema): every damaged manifest or frame is one line, exit 2, file and field."""
 
 import io
 import json
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import foamfx
-from foamfx.cache import CacheError
-from foamfx.cli import main
+from foamfx.io.cache import CacheError
+from foamfx.cli.main import main
 from helpers import assert_one_line
 
 
@@ -112,7 +112,7 @@ def test_a_damaged_frame_names_the_file_and_attribute(water_cache, capsys, damag
     rewrite_frame(path, damage(len(written[2]["id"])))
     assert_one_line(*run_inspect(capsys, out), str(path), needle)
     with pytest.raises(CacheError, match=needle.replace("'", "")):
-        foamfx.cache.open(out)[2]
+        foamfx.io.cache.open(out)[2]
 
 
 def test_a_bare_npy_in_place_of_a_frame(water_cache, capsys):
@@ -125,10 +125,10 @@ def test_a_bare_npy_in_place_of_a_frame(water_cache, capsys):
 def test_valid_caches_still_open_and_read_back(water_cache, foam_cache):
     """The schema accepts what the writer writes, water and foam (the checks above are not just refusals)."""
     out, written = water_cache
-    cache = foamfx.cache.open(out)
+    cache = foamfx.io.cache.open(out)
     for f, arrays in written.items():
         for name, array in arrays.items():
             np.testing.assert_array_equal(cache[f][name], array)
     foam_out, _, foam_written = foam_cache
-    foam = foamfx.cache.open(foam_out, "foam")
+    foam = foamfx.io.cache.open(foam_out, "foam")
     assert foam.frames == sorted(foam_written) and foam[foam.frames[-1]].count == len(foam_written[3]["id"])

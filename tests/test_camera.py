@@ -1,13 +1,13 @@
-"""The shared camera (foamfx/camera.py): rotation vs look_at, focal length, P and Q, keyframes, errors."""
+"""The shared camera (foamfx/world/camera.py): rotation vs look_at, focal length, P and Q, keyframes, errors."""
 
 import math
 
 import numpy as np
 import pytest
 
-from foamfx.camera import Camera, camera_from_dict, select_camera
-from foamfx.errors import FoamfxError
-from foamfx.scene import Scene
+from foamfx.world.camera import Camera, camera_from_dict, select_camera
+from foamfx.core.errors import FoamfxError
+from foamfx.scene.model import Scene
 
 
 def test_rotation_gives_the_same_view_as_the_equivalent_look_at():

@@ -1,6 +1,6 @@
-"""One command line: every ``foamfx`` subcommand follows foamfx/cli_common.py.
+"""One command line: every ``foamfx`` subcommand follows foamfx/cli/common.py.
 
-The convention tests walk ``foamfx.cli.build_parser()``, so a command added
+The convention tests walk ``foamfx.cli.main.build_parser()``, so a command added
 later is checked without editing this file; the behaviour tests run the real
 commands on small synthetic caches (tests/conftest.py).
 """
@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foamfx import cli_common
-from foamfx.cli import build_parser, main
-from foamfx.inspect import attribute_stats
+from foamfx.cli import common as cli_common
+from foamfx.cli.main import build_parser, main
+from foamfx.inspect.report import attribute_stats
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "houdini_style_scenes" / "dam_break.toml"
@@ -258,8 +258,8 @@ def test_inspect_hist_takes_the_last_frame_of_the_range(foam_cache, tmp_path, ca
 
 
 def test_sim_frames_open_end_keeps_the_scenes():
-    from foamfx.errors import SceneError
-    from foamfx.solver.run import load_scene
+    from foamfx.core.errors import SceneError
+    from foamfx.solver.simulate import load_scene
 
     first, last = load_scene(SCENE, "tiny").model.scene.frames
     assert list(load_scene(SCENE, "tiny", (None, first + 2)).model.scene.frames) == [first, first + 2]

@@ -7,9 +7,9 @@ import meshio
 import numpy as np
 import pytest
 
-from foamfx.errors import SceneError
-from foamfx.grid import MacGrid
-from foamfx.solids.colliders import (Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere,
+from foamfx.core.errors import SceneError
+from foamfx.core.grid import MacGrid
+from foamfx.world.colliders import (Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere,
                                      euler_xyz_matrix)
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from pydantic import BaseModel
 
-from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
-from foamfx.scene import Scene
+from foamfx.io.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
+from foamfx.scene.model import Scene
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 KEY_DOCS = ["paper_parameters.md", "attributes.md"]
@@ -121,7 +121,7 @@ def export_dir(tmp_path_factory):
     """Frame 2 of a synthetic water + foam shot exported as USD (with --points) and VDB."""
     from conftest import write_synthetic_cache
 
-    from foamfx.exporters.pipeline import export
+    from exporters.pipeline import export
 
     out = tmp_path_factory.mktemp("docs") / "out"
     written = {"water": write_synthetic_cache(out / "water", "water"),
@@ -143,7 +143,7 @@ def test_attribute_tables_match_the_cache_schema_and_a_real_export(kind, schema,
     from pxr import Usd, UsdGeom
     import pyopenvdb
 
-    from foamfx.exporters.usd import SCHEMA_ATTRIBUTES, primvar_name
+    from exporters.usd import SCHEMA_ATTRIBUTES, primvar_name
 
     out, written = export_dir
     rows = _attribute_rows(kind)
@@ -187,7 +187,7 @@ def test_grid_table_lists_every_exported_grid(export_dir):
 
 def test_scene_format_lists_every_camera_key_near_and_far_included():
     """docs/scene_format.md's [[cameras]] table names exactly the Camera model's keys (near/far among them)."""
-    from foamfx.scene import Camera
+    from foamfx.scene.model import Camera
 
     section = (DOCS / "scene_format.md").read_text().split("## [[cameras]]")[1].split("\n## ")[0]
     (header, rows), = tables(section)

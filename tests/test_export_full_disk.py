@@ -18,10 +18,10 @@ import pyopenvdb as vdb
 import pytest
 
 from conftest import write_synthetic_cache
-from foamfx.exporters.filecheck import vdb_problem
-from foamfx.exporters.layout import vdb_frame_path
-from foamfx.exporters.pipeline import export
-from foamfx.exporters.validate import validate_export
+from exporters.filecheck import vdb_problem
+from exporters.layout import vdb_frame_path
+from exporters.pipeline import export
+from exporters.checks import validate_export
 from helpers import ROOT
 
 FRAMES = (1, 2, 3, 4)
@@ -33,8 +33,8 @@ REPORT = textwrap.dedent("""
     import json, sys
     from pathlib import Path
     import pyopenvdb as vdb
-    from foamfx.cli import main
-    from foamfx.exporters.filecheck import vdb_problem
+    from foamfx.cli.main import main
+    from exporters.filecheck import vdb_problem
     status = main(["export", sys.argv[1], "--vdb", "--quiet"])
     files = {}
     for p in sorted(Path(sys.argv[1], "vdb").iterdir()):

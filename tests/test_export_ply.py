@@ -3,9 +3,9 @@
 import meshio
 import numpy as np
 
-from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
-from foamfx.exporters.pipeline import export
-from foamfx.exporters.layout import points_frame_path
+from foamfx.io.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES
+from exporters.pipeline import export
+from exporters.layout import points_frame_path
 
 
 def _ply_value(data, name, components):
@@ -55,7 +55,7 @@ def test_vtu_holds_every_attribute_with_its_dtype(foam_cache):
 def test_small_ids_stay_integers_in_ply(tmp_path):
     from conftest import write_synthetic_cache
 
-    from foamfx.exporters.ply import ply_columns
+    from exporters.ply import ply_columns
 
     written = write_synthetic_cache(tmp_path / "out" / "foam", "foam", frames=(1,), count=20)
     arrays = dict(written[1])

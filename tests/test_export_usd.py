@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from conftest import make_manifest
 
-from foamfx.cache import Attribute, CacheWriter, FOAM_ATTRIBUTES
-from foamfx.exporters.pipeline import export
-from foamfx.exporters.layout import usd_frame_path, vdb_frame_path
+from foamfx.io.cache import Attribute, CacheWriter, FOAM_ATTRIBUTES
+from exporters.pipeline import export
+from exporters.layout import usd_frame_path, vdb_frame_path
 
 import pxr  # noqa: E402 - a hard dependency: missing is a failure, not a skip
 from pxr import Usd, UsdGeom  # noqa: E402
@@ -244,7 +244,7 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, water_cache):
 
 def test_missing_pyopenvdb_says_how_to_install_and_usd_still_works(water_cache):
     out, _ = water_cache
-    code = ("import sys; sys.modules['pyopenvdb'] = None; from foamfx.cli import main; "
+    code = ("import sys; sys.modules['pyopenvdb'] = None; from foamfx.cli.main import main; "
             "sys.exit(main(sys.argv[1:]))")
     env = dict(os.environ, PYTHONPATH=str(REPO))
     run = subprocess.run([PYTHON, "-c", code, "export", str(out), "--vdb", "--quiet"], capture_output=True,

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from conftest import make_manifest
 
-from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES, CacheWriter
-from foamfx.exporters import raster
-from foamfx.exporters.pipeline import export
-from foamfx.exporters.layout import vdb_frame_path
+from foamfx.io.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES, CacheWriter
+from exporters import raster
+from exporters.pipeline import export
+from exporters.layout import vdb_frame_path
 
 import pyopenvdb as vdb  # noqa: E402 - installed by bootstrap.sh: missing is a failure
 from pxr import Usd, UsdVol  # noqa: E402

@@ -24,9 +24,9 @@ distributed = pytest.importorskip("distributed")
 import pyopenvdb as vdb  # noqa: E402
 from pxr import Sdf, Usd  # noqa: E402
 
-from foamfx.cache import open as open_cache  # noqa: E402
-from foamfx.cli import main as foamfx_main  # noqa: E402
-from foamfx.exporters.layout import usd_frame_path, vdb_frame_path  # noqa: E402
+from foamfx.io.cache import open as open_cache  # noqa: E402
+from foamfx.cli.main import main as foamfx_main  # noqa: E402
+from exporters.layout import usd_frame_path, vdb_frame_path  # noqa: E402
 from foamfx.farm import wedge as wedges  # noqa: E402
 from foamfx.render import output  # noqa: E402
 from foamfx.render.job import read_png  # noqa: E402
@@ -269,7 +269,7 @@ def test_wedge_key_names_are_checked_before_any_pass(shot, tmp_path, capsys):
 
 
 def test_paths_are_checked_on_every_worker(cluster, tmp_path):
-    from foamfx.errors import FoamfxError
+    from foamfx.core.errors import FoamfxError
     from foamfx.farm.client import check_paths, worker_problems
 
     with distributed.Client(cluster, set_as_default=False) as client:

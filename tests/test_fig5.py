@@ -13,10 +13,10 @@ import json
 import numpy as np
 import pytest
 
-from foamfx.scene import MIN_INERTIA_FACTOR
+from foamfx.scene.model import MIN_INERTIA_FACTOR
 from foamfx.solver.flip import FlipSolver
-from foamfx.validate import fig5
-from foamfx.validate.common import scene_from_dict
+from foamfx.experiments import fig5
+from foamfx.experiments.common import scene_from_dict
 
 #: The fast tier's grid: dx = 5 cm, 2.4 cells per sigma. APIC's sub-cell term
 #: (D = f (1 - f) dx^2 following the particle) is then +2 % over 2 s; from

@@ -5,8 +5,8 @@ import json
 import numpy as np
 from PIL import Image
 
-from foamfx.cli import build_parser
-from foamfx.validate import fig9
+from foamfx.cli.main import build_parser
+from foamfx.experiments import fig9
 
 
 def test_angular_momentum_spreads_the_foam_along_the_wave_and_spins_it(tmp_path):

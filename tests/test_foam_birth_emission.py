@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from foamfx.cache import BIRTH_CRITERIA, FOAM_TYPES
-from foamfx.camera import Camera
+from foamfx.io.cache import BIRTH_CRITERIA, FOAM_TYPES
+from foamfx.world.camera import Camera
 from foamfx.foam import emission
 from foamfx.foam.birth import Birth
 from foamfx.foam.context import FoamContext
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 from foamfx.foam.water import WaterFrame
 
 CAM = Camera("c", (0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 40.0, near=0.05, far=50.0)

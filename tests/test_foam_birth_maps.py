@@ -4,7 +4,7 @@ import numba
 import numpy as np
 import pytest
 
-from foamfx.camera import Camera
+from foamfx.world.camera import Camera
 from foamfx.foam import projection
 from foamfx.foam.curvature import curvature_flow
 from foamfx.foam.projection import ProjectiveSpace, depth_maps

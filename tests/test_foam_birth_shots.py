@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
+from foamfx.io import cache as cache_io
 
 from foam_helpers import births_per_frame, foam_pass, shot_water
 from helpers import SCENES

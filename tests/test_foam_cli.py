@@ -12,9 +12,9 @@ import time
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx.cli import main
-from foamfx.foam.run import frame_digest
+from foamfx.io import cache as cache_io
+from foamfx.cli.main import main
+from foamfx.foam.foam_pass import frame_digest
 
 from foam_helpers import births_per_frame, foam_pass, shot_water
 from helpers import ROOT

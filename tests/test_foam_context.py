@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx.camera import select_camera
-from foamfx.errors import CacheError, NumericalError
+from foamfx.io import cache as cache_io
+from foamfx.world.camera import select_camera
+from foamfx.core.errors import CacheError, NumericalError
 from foamfx.foam.context import context_from_water
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 from foamfx.foam.water import WaterFrame
-from foamfx.solver.run import simulate
+from foamfx.solver.simulate import simulate
 from helpers import SCENES
 
 

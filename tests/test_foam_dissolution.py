@@ -6,7 +6,7 @@ from pydantic import ValidationError
 
 from foam_synthetic import FPS, context, foam_at, frame, water_block
 from foamfx.foam import dissolution, motion
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 
 DT = 1.0 / FPS
 

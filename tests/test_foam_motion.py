@@ -7,11 +7,11 @@ import pytest
 from pydantic import ValidationError
 
 from foam_synthetic import ALL_WAVE, FPS, context, foam_at, frame, water_block
-from foamfx.errors import CacheError, SceneError
+from foamfx.core.errors import CacheError, SceneError
 from helpers import needs_threads
-from foamfx.foam import motion, transfer, types
-from foamfx.foam.advection import WaterBetween, match_ids
-from foamfx.foam.params import FoamSection
+from foamfx.foam import motion, spin_transfer as transfer, types
+from foamfx.foam.water_field import WaterBetween, match_ids
+from foamfx.scene.foam import FoamSection
 
 SPRAY, SURFACE, WAVE, BUBBLE = 0, 1, 2, 3
 
@@ -336,8 +336,8 @@ def test_surface_foam_stays_on_a_still_surface_and_falling_spray_lands_on_it():
 
 
 def test_foam_never_enters_a_collider_nor_leaves_the_domain():
-    from foamfx.grid import MacGrid
-    from foamfx.solids.colliders import Box, Collider, ColliderSet
+    from foamfx.core.grid import MacGrid
+    from foamfx.world.colliders import Box, Collider, ColliderSet
 
     dx = 0.05
     grid = MacGrid((20, 20, 20), dx, (0.0, 0.0, 0.0))
@@ -388,7 +388,7 @@ def test_impossible_motion_settings_are_rejected(motion_settings, field):
 
 
 def test_a_scene_file_with_a_bad_alpha_names_the_field(tmp_path):
-    from foamfx.scene import load
+    from foamfx.scene.model import load
 
     scene = tmp_path / "s.toml"
     scene.write_text('[scene]\nname = "s"\n[foam.motion]\nalpha = 1000.0\n')

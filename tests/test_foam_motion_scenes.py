@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from foam_synthetic import FPS, context, foam_at, frame, water_block
-from foamfx import cache
-from foamfx.camera import select_camera
-from foamfx.foam import diagnostics, dissolution, motion, transfer, types
+from foamfx.io import cache
+from foamfx.world.camera import select_camera
+from foamfx.foam import diagnostics, dissolution, motion, spin_transfer as transfer, types
 from foamfx.foam.context import context_from_water
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 from foamfx.foam.water import WaterFrame
 from foamfx.kernels import hashgrid
 from helpers import SCENES, TEST_SCENES
@@ -20,7 +20,7 @@ OBSERVED_BOUND = 3.0
 
 @pytest.fixture(scope="module")
 def water_caches(tmp_path_factory):
-    from foamfx.solver.run import simulate
+    from foamfx.solver.simulate import simulate
 
     root = tmp_path_factory.mktemp("water")
     simulate(SCENES / "dam_break.toml", root / "dam", preset="tiny", frames=(1, 16), quiet=True)

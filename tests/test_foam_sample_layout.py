@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from foam_synthetic import context, frame, water_block
-from foamfx.foam import motion, transfer, types
-from foamfx.foam.advection import WaterBetween
+from foamfx.foam import motion, spin_transfer as transfer, types
+from foamfx.foam.water_field import WaterBetween
 from foamfx.kernels import hashgrid
 
 FIELDS = ("u", "foam_type", "frac", "grad", "local_speed", "omega", "omega_pf")
@@ -137,7 +137,7 @@ def _seen(field, q, radius):
 @pytest.mark.parametrize("dilate", [False, True])
 def test_a_field_near_points_holds_every_row_they_can_see_in_the_same_order(monkeypatch, dilate):
     if dilate:  # the many-points path: blocks around the occupied blocks instead of a box per point
-        from foamfx.foam import advection
+        from foamfx.foam import water_field as advection
         monkeypatch.setattr(advection, "MARK_BOXES_LIMIT", 0)
     prev, nxt = _merged_frames()
     ctx = context(0.05, lower=(-1, -1, -1), upper=(2, 2, 2))

@@ -2,7 +2,7 @@
 
 The water cache's ``acceleration`` is |v(t_f) - v(t_f-1)| / frame dt (paper §3.1.1), measured
 after every stage of every substep, so still water reads still and water stopped by a wall or
-a pool reads loud. The still-water bound is foamfx.cache.STILL_WATER_ACCELERATION.
+a pool reads loud. The still-water bound is foamfx.io.cache.STILL_WATER_ACCELERATION.
 """
 
 import numpy as np
@@ -10,9 +10,9 @@ import pytest
 
 from helpers import SCENES, TEST_SCENES, scene_with
 
-from foamfx.cache import STILL_WATER_ACCELERATION
+from foamfx.io.cache import STILL_WATER_ACCELERATION
 from foamfx.solver.flip import FlipSolver
-from foamfx.validate.common import scene_from_dict
+from foamfx.experiments.common import scene_from_dict
 
 G = 9.81
 LOUD = 100.0 * STILL_WATER_ACCELERATION

@@ -4,10 +4,10 @@ Hypothesis mutates a tiny valid scene (a value replaced by a wrong type,
 NaN/Inf, a huge or negative number, a nested table; a key deleted or added;
 the same inside a preset) and corrupts a tiny valid cache (manifest keys
 removed or retyped, frame files truncated or swapped for a bare .npy), and
-runs ``foamfx.cli.main`` in this process. Every example must end with exit
+runs ``foamfx.cli.main.main`` in this process. Every example must end with exit
 status 0, 2 or 3; a failure must print exactly one error line (warnings may
 come before it) and no traceback; no temporary file (``.NAME.PID.tmp.EXT``,
-foamfx.atomic) may be left, and every frame file a successful run leaves
+foamfx.io.atomic) may be left, and every frame file a successful run leaves
 must read back. An exception escaping ``main`` is a bug and fails the test
 with Hypothesis' smallest example.
 
@@ -30,8 +30,8 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from foamfx import cache
-from foamfx.cli import main
+from foamfx.io import cache
+from foamfx.cli.main import main
 
 pytestmark = pytest.mark.fuzz
 
@@ -178,12 +178,12 @@ def mutate(scene, path, how, value):
 
 
 def leftovers(folder):
-    """Temporary files (foamfx.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
+    """Temporary files (foamfx.io.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
     return [p for p in Path(folder).rglob("*") if p.name.startswith(".") and ".tmp" in p.name]
 
 
 def run_main(capsys, args):
-    """(status, stderr lines) of foamfx.cli.main; an exception other than argparse's exit propagates."""
+    """(status, stderr lines) of foamfx.cli.main.main; an exception other than argparse's exit propagates."""
     try:
         status = main([str(a) for a in args])
     except SystemExit as e:  # argparse usage errors exit 2 through SystemExit

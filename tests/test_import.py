@@ -12,11 +12,11 @@ import meshio
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx.cli import main
-from foamfx.importer import run as import_run
+from foamfx.io import cache as cache_io
+from foamfx.cli.main import main
+from foamfx.importer import convert as import_run
 from foamfx.importer.readers import Z_UP_TO_Y_UP
-from foamfx.solver.run import simulate
+from foamfx.solver.simulate import simulate
 
 from helpers import SCENES
 
@@ -289,7 +289,7 @@ def test_usd_mesh_and_mesh_file_colliders_keep_foam_out(tmp_path, capsys):
     from pxr import Usd, UsdGeom
 
     from foamfx.foam.context import water_grid, water_scene
-    from foamfx.solids.geometry import build_colliders
+    from foamfx.world.geometry import build_colliders
 
     xs, vs = falling_block_cm(frames=2)
     src = author_points_stage(tmp_path / "fall.usda", xs, vs, [np.arange(216)] * 2, meters_per_unit=0.01, up="Z")

@@ -1,4 +1,4 @@
-"""`foamfx inspect` and foamfx.inspect: statistics against numpy, USD/VDB read-back, errors, TD examples."""
+"""`foamfx inspect` and foamfx.inspect.report: statistics against numpy, USD/VDB read-back, errors, TD examples."""
 
 import json
 import shutil
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from foamfx.cache import FOAM_TYPES, META_KEY
-from foamfx.cli import main as foamfx_main
-from foamfx.errors import FoamfxError
-from foamfx.inspect import attribute_stats, histogram, inspect_cache, inspect_path, inspect_usd, inspect_vdb
+from foamfx.io.cache import FOAM_TYPES, META_KEY
+from foamfx.cli.main import main as foamfx_main
+from foamfx.core.errors import FoamfxError
+from foamfx.inspect.report import attribute_stats, histogram, inspect_cache, inspect_path, inspect_usd, inspect_vdb
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "docs" / "examples"
@@ -107,7 +107,7 @@ def test_foam_report_equals_numpy_per_type_opacity_and_births(foam_cache):
 
 
 def test_inspect_usd_foam_prim_counts_by_type(foam_cache):
-    from foamfx.exporters import export
+    from exporters import export
 
     out, _, foam = foam_cache
     export(out, usd=True, vdb=False, frames="2")

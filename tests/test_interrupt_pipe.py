@@ -1,4 +1,4 @@
-"""A closed pipe and Ctrl-C end a command quietly (foamfx.interrupt, foamfx.cli.main)."""
+"""A closed pipe and Ctrl-C end a command quietly (foamfx.core.interrupt, foamfx.cli.main.main)."""
 
 import subprocess
 import sys
@@ -27,7 +27,7 @@ def test_inspect_output_is_whole_when_read(foam_cache):
 
 SCRIPT = textwrap.dedent("""
     import signal, sys, time
-    from foamfx import interrupt
+    from foamfx.core import interrupt
 
     signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, whatever the test runner left
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from foamfx.grid import AIR, FLUID, SOLID, MacGrid
+from foamfx.core.grid import AIR, FLUID, SOLID, MacGrid
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
 from foamfx.kernels.levelset import (PHI_FAR, bin_particles, classify_cells, mark_occupied_cells,
                                      particle_levelset, particle_levelset_sorted)

@@ -1,4 +1,4 @@
-"""One lock per output folder (foamfx.lock): concurrent runs into one folder, and start-up cleanup."""
+"""One lock per output folder (foamfx.io.lock): concurrent runs into one folder, and start-up cleanup."""
 
 import os
 import signal
@@ -8,9 +8,9 @@ import time
 
 import pytest
 
-from foamfx import lock
-from foamfx.atomic import remove_stale_temporaries
-from foamfx.errors import FoamfxError
+from foamfx.io import lock
+from foamfx.io.atomic import remove_stale_temporaries
+from foamfx.core.errors import FoamfxError
 from helpers import ROOT, SCENES, foamfx_cli
 from test_sim_cli import assert_one_line_error, assert_same_arrays, read_all
 

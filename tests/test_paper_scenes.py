@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from foamfx import cache as cache_io
-from foamfx.cli import main
-from foamfx.scene import load
+from foamfx.io import cache as cache_io
+from foamfx.cli.main import main
+from foamfx.scene.model import load
 from helpers import SCENES, foamfx_cli
 
 SCENE_FILES = sorted(SCENES.glob("*.toml"))
@@ -167,7 +167,7 @@ def _eq17(section, x0, t):
 
 
 def test_the_wave_scene_writes_eq17_water_that_fig9_uses(tmp_path, capsys):
-    from foamfx.validate import fig9
+    from foamfx.experiments import fig9
 
     path = SCENES / "fig9_wave.toml"
     section = load(path).model.prescribed
@@ -243,7 +243,7 @@ def test_a_bad_prescribed_section_is_one_line_naming_it(tmp_path, edit, key):
 
 
 def test_fig6_validation_runs_the_scene_file():
-    from foamfx.validate import fig6
+    from foamfx.experiments import fig6
 
     raw = load(fig6.SCENE_FILE).raw
     assert fig6.scene("torque") == raw  # the file is the experiment (torque is its source)

@@ -12,9 +12,10 @@ import time
 
 import pytest
 
-from foamfx import cache, preflight
-from foamfx.cli import main
-from foamfx.scene import load
+from foamfx.io import cache
+from foamfx.solver import preflight
+from foamfx.cli.main import main
+from foamfx.scene.model import load
 
 SCENE = """\
 [scene]

@@ -6,8 +6,8 @@ import pytest
 
 from helpers import needs_threads
 
-from foamfx.errors import NumericalError
-from foamfx.grid import AIR, FLUID, SOLID, MacGrid
+from foamfx.core.errors import NumericalError
+from foamfx.core.grid import AIR, FLUID, SOLID, MacGrid
 from foamfx.solver.pressure import PressureSolver
 
 PRECONDITIONERS = ["mic0", "jacobi"]

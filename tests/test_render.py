@@ -10,10 +10,10 @@ import pytest
 from PIL import Image
 
 from conftest import make_manifest, write_synthetic_cache
-from foamfx.cache import FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter, open_shot
-from foamfx.cli import main as foamfx_main
+from foamfx.io.cache import FOAM_TYPES, WATER_ATTRIBUTES, CacheWriter, open_shot
+from foamfx.cli.main import main as foamfx_main
 from foamfx.render import colormap, output, render
-from foamfx.camera import Camera, auto_camera, select_camera
+from foamfx.world.camera import Camera, auto_camera, select_camera
 from foamfx.render.render import Layer, RenderOptions, splat_layers
 
 W, H = 21, 15                     # odd sizes: the image centre is a pixel centre

@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx.cli import main
-from foamfx.exporters.validate import validate_export
-from foamfx.solver.run import fingerprint, load_scene
+from foamfx.io import cache as cache_io
+from foamfx.cli.main import main
+from exporters.checks import validate_export
+from foamfx.solver.manifest import fingerprint
+from foamfx.solver.simulate import load_scene
 
 import pyopenvdb as vdb  # noqa: E402 - installed by bootstrap.sh: missing is a failure
 from pxr import Sdf, Usd  # noqa: E402

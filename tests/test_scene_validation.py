@@ -2,7 +2,7 @@
 
 One test per cause of the issue's "Tracebacks", "Exit 0 on bad input" and
 "Messages without file and key" lists, run through the real command line in
-this process (``foamfx.cli.main``). The cases that fail before the solver
+this process (``foamfx.cli.main.main``). The cases that fail before the solver
 starts cost milliseconds; the few that need seeding run a 8-cell scene.
 """
 
@@ -13,8 +13,8 @@ import sys
 import numpy as np
 import pytest
 
-from foamfx import cache
-from foamfx.cli import main
+from foamfx.io import cache
+from foamfx.cli.main import main
 from helpers import ROOT
 
 BASE = """\
@@ -193,8 +193,8 @@ def test_geometry_messages_name_the_dotted_key(tmp_path, capsys, old, new, key):
 
 
 def test_solver_geometry_objects_name_the_key_they_are_given():
-    from foamfx.errors import SceneError
-    from foamfx.solids.colliders import Box, Cylinder, Motion
+    from foamfx.core.errors import SceneError
+    from foamfx.world.colliders import Box, Cylinder, Motion
 
     with pytest.raises(SceneError, match=r"^fluids\.0\.volume\.size: must be positive"):
         Box([0, 0, 0], [1, 0, 1], key="fluids.0.volume")
@@ -264,8 +264,8 @@ def test_speeds_far_beyond_cfl_reach_warn(tmp_path, capsys):
     assert code == 0, lines
     assert len(lines) == 1 and "warning" in lines[0] and "scene.fps" in lines[0] and str(scene) in lines[0]
     # an ordinary scene does not warn
-    from foamfx.preflight import speed_warnings
-    from foamfx.scene import load
+    from foamfx.solver.preflight import speed_warnings
+    from foamfx.scene.model import load
 
     assert speed_warnings(load(write(tmp_path, BASE, "ok.toml"))) == []
     for shipped in sorted((ROOT / "houdini_style_scenes").glob("*.toml")):
@@ -275,7 +275,7 @@ def test_speeds_far_beyond_cfl_reach_warn(tmp_path, capsys):
 
 
 def test_every_shipped_scene_passes_the_door():
-    from foamfx.scene import load
+    from foamfx.scene.model import load
 
     scenes = sorted((ROOT / "houdini_style_scenes").glob("*.toml")) + sorted((ROOT / "tests" / "scenes").glob("*.toml"))
     assert len(scenes) >= 8

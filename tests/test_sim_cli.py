@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import foamfx
-from foamfx.solver import checkpoint
+from foamfx.solver import water_checkpoint as checkpoint
 from helpers import ROOT, SCENES, foamfx_cli, needs_threads
 
 DAM = SCENES / "dam_break.toml"
@@ -70,7 +70,7 @@ def test_missing_scene_file_and_unknown_preset(tmp_path):
 def test_sim_writes_a_complete_cache(tmp_path):
     result = foamfx_cli("sim", DAM, "--preset", "tiny", "--out", tmp_path, "--quiet")
     assert result.returncode == 0, result.stderr
-    cache = foamfx.cache.open(tmp_path)
+    cache = foamfx.io.cache.open(tmp_path)
     m = cache.manifest
     assert cache.frames == list(range(1, 8))
     assert m["fps"] == 30.0 and m["dx"] == pytest.approx(1 / 16) and m["frame_end"] == 7
@@ -95,7 +95,7 @@ def test_sim_writes_a_complete_cache(tmp_path):
 
 
 def read_all(out):
-    cache = foamfx.cache.open(out)
+    cache = foamfx.io.cache.open(out)
     return {f: {k: np.array(v) for k, v in cache[f].items()} for f in cache.frames}
 
 
@@ -123,12 +123,12 @@ def test_killed_between_checkpoints_resumes_to_the_same_cache(tmp_path):
         time.sleep(0.002)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    partial = foamfx.cache.open(killed).frames
+    partial = foamfx.io.cache.open(killed).frames
     saved = checkpoint.available(killed / "water")
     assert partial and partial[-1] < 16, "the run finished before it could be killed"
     assert saved == [7] and partial[-1] >= 9, (saved, partial)  # frames on disk past the last checkpoint
     for f in partial:  # every frame on disk is whole
-        frame = foamfx.cache.open(killed)[f]
+        frame = foamfx.io.cache.open(killed)[f]
         assert all(frame[k].shape[0] == frame.count for k in frame)
     result = foamfx_cli("sim", *RESUME_ARGS, "--out", killed)
     assert result.returncode == 0, result.stderr

@@ -42,7 +42,7 @@ def warnings(stderr):
 
 
 def read_arrays(out):
-    cache = foamfx.cache.open(out)
+    cache = foamfx.io.cache.open(out)
     return {f: {k: np.array(v) for k, v in cache[f].items()} for f in cache.frames}
 
 
@@ -55,7 +55,7 @@ def test_unconverged_pressure_is_warned_recorded_and_strict(tmp_path):
     for frame, line in zip((2, 3), lines):
         assert f"frame {frame}: pressure solve stopped at max_iterations = 1" in line
         assert "max_substeps" not in line
-    cache = foamfx.cache.open(tmp_path / "lax")
+    cache = foamfx.io.cache.open(tmp_path / "lax")
     total = 0
     for frame in (2, 3):
         meta = cache[frame].meta
@@ -80,7 +80,7 @@ def test_unconverged_pressure_is_warned_recorded_and_strict(tmp_path):
     assert len(warnings(strict.stderr)) == 1
     error = strict.stderr.strip().splitlines()[-1]
     assert error.startswith("foamfx: error: ") and "frame_000002.npz: --strict: frame 2: pressure" in error
-    assert foamfx.cache.open(tmp_path / "strict").frames == [1, 2]  # stopped after writing frame 2
+    assert foamfx.io.cache.open(tmp_path / "strict").frames == [1, 2]  # stopped after writing frame 2
     # the stop is a clean one: resuming without --strict gives the uninterrupted cache
     assert foamfx_cli("sim", scene, "--out", tmp_path / "strict", "--quiet").returncode == 0
     lax, resumed = read_arrays(tmp_path / "lax"), read_arrays(tmp_path / "strict")
@@ -88,7 +88,7 @@ def test_unconverged_pressure_is_warned_recorded_and_strict(tmp_path):
     for f in lax:
         for k in lax[f]:
             np.testing.assert_array_equal(lax[f][k], resumed[f][k], err_msg=f"frame {f} {k}")
-    assert foamfx.cache.open(tmp_path / "strict").manifest["failures"] == cache.manifest["failures"]
+    assert foamfx.io.cache.open(tmp_path / "strict").manifest["failures"] == cache.manifest["failures"]
 
 
 def test_capped_substeps_are_warned_recorded_and_strict(tmp_path):
@@ -98,7 +98,7 @@ def test_capped_substeps_are_warned_recorded_and_strict(tmp_path):
     lines = warnings(result.stderr)
     assert len(lines) == 2
     assert all("but max_substeps = 1" in line and "pressure" not in line for line in lines)
-    cache = foamfx.cache.open(tmp_path / "lax")
+    cache = foamfx.io.cache.open(tmp_path / "lax")
     dx, frame_dt = 1.0 / 16.0, 1.0 / 30.0
     for frame in (2, 3):
         meta = cache[frame].meta
@@ -121,7 +121,7 @@ def test_capped_substeps_are_warned_recorded_and_strict(tmp_path):
     strict = foamfx_cli("sim", scene, "--out", tmp_path / "strict", "--strict")
     assert strict.returncode == 3, strict.stderr
     assert "--strict: frame 2: needs" in strict.stderr.strip().splitlines()[-1]
-    assert foamfx.cache.open(tmp_path / "strict").frames == [1, 2]
+    assert foamfx.io.cache.open(tmp_path / "strict").frames == [1, 2]
 
 
 def test_a_healthy_run_records_no_failures(tmp_path):
@@ -130,7 +130,7 @@ def test_a_healthy_run_records_no_failures(tmp_path):
     result = foamfx_cli("sim", scene, "--out", tmp_path, "--quiet", "--strict")
     assert result.returncode == 0, result.stderr
     assert not warnings(result.stderr)
-    cache = foamfx.cache.open(tmp_path)
+    cache = foamfx.io.cache.open(tmp_path)
     for frame in (2, 3):
         meta = cache[frame].meta
         assert meta["substeps"] == meta["substeps_needed"] >= 3

@@ -3,7 +3,7 @@
 import numpy as np
 
 from foamfx.solver.flip import FlipSolver
-from foamfx.validate.common import scene_from_dict
+from foamfx.experiments.common import scene_from_dict
 from helpers import SCENES, angular_momentum_about
 
 

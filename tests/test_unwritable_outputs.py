@@ -6,8 +6,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from foamfx.checkpoints import path_for
-from foamfx.cli import main
+from foamfx.io.checkpoints import path_for
+from foamfx.cli.main import main
 from helpers import SCENES, assert_one_line
 
 DAM = SCENES / "dam_break.toml"

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foamfx.errors import FoamfxError
-from foamfx.exporters.pipeline import export
-from foamfx.exporters.layout import usd_frame_path, vdb_frame_path
-from foamfx.exporters.validate import validate_export
+from foamfx.core.errors import FoamfxError
+from exporters.pipeline import export
+from exporters.layout import usd_frame_path, vdb_frame_path
+from exporters.checks import validate_export
 
 from pxr import Sdf, Usd, UsdValidation, Vt  # noqa: E402
 

@@ -6,7 +6,7 @@ import pytest
 from helpers import SCENES, scene_with
 from volume_measures import block_volume, pool_depth, surface_crossings, levelset, surface_offset
 
-from foamfx.grid import FLUID
+from foamfx.core.grid import FLUID
 from foamfx.solver.flip import FlipSolver
 
 VOLUME = 0.25  # m^3: the dam break's 0.5 x 0.5 x 1 m column, settling 0.25 m deep over the 1 m^2 floor

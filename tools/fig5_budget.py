@@ -28,11 +28,11 @@ import time
 
 import numpy as np
 
-from foamfx._jit import njit
-from foamfx.kernels import transfer
+from foamfx.core.jit import njit
+from foamfx.kernels import apic as transfer
 from foamfx.solver import flip as flipmod
-from foamfx.validate import fig5
-from foamfx.validate.common import affine_angular_momentum, scene_from_dict
+from foamfx.experiments import fig5
+from foamfx.experiments.common import affine_angular_momentum, scene_from_dict
 
 STAGES = ("transfer", "pressure", "extrap", "exchange", "torque", "advect")
 

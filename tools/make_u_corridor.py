@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import write_text
+from foamfx.io.atomic import write_text
 
 CHANNEL_WIDTH = 0.5     # m, inside, wall to wall
 WALL = 0.05             # m, wall thickness

@@ -16,8 +16,8 @@ import sys
 
 import numpy as np
 
-import foamfx.cache
-from foamfx.errors import FoamfxError
+import foamfx.io.cache
+from foamfx.core.errors import FoamfxError
 
 
 def check_frame(frame, max_omega):
@@ -55,7 +55,7 @@ def main(argv=None):
     parser.add_argument("--max-omega", type=float, help="fail if any |omega| exceeds this (rad/s)")
     args = parser.parse_args(argv)
     try:
-        cache = foamfx.cache.open(args.cache)
+        cache = foamfx.io.cache.open(args.cache)
         frames = cache.frames
         print(f"{cache.folder}: {len(frames)} frames")
         print(f"{'frame':>6}  {'max|omega|':>10}  {'id':>14}  {'at (m)':>24}  {'top 1% centre':>24}  spread")

@@ -3,7 +3,7 @@
     python docs/examples/compare_frames.py OUT                 # first and last frame
     python docs/examples/compare_frames.py OUT 10 11 --max-dv 20
 
-Ids are persistent (foamfx.cache), so the same id in two frames is the same
+Ids are persistent (foamfx.io.cache), so the same id in two frames is the same
 particle. Prints how many particles survived, were born or removed, and the
 distribution of |v(B) - v(A)| (m/s), with the particle that changed most.
 
@@ -16,8 +16,8 @@ import sys
 
 import numpy as np
 
-import foamfx.cache
-from foamfx.errors import FoamfxError
+import foamfx.io.cache
+from foamfx.core.errors import FoamfxError
 
 
 def match_ids(ids_a, ids_b):
@@ -34,7 +34,7 @@ def main(argv=None):
     parser.add_argument("--max-dv", type=float, help="fail if any |dv| exceeds this (m/s)")
     args = parser.parse_args(argv)
     try:
-        cache = foamfx.cache.open(args.cache)
+        cache = foamfx.io.cache.open(args.cache)
         frames = cache.frames
         if not frames:
             raise FoamfxError(f"{cache.folder}: no frames")

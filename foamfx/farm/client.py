@@ -17,7 +17,7 @@ import logging
 import os
 from pathlib import Path
 
-from foamfx.errors import FoamfxError
+from foamfx.core.errors import FoamfxError
 
 #: Seconds to wait for a scheduler to answer before giving up (an unreachable address fails fast).
 CONNECT_TIMEOUT_S = 5

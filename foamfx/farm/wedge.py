@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open, remove_stale_temporaries, write_text
-from foamfx.errors import SceneError
+from foamfx.io.atomic import atomic_open, remove_stale_temporaries, write_text
+from foamfx.core.errors import SceneError
 
 SHEET_NAME = "comparison_sheet.png"
 VIDEO_NAME = "comparison.mp4"
@@ -94,7 +94,7 @@ def resolve_key(key, where):
     ``foam.alpha`` -> ``foam.motion.alpha`` (the only ``alpha``); an unknown
     or ambiguous name is a SceneError listing the candidates.
     """
-    from foamfx.foam.params import FoamSection
+    from foamfx.scene.foam import FoamSection
 
     parts = key.split(".")
     if parts[0] != "foam" or len(parts) < 2:
@@ -180,7 +180,7 @@ def plan_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=
 
 def run_wedge_foam(wedge, force=False):
     """Run (or resume) the foam pass of ``wedge``; returns the manifest's diagnostics table."""
-    from foamfx.foam.run import run_foam
+    from foamfx.foam.foam_pass import run_foam
 
     summary = run_foam(wedge.scene, wedge.water, wedge.out, preset=wedge.preset, sets=wedge.sets(),
                        frames=wedge.frames, force=force, quiet=True)
@@ -271,8 +271,8 @@ def run_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=(
     camera, color_by, ...). With ``client`` the passes run as Dask tasks, then
     every frame of every wedge renders as a task.
     """
-    from foamfx.errors import FoamfxError
-    from foamfx.frames import parse_frames
+    from foamfx.core.errors import FoamfxError
+    from foamfx.core.frames import parse_frames
     from foamfx.render import job
 
     span = frames if isinstance(frames, tuple) or frames is None else parse_frames(frames)
@@ -285,10 +285,9 @@ def run_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=(
         for w in tqdm(wedges, desc="foam", unit="wedge", file=sys.stderr, disable=quiet):
             run_wedge_foam(w, force)
     else:
-        from foamfx.farm import tasks
-        from foamfx.farm.run import run_stage
+        from foamfx.farm.stage import run_stage
 
-        run_stage(client, "foam", tasks.foam_wedge, [(w, force) for w in wedges], names, quiet=quiet)
+        run_stage(client, "foam", run_wedge_foam, [(w, force) for w in wedges], names, quiet=quiet)
 
     # each wedge's own PNGs and contact sheet; the one MP4 is the comparison grid
     plans = [job.plan_render(w.out, w.render_dir, frames=span, video=False, **render_options) for w in wedges]
@@ -300,7 +299,7 @@ def run_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=(
         for p, f in tqdm(todo, desc="render", unit="frame", file=sys.stderr, disable=quiet):
             job.render_frame(p, f)
     else:
-        run_stage(client, "render", tasks.render_frame, todo,
+        run_stage(client, "render", job.render_frame, todo,
                   [f"wedge {which[id(p)].name} frame {f}" for p, f in todo], quiet=quiet)
         for p in plans:
             remove_stale_temporaries(p.out)  # left by writers on workers that were lost

@@ -1,7 +1,7 @@
 """The foam pass: foam born, moved and dissolved over a finished water cache.
 
 It reads only what the water cache holds (per frame, by persistent id) and
-never imports :mod:`foamfx.solver`. ``foamfx foam`` (:mod:`foamfx.foam.run`)
+never imports :mod:`foamfx.solver`. ``foamfx foam`` (:mod:`foamfx.foam.foam_pass`)
 runs, per frame f::
 
     motion        advect the living foam from frame f-1 to f (water interpolated
@@ -15,9 +15,9 @@ runs, per frame f::
                   (checkpoint.py); with --maps the maps as PNG/.npy (maps.py)
 
 Motion and dissolution are ``(foam, water_prev, water, ctx, rng) -> stats``
-stages listed by :func:`foamfx.foam.run.default_stages`; the first frame of a
+stages listed by :func:`foamfx.foam.foam_pass.default_stages`; the first frame of a
 pass gets births only. Settings are the scene's ``[foam]`` section
-(:mod:`foamfx.foam.params`, :mod:`foamfx.foam.settings` for ``--set``);
+(:mod:`foamfx.scene.model.foam`, :mod:`foamfx.foam.settings` for ``--set``);
 :mod:`foamfx.foam.auto` picks gamma and beta from the shot itself. See
 docs/foam.md.
 """

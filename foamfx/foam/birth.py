@@ -21,7 +21,7 @@ from typing import Optional
 
 import numpy as np
 
-from foamfx.errors import FoamfxError
+from foamfx.core.errors import FoamfxError
 from foamfx.foam import curvature, emission, projection, regions
 from foamfx.foam.projection import ProjectiveSpace
 from foamfx.foam.state import FoamParticles

@@ -15,10 +15,10 @@ from typing import Optional
 import numpy as np
 from pydantic import ValidationError
 
-from foamfx.errors import CacheError
-from foamfx.fields import ForceField
-from foamfx.foam.params import FoamSection
-from foamfx.grid import MacGrid
+from foamfx.core.errors import CacheError
+from foamfx.world.fields import ForceField
+from foamfx.scene.foam import FoamSection
+from foamfx.core.grid import MacGrid
 
 
 @dataclass
@@ -26,7 +26,7 @@ class FoamContext:
     """Shared, read-only inputs of every foam stage.
 
     params : FoamSection            the scene's ``[foam]`` settings
-    camera : foamfx.camera.Camera   the camera whose image plane is the projective space
+    camera : foamfx.world.camera.Camera   the camera whose image plane is the projective space
     width, height : int             image size in pixels (= nodes * spacing)
     fps : float                     frames per second of the water cache
     dx : float, m                   water grid spacing
@@ -37,7 +37,7 @@ class FoamContext:
     gravity : (3,) float64, m/s^2   gravity plus uniform force fields
     lower, upper : (3,) float64, m  the domain box (walls)
     dim : int                       2 or 3
-    colliders : ColliderSet or None the scene's solids (foamfx.solids)
+    colliders : ColliderSet or None the scene's solids (foamfx.world)
     scratch : dict                  buffers the motion stage writes again every frame (hundreds
                                     of MB at 2.5 M water: fresh memory each frame costs its page
                                     faults); no setting, not compared
@@ -80,8 +80,8 @@ def water_grid(manifest, where):
 
 
 def water_scene(manifest, where):
-    """The water's scene model (``foamfx.scene.Scene``) re-validated from its manifest."""
-    from foamfx.scene import LoadedScene, Scene
+    """The water's scene model (``foamfx.scene.model.Scene``) re-validated from its manifest."""
+    from foamfx.scene.model import LoadedScene, Scene
 
     try:
         model = Scene.model_validate(manifest["parameters"])
@@ -96,9 +96,9 @@ def water_scene(manifest, where):
 
 
 def context_from_water(water, params, camera, with_colliders=True):
-    """A :class:`FoamContext` for ``water`` (a :class:`foamfx.cache.Cache`) and ``params``.
+    """A :class:`FoamContext` for ``water`` (a :class:`foamfx.io.cache.Cache`) and ``params``.
 
-    ``camera`` is a :class:`foamfx.camera.Camera`; the image is
+    ``camera`` is a :class:`foamfx.world.camera.Camera`; the image is
     ``params.nodes * params.spacing`` pixels.
     """
     where = str(water.folder / "manifest.json")
@@ -107,7 +107,7 @@ def context_from_water(water, params, camera, with_colliders=True):
     scene = water_scene(m, where)
     colliders = None
     if with_colliders and scene.model.colliders:
-        from foamfx.solids.geometry import build_colliders
+        from foamfx.world.geometry import build_colliders
 
         colliders = build_colliders(scene, grid)
     planar = grid.is_2d

@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit_inline, njit_parallel, prange
 
 
 @njit_inline

@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 
-from foamfx.foam import transfer, types
-from foamfx.foam.advection import WaterBetween
+from foamfx.foam import spin_transfer as transfer, types
+from foamfx.foam.water_field import WaterBetween
 from foamfx.foam.dissolution import screen_positions
 from foamfx.foam.motion import LAST_FIELD, RATIO_FLOOR, foam_inertia, kernel_support, sample_over
 from foamfx.kernels import foam_nearest, hashgrid

@@ -20,8 +20,8 @@ Once per frame, after :func:`foamfx.foam.motion.advance`, :func:`dissolve`
 
 import numpy as np
 
-from foamfx.cache import FOAM_TYPES
-from foamfx.errors import NumericalError
+from foamfx.io.cache import FOAM_TYPES
+from foamfx.core.errors import NumericalError
 from foamfx.kernels import foam_dissolve
 
 

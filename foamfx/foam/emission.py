@@ -23,7 +23,7 @@ takes the water's omega the same way, and lives ``lifespan_min + Phi U
 
 import numpy as np
 
-from foamfx.cache import BIRTH_CRITERIA, FOAM_TYPES
+from foamfx.io.cache import BIRTH_CRITERIA, FOAM_TYPES
 from foamfx.foam.state import FoamParticles
 
 

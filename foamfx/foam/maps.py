@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.atomic import atomic_open
+from foamfx.io.atomic import atomic_open
 from foamfx.render.colormap import blue_green_red
 from foamfx.render.output import to_uint8, write_png
 

@@ -6,7 +6,7 @@ substeps. Each substep, at frame fraction s_k = k / n:
 1. ``sample``: one fused foam-water pass at the substep's start: base
    velocity, neighbour fraction, type, Eq. (15) (:mod:`foamfx.kernels.foam_sample`);
 2. ``interpolate`` + ``grid``: the water at s_(k+1), merged by id
-   (:mod:`foamfx.foam.advection`), and the shared hash grid over it;
+   (:mod:`foamfx.foam.water_field`), and the shared hash grid over it;
 3. with ``integrator = "heun"`` (default): an Euler predictor, a second
    ``sample`` there, and the mean of both ends' carrier velocities (second
    order: foam orbiting a vortex keeps its radius, where Euler spirals out by
@@ -30,9 +30,9 @@ import time
 
 import numpy as np
 
-from foamfx.errors import NumericalError
-from foamfx.foam import transfer, types
-from foamfx.foam.advection import WaterBetween, substep_count
+from foamfx.core.errors import NumericalError
+from foamfx.foam import spin_transfer as transfer, types
+from foamfx.foam.water_field import WaterBetween, substep_count
 from foamfx.kernels import particles
 
 #: Speed ratios |v_f| / U_loc are taken where U_loc exceeds this (m/s): still water has none.
@@ -118,7 +118,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     water_prev, water_next : foamfx.foam.water.WaterFrame; ctx : FoamContext;
     rng : unused (the motion is deterministic), accepted for the stage interface.
     restrict : build each substep's water from only the rows that can come near the foam
-    (foamfx.foam.advection.WaterBetween.field with ``near``: the same result, less work
+    (foamfx.foam.water_field.WaterBetween.field with ``near``: the same result, less work
     where foam covers part of the water; False: all of it).
     The rows keep their order, but ``foam``'s arrays may be replaced by new
     ones (the frame works on them in grid-cell order): re-read them afterwards.

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit_inline, njit_parallel, prange
 
 @dataclass(frozen=True)
 class ProjectiveSpace:

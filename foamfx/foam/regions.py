@@ -28,7 +28,7 @@ which makes the homogeneous coordinate 1 (no perspective divide on z).
 
 import numpy as np
 
-from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit_inline, njit_parallel, prange
 
 #: Labels of the region map: nothing, surface foam region (C minus C*), wave region C*.
 OUTSIDE, SURFACE, WAVE = 0, 1, 2

@@ -1,7 +1,7 @@
 """The settings of one foam pass: the scene's ``[foam]`` section, ``--set`` and CLI overrides.
 
 Everything goes through the same pydantic schema as the scene file
-(:class:`foamfx.scene.Scene`), so an override is checked exactly like the key
+(:class:`foamfx.scene.model.Scene`), so an override is checked exactly like the key
 written in the file, and a bad one is a one-line error naming it::
 
     foamfx: error: --set foam.birth.gama=2: foam.birth.gama: unknown key
@@ -14,8 +14,8 @@ from typing import Optional
 
 from pydantic import ValidationError
 
-from foamfx.errors import SceneError
-from foamfx.scene import Scene, _describe, deep_merge, load
+from foamfx.core.errors import SceneError
+from foamfx.scene.model import Scene, _describe, deep_merge, load
 
 
 @dataclass(frozen=True)

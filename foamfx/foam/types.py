@@ -1,6 +1,6 @@
 """Foam types and how each moves (Ihmsen et al. 2012; methods.md §2.4-2.5).
 
-Types (foamfx.cache.FOAM_TYPES) are re-evaluated at every substep from the
+Types (foamfx.io.cache.FOAM_TYPES) are re-evaluated at every substep from the
 water-neighbour fraction
 
     phi = sum_p w_pf / w_full,   w_pf = presence_p (1 - |x_f - x_p|^2 / h^2)^3
@@ -24,7 +24,7 @@ Eq. (15) acts on bubbles, surface and wave foam (``wave_only``: wave foam
 only); surface foam keeps its tangential part (``tangential_surface``).
 
 Solids: after each substep the foam is kept inside the domain box and pushed
-out of the scene's colliders (:meth:`foamfx.solids.ColliderSet.push_out`),
+out of the scene's colliders (:meth:`foamfx.world.ColliderSet.push_out`),
 the same layer the water solver uses.
 """
 
@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from foamfx.cache import FOAM_TYPES
+from foamfx.io.cache import FOAM_TYPES
 from foamfx.kernels import foam_integrate, foam_sample
 
 assert (foam_sample.SPRAY, foam_sample.SURFACE, foam_sample.WAVE, foam_sample.BUBBLE) == (

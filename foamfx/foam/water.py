@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from foamfx.errors import NumericalError
+from foamfx.core.errors import NumericalError
 from foamfx.kernels import particles
 
 
@@ -49,7 +49,7 @@ class WaterFrame:
 
     @classmethod
     def from_cache_frame(cls, frame, scratch=None):
-        """From a :class:`foamfx.cache.Frame`; NaN/Inf raise :class:`NumericalError` naming the file.
+        """From a :class:`foamfx.io.cache.Frame`; NaN/Inf raise :class:`NumericalError` naming the file.
 
         scratch : None, or a dict of buffers the float64 copies are written into (kept by the
         caller: a frame read with it is overwritten by the next one read with the same dict).

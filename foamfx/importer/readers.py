@@ -18,8 +18,8 @@ from typing import Optional
 
 import numpy as np
 
-from foamfx.atomic import atomic_open
-from foamfx.errors import FoamfxError
+from foamfx.io.atomic import atomic_open
+from foamfx.core.errors import FoamfxError
 
 #: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from foamfx.errors import FoamfxError, SceneError
-from foamfx.scene import Scene, deep_merge, load
+from foamfx.core.errors import FoamfxError, SceneError
+from foamfx.io.water_manifest import default_camera
+from foamfx.scene.model import Scene, deep_merge, load
 
 #: Cells of padding around the data's bounds when the domain comes from the data.
 DOMAIN_PAD = 2
@@ -132,19 +133,10 @@ class ImportScene:
         raw = deep_merge(self.raw, override)
         raw["colliders"] = self.colliders
         if not raw.get("cameras"):
-            raw["cameras"] = [default_camera(origin, np.asarray(size))]
+            raw["cameras"] = [default_camera(origin, size)]
         try:
             params = Scene.model_validate(raw).model_dump(mode="json")
         except ValidationError as e:
             err = e.errors()[0]
             raise SceneError(f"import: parameters.{'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
         return {"origin": _floats(origin), "size": _floats(size), "resolution": shape}, params
-
-
-def default_camera(origin, size):
-    """A camera looking at the domain's centre from the front, above and to the side (like ``sim``'s)."""
-    center = np.asarray(origin) + 0.5 * np.asarray(size)
-    extent = float(np.max(size))
-    position = center + np.array([0.35, 0.45, 1.9]) * extent
-    return {"name": "main", "position": _floats(position), "look_at": _floats(center),
-            "up": [0.0, 1.0, 0.0], "fov_deg": 45.0}

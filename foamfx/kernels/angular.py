@@ -40,8 +40,8 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit_inline, njit_parallel, prange
-from foamfx.errors import NumericalError
+from foamfx.core.jit import njit_inline, njit_parallel, prange
+from foamfx.core.errors import NumericalError
 from foamfx.kernels import hashgrid
 from foamfx.kernels.particles import scratch  # noqa: F401  (re-exported: angular.scratch)
 

@@ -30,8 +30,8 @@ import time
 import numba
 import numpy as np
 
-from foamfx._jit import njit_parallel, prange
-from foamfx.errors import NumericalError
+from foamfx.core.jit import njit_parallel, prange
+from foamfx.core.errors import NumericalError
 from foamfx.kernels import hashgrid
 from foamfx.kernels.angular import _TINY, scratch
 from foamfx.kernels.particles import gather_rows

@@ -17,8 +17,8 @@ Masks are uint8 arrays of the face array's shape (1 = valid).
 
 import numpy as np
 
-from foamfx._jit import njit_parallel, prange
-from foamfx.grid import FLUID
+from foamfx.core.jit import njit_parallel, prange
+from foamfx.core.grid import FLUID
 
 
 @njit_parallel

@@ -19,7 +19,7 @@ and a particle whose lifespan falls below ``threshold`` is removed. Opacity::
 
 import math
 
-from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit_inline, njit_parallel, prange
 
 
 @njit_inline

@@ -22,7 +22,7 @@ velocity 0).
 
 import math
 
-from foamfx._jit import njit_parallel, prange
+from foamfx.core.jit import njit_parallel, prange
 from foamfx.kernels.foam_sample import BUBBLE, SPRAY, SURFACE
 
 

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit_parallel, prange
+from foamfx.core.jit import njit_parallel, prange
 from foamfx.kernels import hashgrid
 
 

@@ -62,10 +62,10 @@ and is written as such without a search.
 
 import numpy as np
 
-from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit_inline, njit_parallel, prange
 from foamfx.kernels import hashgrid
 
-#: foamfx.cache.FOAM_TYPES, repeated as constants the kernels can fold.
+#: foamfx.io.cache.FOAM_TYPES, repeated as constants the kernels can fold.
 SPRAY, SURFACE, WAVE, BUBBLE = 0, 1, 2, 3
 
 #: |r|^2 below this fraction of h^2 counts as coincident: the particle adds

@@ -5,14 +5,14 @@ order: row p of ``x0, v0, o0`` (the first frame) and of ``x1, v1, o1`` (the
 second) is the same particle, and ``mode[p]`` says which frames it is in (0:
 both, 1: the first only, removed during the frame; 2: the second only, born
 during it; the missing side's row is not read). Rows are evaluated at frame
-fraction s in [0, 1] (foamfx.foam.advection explains the rule); ``rows``
+fraction s in [0, 1] (foamfx.foam.water_field explains the rule); ``rows``
 picks which merged particles a kernel evaluates (``whole``: all of them, in
 order, so row j is particle j).
 """
 
 import math
 
-from foamfx._jit import REDUCTION_BLOCK, njit_parallel, prange
+from foamfx.core.jit import REDUCTION_BLOCK, njit_parallel, prange
 from foamfx.kernels.particles import box_add, box_init
 
 

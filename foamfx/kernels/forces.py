@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_parallel, prange
+from foamfx.core.jit import njit, njit_parallel, prange
 
 
 @njit(inline="always")
@@ -60,7 +60,7 @@ def tornado_acceleration(px, py, pz, tornadoes):
 def apply_body_forces(grid, axis, gravity, tornadoes, origin, dx, dt):
     """grid += dt * a(x_face) for the face array of component ``axis`` (0, 1, 2).
 
-    grid : face velocities (m/s), shape per :mod:`foamfx.grid`
+    grid : face velocities (m/s), shape per :mod:`foamfx.core.grid`
     gravity : (3,) float64 m/s^2; tornadoes : (m, 11) float64 (module doc)
     """
     nx, ny, nz = grid.shape

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit_inline, njit_parallel, prange
 from foamfx.kernels.particles import bounds as point_bounds, gather_rows, scratch as scratch_array
 from foamfx.kernels.sorting import counting_sort  # noqa: F401  (the solver imports it from here)
 

@@ -1,7 +1,7 @@
 """Liquid level set from particles and cell classification (grid side of FLIP).
 
 The liquid surface is the zero crossing of ``phi``, sampled at cell centres
-(see :mod:`foamfx.grid`): for each cell centre ``x_c``
+(see :mod:`foamfx.core.grid`): for each cell centre ``x_c``
 
     phi(x_c) = min over particles p in the 3x3x3 neighbouring cells of |x_c - x_p| - radius
 
@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
-from foamfx.grid import AIR, FLUID, SOLID
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
+from foamfx.core.grid import AIR, FLUID, SOLID
 
 #: Cells farther than this (in cells) from every particle get ``phi = PHI_FAR * dx``.
 PHI_FAR = 3.0

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit_inline, njit_parallel, prange
+from foamfx.core.jit import REDUCTION_BLOCK, njit_inline, njit_parallel, prange
 
 
 def scratch(work, name, shape, dtype=np.float64, capacity=0):

@@ -1,6 +1,6 @@
 """Pressure projection kernels: compact fluid system, ghost-fluid free surface, PCG pieces.
 
-Discretisation (MAC grid, :mod:`foamfx.grid`). For every FLUID cell ``c``
+Discretisation (MAC grid, :mod:`foamfx.core.grid`). For every FLUID cell ``c``
 
     sum over non-Neumann faces f of (p_c - p_nb(f)) = -(rho * dx / dt) * sum_f (u_out,f - u_in,f)
 
@@ -32,8 +32,8 @@ is independent of the thread count. The MIC(0) triangular sweeps are serial.
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit, njit_inline, njit_parallel, prange
-from foamfx.grid import AIR, FLUID, SOLID
+from foamfx.core.jit import REDUCTION_BLOCK, njit, njit_inline, njit_parallel, prange
+from foamfx.core.grid import AIR, FLUID, SOLID
 
 
 @njit_inline

@@ -25,8 +25,8 @@ Everywhere deeper the deviation counts both ways, so the correction fills rarefi
 water as well as spreading packed water.
 """
 
-from foamfx._jit import njit_inline, njit_parallel, prange
-from foamfx.grid import AIR, FLUID, SOLID
+from foamfx.core.jit import njit_inline, njit_parallel, prange
+from foamfx.core.grid import AIR, FLUID, SOLID
 
 #: Particles per cell at the seeding density (2 x 2 x 2).
 PARTICLES_PER_CELL = 8.0

@@ -22,7 +22,7 @@ serial sweeps add in their (fixed) sweep order.
 
 import numpy as np
 
-from foamfx._jit import REDUCTION_BLOCK, njit, njit_parallel, prange
+from foamfx.core.jit import REDUCTION_BLOCK, njit, njit_parallel, prange
 
 
 @njit

@@ -3,7 +3,7 @@
 Shapes are evaluated in their *local* frame, where a box is centred on the
 origin and axis-aligned, a capped cylinder runs along local y, and a mesh is a
 sampled SDF grid. A collider set is handed to the kernels as packed arrays, one
-row per collider (built by ``foamfx.solids.colliders``):
+row per collider (built by ``foamfx.world.colliders``):
 
 - ``kinds`` (m,) int64: :data:`BOX`, :data:`SPHERE`, :data:`CYLINDER`, :data:`MESH`.
 - ``params`` (m, 8) float64: box half sizes (3); sphere radius; cylinder
@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
 
 BOX = 0
 SPHERE = 1

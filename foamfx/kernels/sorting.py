@@ -3,7 +3,7 @@
 import numba
 import numpy as np
 
-from foamfx._jit import njit, njit_parallel, prange
+from foamfx.core.jit import njit, njit_parallel, prange
 
 
 @njit

@@ -41,7 +41,7 @@ The kernels write each particle's own row (the pair terms seen from p), so
 they run in parallel and give the same result for any thread count.
 """
 
-from foamfx._jit import njit_parallel, prange
+from foamfx.core.jit import njit_parallel, prange
 from foamfx.kernels.angular import support_weight
 
 #: Pairs closer than this (m^2) are skipped: their lever arm is zero.

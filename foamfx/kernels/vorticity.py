@@ -15,7 +15,7 @@ rotation v = Omega x x gives omega = Omega.
 
 import numpy as np
 
-from foamfx._jit import njit_parallel, prange
+from foamfx.core.jit import njit_parallel, prange
 from foamfx.kernels import hashgrid
 from foamfx.kernels.angular import support_weight
 

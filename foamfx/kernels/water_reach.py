@@ -1,6 +1,6 @@
 """Which water rows can reach a set of foam points during one frame (kernels).
 
-The foam pass merges two cached water frames by id (foamfx.foam.advection)
+The foam pass merges two cached water frames by id (foamfx.foam.water_field)
 and needs, at each substep, only the water that can come close to the foam.
 Every merged row moves along a straight path during the frame; it is filed
 once per frame under the *block* (a cube of a fixed lattice) of its path's
@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
 
 
 @njit_inline

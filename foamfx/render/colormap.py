@@ -9,8 +9,8 @@ one fixed colour per foam type (:data:`TYPE_COLORS`).
 
 import numpy as np
 
-from foamfx.cache import FOAM_TYPES
-from foamfx.errors import FoamfxError
+from foamfx.io.cache import FOAM_TYPES
+from foamfx.core.errors import FoamfxError
 
 #: Paper §4 colours (used as given, see docs/rendering.md) and alpha c_a.
 WATER_COLOR = (0.8, 0.5, 0.3)

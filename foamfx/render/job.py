@@ -11,7 +11,7 @@
 for all frames (frames, camera, size, colours, labels, fps); the plan holds
 only paths and plain values, so it pickles and a worker process can render
 any frame of it. :func:`render_frame` is idempotent and writes its PNG
-atomically (foamfx.atomic): a frame rendered twice, or by a task re-run
+atomically (foamfx.io.atomic): a frame rendered twice, or by a task re-run
 after its worker died, is the same file. ``--color-by`` without ``--range``
 colours each frame by its own min..max, so no frame needs another frame.
 :func:`render_shot` is the serial path on top.
@@ -24,11 +24,11 @@ import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from foamfx.atomic import remove_stale_temporaries
-from foamfx.cache import open_shot
-from foamfx.camera import Camera
-from foamfx.errors import FoamfxError
-from foamfx.frames import parse_frames, select_frames
+from foamfx.io.atomic import remove_stale_temporaries
+from foamfx.io.cache import open_shot
+from foamfx.world.camera import Camera
+from foamfx.core.errors import FoamfxError
+from foamfx.core.frames import parse_frames, select_frames
 
 PNG_PATTERN = "frame_{:06d}.png"
 VIDEO_NAME = "preview.mp4"
@@ -243,25 +243,22 @@ def finish_render(plan):
     return plan.out
 
 
-def render_shot(dir, out, *, frames=None, force=False, quiet=False, client=None, **options):
+def render_shot(dir, out, *, frames=None, force=False, quiet=False, run_tasks=None, **options):
     """Render a shot: plan, the frames not on disk yet (all with ``force``), MP4 and sheet.
 
-    ``client``: a ``distributed.Client`` to render the frames on (foamfx.farm);
+    ``run_tasks(stage, fn, arglists, names)``: runs the frames elsewhere and
+    returns their results in order (the farm's, :func:`foamfx.farm.stage.task_runner`);
     None renders them here, one after another. Returns the plan.
     """
     plan = plan_render(dir, out, frames=frames, **options)
     todo = start_render(plan, force)
-    if client is None:
+    if run_tasks is None:
         from tqdm import tqdm
 
         for f in tqdm(todo, desc="render", unit="frame", file=sys.stderr, disable=quiet):
             render_frame(plan, f)
     else:
-        from foamfx.farm import tasks
-        from foamfx.farm.run import run_stage
-
-        run_stage(client, "render", tasks.render_frame, [(plan, f) for f in todo],
-                  names=[f"frame {f}" for f in todo], quiet=quiet)
+        run_tasks("render", render_frame, [(plan, f) for f in todo], [f"frame {f}" for f in todo])
         remove_stale_temporaries(plan.out)  # left by writers on workers that were lost
     finish_render(plan)
     return plan

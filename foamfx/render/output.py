@@ -1,6 +1,6 @@
 """Images out: 8-bit conversion, PNG frames, MP4, contact sheet, side-by-side labels.
 
-Every file is written atomically (:mod:`foamfx.atomic`): a killed render
+Every file is written atomically (:mod:`foamfx.io.atomic`): a killed render
 leaves complete files or none.
 """
 
@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from foamfx.atomic import atomic_path
-from foamfx.errors import FoamfxError
+from foamfx.io.atomic import atomic_path
+from foamfx.core.errors import FoamfxError
 
 
 def to_uint8(image, srgb=False):

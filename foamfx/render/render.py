@@ -4,7 +4,7 @@ A *layer* is one set of particles with colours and one alpha (the water of a
 frame, its foam, or a comparison cache). :func:`splat_layers` composites any
 number of layers together in one back-to-front order with Eq. (16); the rest
 of this module turns cache frames into layers (paper colours, ``--color-by``,
-comparison colours). Reads caches only, through :func:`foamfx.cache.open`.
+comparison colours). Reads caches only, through :func:`foamfx.io.cache.open`.
 """
 
 import time
@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from foamfx import cache as cache_io
-from foamfx.errors import FoamfxError
+from foamfx.io import cache as cache_io
+from foamfx.core.errors import FoamfxError
 from foamfx.render import colormap, splat
-from foamfx.camera import select_camera
+from foamfx.world.camera import select_camera
 
 
 @dataclass

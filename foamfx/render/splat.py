@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
 
 #: Depth written for particles that cannot touch the image.
 CULLED = np.float32(-1.0)

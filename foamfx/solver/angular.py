@@ -33,10 +33,10 @@ import time
 
 import numpy as np
 
-from foamfx.errors import NumericalError, SceneError
+from foamfx.core.errors import NumericalError, SceneError
 from foamfx.kernels import angular as kernels
 from foamfx.kernels import angular_grid
-from foamfx.scene import MIN_INERTIA_FACTOR
+from foamfx.scene.model import MIN_INERTIA_FACTOR
 
 SOURCES = ("torque", "apic")
 METHODS = ("grid", "exact")

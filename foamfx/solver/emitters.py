@@ -8,9 +8,9 @@ at its velocity. With a motion the volume moves and its velocity turns with it
 
 import numpy as np
 
-from foamfx.errors import SceneError
-from foamfx.solids.colliders import Collider
-from foamfx.solids.geometry import make_motion, make_shape
+from foamfx.core.errors import SceneError
+from foamfx.world.colliders import Collider
+from foamfx.world.geometry import make_motion, make_shape
 from foamfx.solver.seeding import cell_centers, cells_in_box, flat_index, samples_in_cells
 from foamfx.solver.state import Particles
 

@@ -31,19 +31,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from foamfx.errors import NumericalError
-from foamfx.grid import SOLID, MacGrid
+from foamfx.core.errors import NumericalError
+from foamfx.core.grid import SOLID, MacGrid
 from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
 from foamfx.kernels import pressure_density as kpd
-from foamfx.kernels import transfer
+from foamfx.kernels import apic as transfer
 from foamfx.kernels.angular_grid import CellSort
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
 from foamfx.kernels.hashgrid import counting_sort
 from foamfx.kernels.levelset import classify_cells, particle_levelset_sorted
 from foamfx.solver.emitters import EmitterSet, seed_fluid_blocks
-from foamfx.fields import ForceField
-from foamfx.solids.geometry import build_colliders
+from foamfx.world.fields import ForceField
+from foamfx.world.geometry import build_colliders
 from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
 from foamfx.solver.timestep import cells_per_substep, substeps_needed

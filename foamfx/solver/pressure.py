@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foamfx.errors import NumericalError
+from foamfx.core.errors import NumericalError
 from foamfx.kernels import pressure as kp
 from foamfx.kernels.particles import count_nonfinite
 from foamfx.kernels import pressure_pcg as pcg
@@ -87,7 +87,7 @@ class _Compact:
 class PressureSolver:
     """Ghost-fluid pressure projection with MIC(0)- or Jacobi-preconditioned CG.
 
-    grid : foamfx.grid.MacGrid. tolerance : stop when max|r| <= tolerance * max|b|.
+    grid : foamfx.core.grid.MacGrid. tolerance : stop when max|r| <= tolerance * max|b|.
     max_iterations : PCG iteration cap (the result is still applied, converged=False).
     preconditioner : "mic0" (default, fastest measured) or "jacobi".
     theta_min : smallest ghost-fluid surface fraction (default 0.01).

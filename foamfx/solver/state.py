@@ -1,6 +1,6 @@
 """Particle state of the water solver: flat structure-of-arrays.
 
-Everything here is checkpointed bit-exactly (:mod:`foamfx.solver.checkpoint`);
+Everything here is checkpointed bit-exactly (:mod:`foamfx.solver.water_checkpoint`);
 the cache gets float32 copies of the exported attributes.
 """
 

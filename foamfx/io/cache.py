@@ -1,0 +1,409 @@
+"""Particle caches on disk: the contract between the solver and everything else.
+
+Layout (see docs/cache_format.md)::
+
+    OUT/water/manifest.json        scene, resolved parameters, version, fps, dx, domain
+    OUT/water/frame_000001.npz     every particle attribute of frame 1
+    OUT/water/frame_000002.npz     ...
+    OUT/foam/...                   the foam cache, same layout
+
+A frame file is an uncompressed ``.npz`` (a zip of ``.npy`` arrays) with one
+array per attribute plus ``__meta__``, a JSON string with the frame number,
+time in seconds and solver statistics. Files are read with
+``allow_pickle=False``: a cache from elsewhere cannot run code. Every file is
+written atomically, so a frame that exists is complete.
+
+Readers use :func:`open`::
+
+    water = foamfx.io.cache.open("out/dam_break")      # OUT or OUT/water
+    for frame in water:                              # frames in order
+        x = frame["position"]                        # (n, 3) float32, metres
+    water[12]["omega"]                               # by frame number
+
+This module imports nothing from the solver: foam, exporters and the renderer
+depend on it, never on :mod:`foamfx.solver`.
+"""
+
+import json
+import re
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from foamfx.io import cache_schema
+from foamfx.io.atomic import atomic_open, remove_stale_temporaries
+from foamfx.core.errors import CacheError, NumericalError, OutputError
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+FRAME_PATTERN = re.compile(r"^frame_(\d{6})\.npz$")
+META_KEY = "__meta__"
+
+
+@dataclass(frozen=True)
+class Attribute:
+    """One per-particle attribute: dtype, components per particle, unit, meaning."""
+
+    name: str
+    dtype: str
+    components: int
+    units: str
+    description: str
+
+    def shape(self, n):
+        return (n,) if self.components == 1 else (n, self.components)
+
+
+#: Water whose ``acceleration`` stays below this (m/s^2, about g / 100) is still: a tank at rest
+#: reads below it almost everywhere (docs/cache_format.md), water hitting a wall or a pool
+#: reads more than 100 times it.
+STILL_WATER_ACCELERATION = 0.1
+
+#: Attributes of every water frame. The foam pass reads exactly these.
+WATER_ATTRIBUTES = {
+    a.name: a
+    for a in [
+        Attribute("id", "int64", 1, "", "persistent particle id, unique over the whole shot"),
+        Attribute("position", "float32", 3, "m", "world-space position"),
+        Attribute("velocity", "float32", 3, "m/s", "velocity"),
+        Attribute("omega", "float32", 3, "rad/s", "angular velocity, Eq. (13)"),
+        Attribute("angular_momentum", "float32", 3, "kg m^2/s", "angular momentum L, Eq. (12)"),
+        Attribute("acceleration", "float32", 1, "m/s^2",
+                  "d = |v(t_f) - v(t_f-1)| / frame dt: the acceleration over the whole frame, after "
+                  "every projection, collision and wall step (paper §3.1.1); still water < 0.1 m/s^2"),
+        Attribute("acceleration_vector", "float32", 3, "m/s^2",
+                  "(v(t_f) - v(t_f-1)) / frame dt, the vector whose length is acceleration"),
+    ]
+}
+
+
+#: Foam particle types (paper §3.1.2 wave / surface foam; spray and bubbles as
+#: in Ihmsen et al. 2012). Stored in ``foam_type``.
+FOAM_TYPES = {"spray": 0, "surface": 1, "wave": 2, "bubble": 3}
+#: Why a foam particle was born, stored in ``birth_criterion``: in the
+#: acceleration region C only (Eq. 6), or in the wave region C* (Eq. 10).
+BIRTH_CRITERIA = {"acceleration": 0, "wave": 1}
+
+#: Attributes of every foam frame (written by the foam pass; exporters and the
+#: renderer treat any further attribute in a manifest generically).
+FOAM_ATTRIBUTES = {
+    a.name: a
+    for a in [
+        Attribute("id", "int64", 1, "", "persistent foam particle id, unique within the foam cache"),
+        Attribute("position", "float32", 3, "m", "world-space position"),
+        Attribute("velocity", "float32", 3, "m/s", "velocity, Eq. (15) included"),
+        Attribute("foam_type", "int32", 1, "", "0 spray, 1 surface foam, 2 wave foam, 3 bubble (FOAM_TYPES)"),
+        Attribute("lifespan", "float32", 1, "s", "remaining life; the particle dissolves at 0 (§3.2.3)"),
+        Attribute("age", "float32", 1, "s", "time since birth"),
+        Attribute("birth_frame", "int32", 1, "", "frame the particle was born in"),
+        Attribute("birth_criterion", "int32", 1, "", "0 acceleration region C, 1 wave region C* (BIRTH_CRITERIA)"),
+        Attribute("omega", "float32", 3, "rad/s", "the water's kernel-weighted angular velocity at the particle"),
+        Attribute("angular_momentum", "float32", 3, "kg m^2/s", "L = I_f omega of the foam particle"),
+        Attribute("omega_pf", "float32", 3, "rad/s",
+                  "weighted relative angular velocity about the water particles, Eq. (14)"),
+        Attribute("opacity", "float32", 1, "", "0..1: ramps in after birth and out before death"),
+    ]
+}
+
+
+def frame_filename(frame):
+    return f"frame_{int(frame):06d}.npz"
+
+
+def _check_finite(name, array, path):
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        bad = int((~np.isfinite(array)).sum())
+        raise NumericalError(f"{path}: {name}: {bad} NaN/Inf values; refusing to write them")
+
+
+class CacheWriter:
+    """Writes a cache folder: the manifest, then one frame file at a time."""
+
+    def __init__(self, folder, attributes):
+        self.folder = Path(folder)
+        self.attributes = dict(attributes)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:  # a file where the cache folder goes, a read-only disk
+            raise OutputError(f"{self.folder}: cannot create the cache folder ({e.strerror or e})") from None
+        remove_stale_temporaries(self.folder)
+
+    def write_manifest(self, manifest, sync=None):
+        """Write manifest.json atomically (``sync``: as for :meth:`write_frame`)."""
+        manifest = dict(manifest)
+        manifest.setdefault("format_version", FORMAT_VERSION)
+        manifest["attributes"] = {
+            a.name: {"dtype": a.dtype, "components": a.components, "units": a.units,
+                     "description": a.description}
+            for a in self.attributes.values()
+        }
+        text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+        if sync is None:
+            with atomic_open(self.folder / MANIFEST, "w") as f:
+                f.write(text)
+        else:
+            sync.write(self.folder / MANIFEST, lambda f: f.write(text), mode="w")
+
+    def write_frame(self, frame, arrays, meta=None, sync=None):
+        """Write ``frame`` atomically. ``arrays`` holds every declared attribute.
+
+        Arrays are cast to the declared dtype (float32 for exports); a missing
+        or extra attribute, a wrong length or a NaN/Inf is refused. With a
+        :class:`foamfx.io.atomic.BackgroundSync` (the solver's) the file is written
+        and fsynced on its thread, overlapping the next frame's simulation; the
+        arrays handed over must then not change in place until it is written
+        (the casts are copies; pass an array already of its dtype as a copy), and
+        the return value is the :class:`threading.Event` set once it is (else the path).
+        """
+        path = self.folder / frame_filename(frame)
+        missing = set(self.attributes) - set(arrays)
+        extra = set(arrays) - set(self.attributes)
+        if missing or extra:
+            raise ValueError(f"{path}: attributes missing {sorted(missing)}, undeclared {sorted(extra)}")
+        n = None
+        out = {}
+        for name, spec in self.attributes.items():
+            a = np.ascontiguousarray(arrays[name], dtype=spec.dtype)
+            n = a.shape[0] if n is None else n
+            if a.shape != spec.shape(n):
+                raise ValueError(f"{path}: {name}: shape {a.shape}, expected {spec.shape(n)}")
+            _check_finite(name, a, path)
+            out[name] = a
+        meta = dict(meta or {})
+        meta["frame"] = int(frame)
+        meta["count"] = int(n or 0)
+        out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
+        if sync is None:
+            with atomic_open(path) as f:
+                np.savez(f, **out)
+            return path
+        return sync.write(path, lambda f: np.savez(f, **out))
+
+
+class Frame:
+    """One frame of a cache: a read-only mapping from attribute name to array."""
+
+    def __init__(self, path, names):
+        """``names``: the attribute names, or the manifest's ``{name: Attribute}`` to check the file against."""
+        self.path = Path(path)
+        self._names = list(names)
+        self._arrays = {}
+        try:
+            self._npz = np.load(self.path, allow_pickle=False)
+            if not isinstance(self._npz, np.lib.npyio.NpzFile):
+                raise CacheError(f"{self.path}: not a frame file (a bare array, not an .npz of attributes)")
+            members = set(self._npz.files)
+            self.meta = json.loads(str(self._npz[META_KEY])) if META_KEY in members else {}
+        except FileNotFoundError:
+            raise CacheError(f"{self.path}: frame file is missing") from None
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
+            raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
+        absent = [n for n in self._names if n not in members]
+        if absent:
+            raise CacheError(f"{self.path}: attribute {absent[0]!r} missing from frame file")
+        if isinstance(names, dict) and META_KEY in members:
+            meta = cache_schema.validate_frame_meta(self.meta, self.path)
+            cache_schema.check_frame_members(self._npz.zip, names, meta.count, self.path)
+
+    @property
+    def frame(self):
+        return int(self.meta.get("frame", -1))
+
+    @property
+    def time(self):
+        """Simulated time of this frame in seconds."""
+        return float(self.meta.get("time", float("nan")))
+
+    def __len__(self):
+        return len(self._names)
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def keys(self):
+        return list(self._names)
+
+    def items(self):
+        return [(k, self[k]) for k in self._names]
+
+    def __contains__(self, name):
+        return name in self._names
+
+    def __getitem__(self, name):
+        if name not in self._names:
+            raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
+        if name not in self._arrays:
+            try:
+                self._arrays[name] = self._npz[name]
+            except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+                raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
+        return self._arrays[name]
+
+    @property
+    def count(self):
+        """Number of particles in this frame."""
+        return int(self.meta["count"]) if "count" in self.meta else len(self["id"])
+
+    def close(self):
+        self._npz.close()
+
+    def __repr__(self):
+        return f"<Frame {self.frame} of {self.path.parent}: {self.count} particles>"
+
+
+def _short(e):
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+class Cache:
+    """A cache folder opened for reading (see :func:`open`)."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        manifest_path = self.folder / MANIFEST
+        try:
+            self.manifest = json.loads(manifest_path.read_text())
+        except FileNotFoundError:
+            raise CacheError(f"{manifest_path}: no cache manifest here") from None
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+            raise CacheError(f"{manifest_path}: corrupt manifest ({_short(e)})") from None
+        except OSError as e:  # a directory or an unreadable file in its place
+            raise CacheError(f"{manifest_path}: cannot read the manifest ({e.strerror})") from None
+        if not isinstance(self.manifest, dict) or "attributes" not in self.manifest:
+            raise CacheError(f"{manifest_path}: attributes: missing from manifest")
+        version = self.manifest.get("format_version")
+        if version != FORMAT_VERSION:
+            raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads {FORMAT_VERSION}")
+        cache_schema.validate_manifest(self.manifest, manifest_path)
+        self.attributes = {
+            name: Attribute(name, spec["dtype"], int(spec["components"]), spec.get("units", ""),
+                            spec.get("description", ""))
+            for name, spec in self.manifest["attributes"].items()
+        }
+
+    @property
+    def kind(self):
+        return self.manifest.get("kind", self.folder.name)
+
+    @property
+    def frames(self):
+        """Sorted frame numbers whose files exist (each is complete: writes are atomic)."""
+        found = []
+        for p in self.folder.iterdir():
+            m = FRAME_PATTERN.match(p.name)
+            if m:
+                found.append(int(m.group(1)))
+        return sorted(found)
+
+    @property
+    def fps(self):
+        return float(self.manifest["fps"])
+
+    @property
+    def dx(self):
+        return float(self.manifest["dx"])
+
+    def path(self, frame):
+        return self.folder / frame_filename(frame)
+
+    def has_frame(self, frame):
+        """Whether frame ``frame`` is in the cache (one file check, no folder listing)."""
+        return self.path(frame).exists()
+
+    def __getitem__(self, frame):
+        path = self.path(frame)
+        if not path.exists():
+            frames = self.frames
+            span = f"{frames[0]}..{frames[-1]}" if frames else "none"
+            raise CacheError(f"{path}: frame {frame} not in cache (frames: {span})")
+        return Frame(path, self.attributes)
+
+    def __iter__(self):
+        for f in self.frames:
+            yield self[f]
+
+    def __len__(self):
+        return len(self.frames)
+
+    def __repr__(self):
+        frames = self.frames
+        span = f"{frames[0]}-{frames[-1]}" if frames else "empty"
+        return f"<Cache {self.kind} {self.folder} frames {span}>"
+
+
+def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: foamfx.io.cache.open(DIR)
+    """Open a cache for reading.
+
+    ``path`` is either the cache folder itself (``OUT/water``) or a simulation
+    output folder holding ``kind`` (``OUT``). Raises :class:`CacheError` with the
+    offending path if there is no readable cache.
+    """
+    path = Path(path)
+    if (path / MANIFEST).exists():
+        return Cache(path)
+    if (path / kind / MANIFEST).exists():
+        return Cache(path / kind)
+    others = [k for k in SHOT_KINDS if k != kind and (path / k / MANIFEST).exists()]
+    if others:
+        raise CacheError(f"{path}: no {kind} cache here (it holds {others[0]}/ only)")
+    raise no_cache_error(path)
+
+
+#: The caches a shot folder can hold, in reading order.
+SHOT_KINDS = ("water", "foam")
+
+
+def shot_root(path):
+    """The shot folder of ``path``: ``OUT/water`` and ``OUT/foam`` (cache folders) mean ``OUT``."""
+    path = Path(path)
+    if path.name in SHOT_KINDS and (path / MANIFEST).exists():
+        return path.parent
+    return path
+
+
+def no_cache_error(path):
+    """The one "no cache here" error every reading command gives for ``path``."""
+    path = Path(path)
+    if not path.exists():
+        return CacheError(f"{path}: no such file or directory")
+    return CacheError(f"{path}: no foamfx cache here (no {MANIFEST} in it, in water/ or in foam/)")
+
+
+def shot_caches(path):
+    """``{kind: Cache}`` of the shot folder ``path``: ``path/water`` and ``path/foam``, water first.
+
+    A foam pass written to its own folder (``foamfx foam --out OTHER``) has no
+    ``water/`` beside it; its manifest names the water cache it read
+    (``"water": {"path": ...}``), which is followed then, so the pass opens,
+    renders and exports with its water like any other shot.
+    """
+    path = Path(path)
+    caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if (path / kind / MANIFEST).exists()}
+    if "foam" in caches and "water" not in caches:
+        water = (caches["foam"].manifest.get("water") or {}).get("path")
+        if water and (Path(water) / MANIFEST).exists():
+            caches = {"water": Cache(water), "foam": caches["foam"]}
+    return caches
+
+
+def open_shot(path):
+    """The caches of one shot: ``OUT`` (its water and foam caches) or one cache folder.
+
+    Returns a list of :class:`Cache`, water first; CacheError when there is none.
+    See :func:`shot_caches` for a foam pass in a folder of its own.
+    """
+    path = Path(path)
+    if (path / MANIFEST).exists():
+        return [Cache(path)]
+    caches = list(shot_caches(path).values())
+    if not caches:
+        raise no_cache_error(path)
+    return caches
+
+
+def exists(path, kind="water"):
+    """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
+    path = Path(path)
+    return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()

@@ -1,0 +1,63 @@
+"""Where checkpoints live in a cache folder, shared by the water solver and the foam pass.
+
+``CACHE/checkpoints/state_NNNNNN.npz``, one per checkpointed frame. What a
+checkpoint holds is each pass's own (foamfx.solver.water_checkpoint,
+foamfx.foam.foam_checkpoint); this module only names, lists and cleans them, so
+the foam pass need not import the solver for it.
+"""
+
+import re
+from pathlib import Path
+
+from foamfx.io.atomic import remove_stale_temporaries
+
+FOLDER = "checkpoints"
+PATTERN = re.compile(r"^state_(\d{6})\.npz$")
+
+
+def path_for(cache_dir, frame):
+    return Path(cache_dir) / FOLDER / f"state_{int(frame):06d}.npz"
+
+
+def available(cache_dir):
+    """Sorted frames of ``cache_dir`` that have a checkpoint."""
+    folder = Path(cache_dir) / FOLDER
+    if not folder.is_dir():
+        return []
+    return sorted(int(m.group(1)) for p in folder.iterdir() if (m := PATTERN.match(p.name)))
+
+
+def clean(cache_dir):
+    """Remove temporaries a killed run left in the checkpoint folder."""
+    remove_stale_temporaries(Path(cache_dir) / FOLDER)
+
+
+def check_arrays(path, arrays, trailing):
+    """Refuse a checkpoint whose particle arrays disagree in shape before a run resumes from it.
+
+    ``arrays``: name -> array as loaded; ``trailing``: name -> the shape after
+    the row axis (``(3,)``, ``()``, ...). CacheError naming the file and array.
+    """
+    from foamfx.core.errors import CacheError
+
+    rows = None
+    for name, a in arrays.items():
+        want = tuple(trailing.get(name, ()))
+        if a.ndim != 1 + len(want) or tuple(a.shape[1:]) != want:
+            raise CacheError(f"{path}: {name}: shape {a.shape}, expected (n, {', '.join(map(str, want))})"
+                             .replace(", )", ")") + "; rerun with --force")
+        if rows is None:
+            rows = a.shape[0]
+        elif a.shape[0] != rows:
+            raise CacheError(f"{path}: {name}: {a.shape[0]} rows where the other arrays have {rows}; "
+                             "rerun with --force")
+
+
+def restore_rng(path, rng, state):
+    """Set ``rng`` to a checkpoint's saved state, or CacheError when it is not one of this generator."""
+    from foamfx.core.errors import CacheError
+
+    try:
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError) as e:
+        raise CacheError(f"{path}: rng: not a state of this random generator ({e}); rerun with --force") from None

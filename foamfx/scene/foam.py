@@ -1,0 +1,126 @@
+"""The scene's ``[foam]`` section: every setting of the foam pass, validated.
+
+``[foam]`` holds what all stages share; ``[foam.birth]``, ``[foam.motion]`` and
+``[foam.dissolution]`` belong to one stage each. docs/scene_format.md lists
+every key with its unit and default. The water simulation never reads this
+section (it is left out of the water cache's fingerprint), so changing foam
+settings never asks for a re-simulation.
+"""
+
+from typing import Annotated, Literal, Optional
+
+from pydantic import Field, model_validator
+
+from foamfx.core.models import StrictModel as _Model  # strict types, no unknown keys, finite floats
+
+
+# -- birth (paper §3.1) ---------------------------------------------------------------------------
+
+class BirthSection(_Model):
+    """Where and how much foam is born (projection maps, regions, emission; docs/foam.md)."""
+
+    # regions (Eqs. 6, 10)
+    gamma: float = Field(4.0, ge=0)  # m/s^2, acceleration threshold of C = {d > gamma}
+    beta: float = 10.0  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
+    auto: bool = False  # choose gamma and beta from the shot's own d and f (a query pass)
+    auto_gamma_quantile: float = Field(0.5, gt=0, lt=1)  # gamma = this quantile of d over water nodes
+    auto_beta_quantile: float = Field(0.9, gt=0, lt=1)  # beta = this quantile of f over C
+    auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
+    auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
+    # emission (Weber number, methods.md §1.2)
+    rate: float = Field(1.0e5, ge=0, le=1.0e9)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
+    weber_min: float = Field(12.0, ge=0)  # Phi = 0 below (droplet break-up onset)
+    weber_max: float = Field(600.0, gt=0)  # Phi = 1 above
+    weber_length: float = Field(0.01, gt=0)  # m, the length L of We = rho |v|^2 L / sigma
+    surface_tension: float = Field(0.0728, gt=0)  # N/m, sigma (water at 20 C)
+    mask: Optional[str] = None  # PNG scaling emission per pixel (white 1, black 0), scene-relative
+    # maps (Eqs. 3-5, 9)
+    splat_radius: float = Field(1.0, gt=0)  # r of Eq. (3), in water particle radii
+    curvature_iterations: int = Field(40, ge=0)  # steps of the curvature flow, Eq. (9)
+    curvature_step: float = Field(0.4, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
+    depth_jump: float = Field(5.0, gt=0)  # a depth step above this many water radii is an edge
+
+    @model_validator(mode="after")
+    def _weber_range(self):
+        if self.weber_max <= self.weber_min:
+            raise ValueError("weber_max: must be greater than weber_min")
+        return self
+
+
+# -- motion (paper §3.2.2) ------------------------------------------------------------------------
+
+class MotionSection(_Model):
+    """How foam moves: base advection, types, angular-momentum transfer (docs/foam_motion.md)."""
+
+    # Eq. (15), solved implicitly (stable for any alpha >= 0; the velocity change is at most
+    # sqrt(alpha)/2 times the rms rotational mismatch, so the range is capped where that bound
+    # stops being useful)
+    alpha: float = Field(10.0, ge=0, le=100)  # angular-momentum transfer constant of Eq. (15)
+    wave_only: bool = False  # apply Eq. (15) to wave foam only (paper §6)
+    tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
+    support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
+    # k in the paper's I_f = k m (m^2); default None: I_f = the water cache's particle_inertia
+    inertia_factor: Optional[float] = Field(None, gt=0)
+    integrator: Literal["heun", "euler"] = "heun"  # heun: 2nd order (orbits keep their radius), 2 passes
+    cfl: float = Field(1.0, gt=0, le=10)  # cells a foam or water particle may cross per substep
+    min_substeps: int = Field(1, ge=1, le=64)
+    max_substeps: int = Field(8, ge=1, le=64)
+    # types (re-evaluated every substep) by the water-neighbour fraction phi = sum w / w_full
+    spray_fraction: float = Field(0.18, ge=0)  # phi below: spray (ballistic)
+    bubble_fraction: float = Field(0.6, gt=0)  # phi above: bubble (buoyancy + drag)
+    wave_speed: float = Field(1.0, ge=0)  # m/s; foam at least this fast is wave foam
+    spray_drag: float = Field(0.0, ge=0)  # 1/s, air drag of spray
+    bubble_buoyancy: float = Field(2.0, ge=0)  # k_b: buoyant acceleration = -k_b * gravity
+    bubble_drag: float = Field(80.0, ge=0)  # 1/s, drag of bubbles towards the water velocity
+    surface_hold: float = Field(5.0, ge=0)  # 1/s, pull of surface foam to phi = surface_level
+    surface_level: float = Field(0.4, gt=0, lt=1)  # the neighbour fraction surface foam sits at
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.bubble_fraction <= self.spray_fraction:
+            raise ValueError("bubble_fraction: must be greater than spray_fraction")
+        if not self.spray_fraction < self.surface_level < self.bubble_fraction:
+            raise ValueError("surface_level: must lie between spray_fraction and bubble_fraction")
+        if self.max_substeps < self.min_substeps:
+            raise ValueError("max_substeps: must be >= min_substeps")
+        return self
+
+
+# -- dissolution (paper §3.2.3) -------------------------------------------------------------------
+
+class DissolutionSection(_Model):
+    """How foam dies: lifespan from momentum, screen-density culling, opacity ramps."""
+
+    lifespan_min: float = Field(2.0, gt=0)  # s, lifespan at birth of the weakest foam
+    lifespan_max: float = Field(5.0, gt=0)  # s, at birth of the strongest; cap of the gain
+    threshold: float = Field(0.0, ge=0)  # s, a particle whose lifespan falls below dies
+    momentum_speed: float = Field(1.0, gt=0)  # m/s, speed at which the momentum gain saturates
+    momentum_gain: float = Field(1.5, ge=0)  # s of life gained per s at momentum_speed or faster
+    spray_decay: float = Field(1.0, ge=0)  # s of life lost per s, per type
+    surface_decay: float = Field(1.0, ge=0)
+    wave_decay: float = Field(1.0, ge=0)
+    bubble_decay: float = Field(1.0 / 3.0, ge=0)
+    fade_in: float = Field(0.25, ge=0)  # s, opacity ramp after birth
+    fade_out: float = Field(0.5, ge=0)  # s, opacity ramp before death (fading is irreversible)
+    screen_density: float = Field(0.0, ge=0)  # foam particles per pixel above which foam is culled; 0 = off
+    screen_cell: int = Field(4, ge=1, le=64)  # pixels, side of the culling cells
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.lifespan_max < self.lifespan_min:
+            raise ValueError("lifespan_max: must be >= lifespan_min")
+        return self
+
+
+class FoamSection(_Model):
+    """``[foam]``: the projective space and the shared settings of the foam pass."""
+
+    camera: Optional[str] = None  # a [[cameras]] name; default: the first camera
+    # N_x x N_y projective nodes
+    nodes: list[Annotated[int, Field(ge=2, le=16384)]] = Field([400, 300], min_length=2, max_length=2)
+    spacing: float = Field(2.0, gt=0, le=1024)  # h, pixels between projective nodes (image = nodes * h)
+    seed: int = Field(0, ge=0)
+    particle_radius: Optional[float] = Field(None, gt=0, le=1e5)  # m, foam splat radius; default half the water's
+    birth: BirthSection = BirthSection()
+    motion: MotionSection = MotionSection()
+    dissolution: DissolutionSection = DissolutionSection()
