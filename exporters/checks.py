@@ -337,7 +337,7 @@ def _missing_frame_findings(where, exported, caches):
             f"the caches hold {_span(held)}); re-run foamfx export"]
 
 
-def validate_export(out_dir):
+def validate_export(out_dir: "str | Path") -> list:
     """Check the export in ``out_dir``; return the findings (empty list: valid).
 
     Raises FoamfxError when ``out_dir`` is missing or holds no export.

@@ -152,8 +152,10 @@ def finish_export(plan):
 
 
 @locks_output(lambda a: a["out"] if a["out"] is not None else shot_root(a["shot_dir"]), "export", create=False)
-def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
-           voxel_size=None, half=True, force=False, quiet=True, run_tasks=None):
+def export(shot_dir: "str | Path", *, out: "str | Path | None" = None, usd: bool = True, vdb: bool = True,
+           ply: bool = False, vtu: bool = False, points: bool = False, frames=None,
+           voxel_size: "float | None" = None, half: bool = True, force: bool = False, quiet: bool = True,
+           run_tasks=None) -> "ExportReport":
     """Export the water and foam caches of the shot ``shot_dir`` (into ``out``, default the shot folder).
 
     Parameters

@@ -23,5 +23,7 @@ from foamfx.io.cache import (  # noqa: F401  (the public names)
 )
 from foamfx.core.errors import CacheError  # noqa: F401
 
-__all__ = ["open", "open_shot", "exists", "Cache", "Frame", "Attribute", "CacheError",
+#: ``from foamfx.cache import *`` gives these; ``open`` is left out so a star import
+#: never shadows the builtin: call it as ``foamfx.cache.open``.
+__all__ = ["open_shot", "exists", "Cache", "Frame", "Attribute", "CacheError",
            "WATER_ATTRIBUTES", "FOAM_ATTRIBUTES", "FOAM_TYPES", "BIRTH_CRITERIA"]

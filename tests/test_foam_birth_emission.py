@@ -1,4 +1,4 @@
-"""Emission (methods.md §1.2): Weber clamp, stochastic rounding, sampling, and the births of known sheets."""
+"""Emission (docs/methods.md §1.2): Weber clamp, stochastic rounding, sampling, and the births of known sheets."""
 
 import numpy as np
 import pytest

@@ -6,6 +6,11 @@ import pytest
 from foamfx.foam import regions
 
 
+def _centre_in_c(D, gamma):
+    """(ny - 1, nx - 1) bool: whether C joins a saddle cell's diagonal (the cell's mean d > gamma)."""
+    return 0.25 * (D[:-1, :-1] + D[:-1, 1:] + D[1:, :-1] + D[1:, 1:]) > gamma
+
+
 def coverage(tri_xy, shape, samples=4):
     """How many triangles cover each of ``samples``^2 points per cell (ny - 1, nx - 1, samples^2)."""
     ny, nx = shape
@@ -95,7 +100,7 @@ def test_wave_and_surface_regions_never_overlap_and_fill_c(noise):
     surface, _ = regions.triangulate(labels == regions.SURFACE, joins[regions.SURFACE])
     both = coverage(np.concatenate([wave, surface]), shape)
     assert both.max() == 1  # the two never overlap, saddles of either kind included
-    c_tri, _ = regions.triangulate(labels != regions.OUTSIDE, regions.centre_in_c(D, gamma))
+    c_tri, _ = regions.triangulate(labels != regions.OUTSIDE, _centre_in_c(D, gamma))
     c_cover = coverage(c_tri, shape)
     assert np.all(both <= c_cover)  # and lie in C's own triangles
     # they fill them except in cells where all three labels meet (no binary mask can split those)

@@ -13,7 +13,7 @@ with Hypothesis' smallest example.
 
 The default tier is bounded and deterministic (``derandomize``, a few dozen
 examples, a few seconds). The long tier runs the same properties with many
-more examples: ``FOAMFX_FUZZ_EXAMPLES=2000 pytest -m fuzz`` (README, "Tests").
+more examples: ``FOAMFX_FUZZ_EXAMPLES=2000 pytest -m fuzz`` (README, the fuzz-tier paragraph under "Two commands").
 """
 
 import copy

@@ -103,6 +103,17 @@ def test_imports_follow_the_layer_order():
     assert not wrong, "imports against the layer order:\n" + "\n".join(sorted(wrong))
 
 
+#: The water solver is read back by nothing but the layers that run it: the foam pass,
+#: exporters, renderer, importer and inspection see water only through its cache files.
+SOLVER_RUNNERS = {"foamfx.solver", "foamfx.pipeline", "foamfx.experiments", "foamfx.cli", "benchmarks"}
+
+
+def test_nothing_imports_the_solver_back():
+    wrong = sorted(f"{src} -> {t}" for src, targets in graph().items() for t in targets
+                   if layer_of(t) == "foamfx.solver" and layer_of(src) not in SOLVER_RUNNERS)
+    assert not wrong, "the solver imported back:\n" + "\n".join(wrong)
+
+
 def _cycles(g):
     """Strongly connected components of more than one module (Tarjan)."""
     index, low, stack, on, out = {}, {}, [], set(), []

@@ -5,7 +5,7 @@ import pytest
 
 from foamfx.core.grid import AIR, FLUID, SOLID, MacGrid
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
-from foamfx.kernels.levelset import (PHI_FAR, bin_particles, classify_cells, mark_occupied_cells,
+from foamfx.kernels.levelset import (PHI_FAR, bin_particles, classify_cells,
                                      particle_levelset, particle_levelset_sorted)
 
 
@@ -71,14 +71,6 @@ def test_classification_solid_then_fluid_then_air():
     cell_type = np.empty((6, 5, 4), dtype=np.int8)
     classify_cells(phi, solid_phi, cell_type)
     expected = np.where(solid_phi < 0, SOLID, np.where(phi < 0, FLUID, AIR))
-    assert np.array_equal(cell_type, expected)
-
-    # occupancy pass: AIR cells holding a particle become FLUID, SOLID stays SOLID
-    counts = rng.integers(0, 2, cell_type.size)
-    cell_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    mark_occupied_cells(cell_start, cell_type)
-    occupied = counts.reshape(cell_type.shape) > 0
-    expected[(expected == AIR) & occupied] = FLUID
     assert np.array_equal(cell_type, expected)
 
 

@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -16,6 +17,11 @@ from test_sim_cli import assert_one_line_error, assert_same_arrays, read_all
 
 DAM = SCENES / "dam_break.toml"
 SIM_ARGS = [DAM, "--preset", "tiny", "--frames", "1:4", "--quiet"]
+
+
+def _held(folder):
+    """Whether this process holds the lock of ``folder``."""
+    return Path(folder).resolve() in lock._held
 
 
 def listing(folder):
@@ -88,13 +94,13 @@ def test_lock_is_reentrant_in_one_process_and_dropped_by_the_outermost(tmp_path)
     folder = tmp_path / "shot"
     outer = lock.acquire(folder, "run")
     inner = lock.acquire(folder, "sim")  # the pipeline's stage inside the pipeline's lock
-    assert inner == outer and lock.is_held(folder)
+    assert inner == outer and _held(folder)
     lock.release(inner)
-    assert lock.is_held(folder)
+    assert _held(folder)
     lock.release(outer)
-    assert not lock.is_held(folder)
+    assert not _held(folder)
     with lock.output_lock(folder, "again"):  # free again
-        assert lock.is_held(folder)
+        assert _held(folder)
 
 
 def test_a_failed_run_leaves_no_folder_it_created_and_a_file_is_no_folder(tmp_path):

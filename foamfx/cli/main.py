@@ -45,13 +45,7 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name and e.name.startswith("foamfx"):
-                continue  # command not built yet in this checkout
-            raise
-        module.register(sub)
+        importlib.import_module(name).register(sub)  # a command that does not import is a bug: never hidden
     return parser
 
 

@@ -32,9 +32,20 @@ def parse_frames(text):
     return first, last
 
 
-def select_frames(frames, span):
-    """The frame numbers of ``frames`` inside ``span`` from :func:`parse_frames` (None = all)."""
+def select_frames(frames, span, within=None):
+    """The frame numbers of ``frames`` inside ``span`` from :func:`parse_frames` (None = all).
+
+    ``within``: a name for messages (a source file or folder); given, a span
+    reaching outside ``frames`` is an error rather than clipped.
+    """
+    frames = list(frames)
+    if within is not None and frames:
+        first, last = frames[0], frames[-1]
+        a = first if span is None or span[0] is None else span[0]
+        b = last if span is None or span[1] is None else span[1]
+        if a < first or b > last or a > b:
+            raise FoamfxError(f"--frames: {a}:{b} outside {within}'s frames {first}..{last}")
     if span is None:
-        return list(frames)
+        return frames
     first, last = span
     return [f for f in frames if (first is None or f >= first) and (last is None or f <= last)]

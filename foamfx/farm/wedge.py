@@ -84,10 +84,6 @@ def split_values(text):
     return values
 
 
-def _fields(model):
-    return type(model).model_fields if not isinstance(model, type) else model.model_fields
-
-
 def resolve_key(key, where):
     """The full ``foam.*`` path of ``key``: as given when it exists, or the one section holding its last part.
 

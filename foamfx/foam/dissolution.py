@@ -39,7 +39,7 @@ def initial_lifespan(potential, ctx, rng):
     """Lifespan at birth (s): lifespan_min + potential * U(0, 1) * (lifespan_max - lifespan_min).
 
     potential : (n,) in [0, 1] (clipped), how strongly the foam was made
-    (Ihmsen et al.'s rule, methods.md §2.5); rng : numpy Generator. Returns (n,) float64.
+    (Ihmsen et al.'s rule, docs/methods.md §2.5); rng : numpy Generator. Returns (n,) float64.
     """
     d = ctx.params.dissolution
     potential = np.clip(np.asarray(potential, dtype=np.float64).reshape(-1), 0.0, 1.0)

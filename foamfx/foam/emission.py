@@ -1,6 +1,6 @@
 """Foam particles from region triangles: Weber-number counts, sampling, birth attributes.
 
-Per triangle T of a region (paper §3.1.2; methods.md §1.2, §2.1):
+Per triangle T of a region (paper §3.1.2; docs/methods.md §1.2, §2.1):
 
     We_T  = rho |v|^2 L / sigma                   Weber number of the water at T
     Phi_T = (min(We, We_max) - min(We, We_min)) / (We_max - We_min)   in [0, 1]
@@ -18,7 +18,7 @@ so that small triangles still emit on average what they should.
 Each birth lies uniformly inside the 3D triangle (vertices from Eqs. 7-8),
 moves with the water velocity interpolated barycentrically from the vertices,
 takes the water's omega the same way, and lives ``lifespan_min + Phi U
-(lifespan_max - lifespan_min)`` seconds (methods.md §1.2).
+(lifespan_max - lifespan_min)`` seconds (docs/methods.md §1.2).
 """
 
 import numpy as np
@@ -28,7 +28,7 @@ from foamfx.foam.state import FoamParticles
 
 
 def clamp_potential(value, lo, hi):
-    """Ihmsen et al.'s clamp Phi(I, lo, hi) in [0, 1] (methods.md §2.1), elementwise."""
+    """Ihmsen et al.'s clamp Phi(I, lo, hi) in [0, 1] (docs/methods.md §2.1), elementwise."""
     value = np.asarray(value, dtype=np.float64)
     return (np.minimum(value, hi) - np.minimum(value, lo)) / (hi - lo)
 

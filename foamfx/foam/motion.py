@@ -34,6 +34,7 @@ from foamfx.core.errors import NumericalError
 from foamfx.foam import spin_transfer as transfer, types
 from foamfx.foam.water_field import WaterBetween, substep_count
 from foamfx.kernels import particles
+from foamfx.core.constants import PAPER_INERTIA_FACTOR
 
 #: Speed ratios |v_f| / U_loc are taken where U_loc exceeds this (m/s): still water has none.
 RATIO_FLOOR = 1e-3
@@ -58,7 +59,7 @@ def foam_inertia(ctx):
     k = ctx.params.motion.inertia_factor
     if k is None and ctx.particle_inertia is not None:
         return float(ctx.particle_inertia)
-    return float(1.0 / 30.0 if k is None else k) * float(ctx.particle_mass)
+    return float(PAPER_INERTIA_FACTOR if k is None else k) * float(ctx.particle_mass)
 
 
 def _max_ratio(foam, sample):

@@ -1,4 +1,4 @@
-"""Candidate regions and their triangles (paper §3.1.2, Eqs. 6-8, 10; methods.md §4).
+"""Candidate regions and their triangles (paper §3.1.2, Eqs. 6-8, 10; docs/methods.md §4).
 
 Regions, on the nodes of the projective space::
 
@@ -72,11 +72,6 @@ def saddle_centres(labels, D, F, gamma, beta):
             join |= pair & np.where(outside, centre_d > gamma, np.where(rival, wins_tie, True))
         out[label] = join
     return out
-
-
-def centre_in_c(D, gamma):
-    """(ny - 1, nx - 1) bool: whether C joins a saddle cell's diagonal (the cell's mean d > gamma)."""
-    return 0.25 * (D[:-1, :-1] + D[:-1, 1:] + D[1:, :-1] + D[1:, 1:]) > gamma
 
 
 @njit_inline

@@ -1,4 +1,4 @@
-"""Foam types and how each moves (Ihmsen et al. 2012; methods.md §2.4-2.5).
+"""Foam types and how each moves (Ihmsen et al. 2012; docs/methods.md §2.4-2.5).
 
 Types (foamfx.io.cache.FOAM_TYPES) are re-evaluated at every substep from the
 water-neighbour fraction
@@ -34,12 +34,12 @@ import numpy as np
 
 from foamfx.io.cache import FOAM_TYPES
 from foamfx.kernels import foam_integrate, foam_sample
+from foamfx.core.constants import PARTICLES_PER_CELL
 
 assert (foam_sample.SPRAY, foam_sample.SURFACE, foam_sample.WAVE, foam_sample.BUBBLE) == (
     FOAM_TYPES["spray"], FOAM_TYPES["surface"], FOAM_TYPES["wave"], FOAM_TYPES["bubble"])
 
 #: Water particles per cell in the cache (2 x 2 x 2 seeding, kept by the solver).
-PARTICLES_PER_CELL = 8
 
 
 def full_weight(h, dx, dim=3):

@@ -1,7 +1,7 @@
 """Base advection's water: two cached frames merged by id, at any time between them.
 
 The foam follows the water particles themselves (Kim and Lee; Ihmsen et al.
-2012, methods.md §1.2, §2.5): the velocity at a foam particle is the
+2012, docs/methods.md §1.2, §2.5): the velocity at a foam particle is the
 kernel-weighted (Shepard) average of the water particles within the support
 h, found through the shared hash grid (:mod:`foamfx.kernels.hashgrid`). The
 same neighbours give Eq. (15)'s sum, so one pass yields both; a grid velocity

@@ -29,6 +29,7 @@ from foamfx.io import cache as cache_io
 from foamfx.io.atomic import BackgroundSync
 from foamfx.core.errors import CacheError, FoamfxError, SceneError
 from foamfx.io.water_manifest import clear_water, water_manifest
+from foamfx.core.frames import select_frames
 from foamfx.importer import derive
 from foamfx.importer.readers import open_source
 from foamfx.importer.scene import ImportScene
@@ -40,16 +41,6 @@ OMEGA_METHODS = ("torque", "vorticity")
 DEFAULT_OMEGA = "torque"
 #: Id matching searches within this many particle spacings of the prediction.
 MATCH_RADIUS = 1.0
-
-
-def select_frames(available, frames, where):
-    """The source frames inside ``frames`` = (first, last) (either None = open); FoamfxError if none."""
-    first, last = available[0], available[-1]
-    a = first if frames is None or frames[0] is None else frames[0]
-    b = last if frames is None or frames[1] is None else frames[1]
-    if a < first or b > last or a > b:
-        raise FoamfxError(f"--frames: {a}:{b} outside {where}'s frames {first}..{last}")
-    return [f for f in available if a <= f <= b]
 
 
 def fingerprint(source, first, method, scene_hash, colliders):
@@ -100,7 +91,7 @@ def import_sequence(src, out, fps=None, frames=None, mapping=None, prim=None, om
     if out.exists() and not out.is_dir():
         raise CacheError(f"{out}: --out exists and is not a directory")
     source = open_source(src, mapping, prim, fps)
-    frames = select_frames(source.frames, frames, src)
+    frames = select_frames(source.frames, frames, within=src)
     water_dir = out / "water"
     setup = ImportScene(scene, source, water_dir, colliders, preset)
     fp = fingerprint(source, frames[0], omega, [setup.scene_hash, preset], setup.collider_keys)

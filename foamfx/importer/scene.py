@@ -19,6 +19,7 @@ from pydantic import ValidationError
 from foamfx.core.errors import FoamfxError, SceneError
 from foamfx.io.water_manifest import default_camera
 from foamfx.scene.model import Scene, deep_merge, load
+from foamfx.core.constants import PAPER_INERTIA_FACTOR
 
 #: Cells of padding around the data's bounds when the domain comes from the data.
 DOMAIN_PAD = 2
@@ -28,7 +29,6 @@ PARTICLES_PER_AXIS = 2
 #: docs/angular_momentum.md "Moment of inertia"; written here because foamfx.importer does
 #: not import foamfx.solver).
 SCALED_INERTIA = {"grid": 1.0 / 6.0, "exact": 2.0 / 11.0}
-PAPER_INERTIA = 1.0 / 30.0
 
 
 def _floats(a):
@@ -105,7 +105,7 @@ class ImportScene:
         a = self.angular
         h = a.support * dx
         if a.inertia == "paper":
-            inertia = (a.inertia_factor or PAPER_INERTIA) * mass
+            inertia = (a.inertia_factor or PAPER_INERTIA_FACTOR) * mass
         else:
             inertia = (a.inertia_factor or SCALED_INERTIA[a.method]) * mass * h * h
         return {"dx": dx, "spacing": float(spacing), "radius": 0.5 * float(spacing), "volume": volume,

@@ -106,7 +106,7 @@ def _cache_report(c, wanted=None):
     return report
 
 
-def inspect_cache(path, frame=None, *, frames=None):
+def inspect_cache(path: "str | Path", frame: "int | None" = None, *, frames=None) -> dict:
     """Report on a cache folder (OUT, OUT/water, OUT/foam, or one frame_NNNNNN.npz).
 
     Returns ``{"type": "cache", "path", "caches": {kind: report}}``; each
@@ -257,7 +257,7 @@ def inspect_vdb(path):
 
 # --- dispatch, histogram, CLI ------------------------------------------------------------------
 
-def inspect_path(path, frame=None, *, frames=None):
+def inspect_path(path: "str | Path", frame: "int | None" = None, *, frames=None) -> dict:
     """:func:`inspect_cache`, :func:`inspect_usd` or :func:`inspect_vdb`, by what ``path`` is."""
     path = Path(path)
     suffix = path.suffix.lower()
@@ -300,7 +300,8 @@ def _histogram_values(path, attr, span):
     raise FoamfxError(f"{c.folder / cache_io.MANIFEST}: attributes: no {attr!r} (has {', '.join(c.attributes)})")
 
 
-def histogram(path, attr, out_png, frame=None, bins=64, *, frames=None):
+def histogram(path: "str | Path", attr: str, out_png: "str | Path", frame: "int | None" = None, bins: int = 64,
+              *, frames=None) -> dict:
     """Write a PNG histogram of ``attr`` (magnitude for vectors, finite values) of one frame: ``frame``,
     or the last frame in the range ``frames`` (see :func:`frame_span`), or the last frame.
 

@@ -10,7 +10,7 @@ def _number(x):
     return x if np.isfinite(x) else None
 
 
-def attribute_stats(array):
+def attribute_stats(array: np.ndarray) -> dict:
     """Statistics of one per-particle array (n,) or (n, k) as a JSON-ready dict.
 
     Keys: dtype, count (particles), components, of ("value" or "magnitude"),

@@ -183,9 +183,14 @@ class CacheWriter:
 
 
 class Frame:
-    """One frame of a cache: a read-only mapping from attribute name to array."""
+    """One frame of a cache: a read-only mapping from attribute name to array.
 
-    def __init__(self, path, names):
+    Arrays are read on first use and kept; they are read-only (copy one to
+    change it), so a script cannot change what later reads see. Use as a
+    context manager (``with cache[f] as frame:``) to close the file at once.
+    """
+
+    def __init__(self, path: "str | Path", names) -> None:
         """``names``: the attribute names, or the manifest's ``{name: Attribute}`` to check the file against."""
         self.path = Path(path)
         self._names = list(names)
@@ -208,11 +213,12 @@ class Frame:
             cache_schema.check_frame_members(self._npz.zip, names, meta.count, self.path)
 
     @property
-    def frame(self):
+    def frame(self) -> int:
+        """The frame number."""
         return int(self.meta.get("frame", -1))
 
     @property
-    def time(self):
+    def time(self) -> float:
         """Simulated time of this frame in seconds."""
         return float(self.meta.get("time", float("nan")))
 
@@ -231,23 +237,32 @@ class Frame:
     def __contains__(self, name):
         return name in self._names
 
-    def __getitem__(self, name):
+    def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._names:
             raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
         if name not in self._arrays:
             try:
-                self._arrays[name] = self._npz[name]
+                array = self._npz[name]
+                array.flags.writeable = False
+                self._arrays[name] = array
             except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
                 raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
         return self._arrays[name]
 
     @property
-    def count(self):
+    def count(self) -> int:
         """Number of particles in this frame."""
         return int(self.meta["count"]) if "count" in self.meta else len(self["id"])
 
-    def close(self):
+    def close(self) -> None:
+        """Close the frame file (arrays already read stay usable)."""
         self._npz.close()
+
+    def __enter__(self) -> "Frame":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def __repr__(self):
         return f"<Frame {self.frame} of {self.path.parent}: {self.count} particles>"
@@ -258,9 +273,15 @@ def _short(e):
 
 
 class Cache:
-    """A cache folder opened for reading (see :func:`open`)."""
+    """A cache folder opened for reading (see :func:`open`).
 
-    def __init__(self, folder):
+    ``cache[frame]`` is a :class:`Frame`; ``cache.frames`` the frame numbers on
+    disk; the manifest's common fields are properties (``fps``, ``dx``,
+    ``particle_radius``, ...), the whole manifest is ``cache.manifest``.
+    A context manager too (``with foamfx.cache.open(DIR) as water:``).
+    """
+
+    def __init__(self, folder: "str | Path") -> None:
         self.folder = Path(folder)
         manifest_path = self.folder / MANIFEST
         try:
@@ -284,11 +305,12 @@ class Cache:
         }
 
     @property
-    def kind(self):
+    def kind(self) -> str:
+        """``"water"`` or ``"foam"``."""
         return self.manifest.get("kind", self.folder.name)
 
     @property
-    def frames(self):
+    def frames(self) -> list:
         """Sorted frame numbers whose files exist (each is complete: writes are atomic)."""
         found = []
         for p in self.folder.iterdir():
@@ -298,21 +320,50 @@ class Cache:
         return sorted(found)
 
     @property
-    def fps(self):
+    def fps(self) -> float:
+        """Frames per second of the shot."""
         return float(self.manifest["fps"])
 
     @property
-    def dx(self):
+    def dx(self) -> float:
+        """The water's grid spacing, m."""
         return float(self.manifest["dx"])
 
-    def path(self, frame):
+    @property
+    def frame_range(self) -> tuple:
+        """(first, last) frame of the shot as the manifest gives it (frames on disk: :attr:`frames`)."""
+        return int(self.manifest["frame_start"]), int(self.manifest["frame_end"])
+
+    @property
+    def particle_radius(self) -> float:
+        """Particle radius, m (the foam's splat radius in a foam cache)."""
+        return float(self.manifest["particle_radius"])
+
+    @property
+    def particle_mass(self) -> "float | None":
+        """A water particle's mass, kg (None in a foam cache)."""
+        value = self.manifest.get("particle_mass")
+        return None if value is None else float(value)
+
+    @property
+    def cameras(self) -> list:
+        """The shot's cameras as the manifest records them (dicts)."""
+        return list(self.manifest.get("cameras") or [])
+
+    @property
+    def parameters(self) -> dict:
+        """The whole resolved scene the cache was made from (water caches)."""
+        return dict(self.manifest.get("parameters") or {})
+
+    def path(self, frame: int) -> Path:
+        """The file of ``frame`` (whether or not it exists)."""
         return self.folder / frame_filename(frame)
 
-    def has_frame(self, frame):
+    def has_frame(self, frame: int) -> bool:
         """Whether frame ``frame`` is in the cache (one file check, no folder listing)."""
         return self.path(frame).exists()
 
-    def __getitem__(self, frame):
+    def __getitem__(self, frame: int) -> Frame:
         path = self.path(frame)
         if not path.exists():
             frames = self.frames
@@ -327,13 +378,19 @@ class Cache:
     def __len__(self):
         return len(self.frames)
 
+    def __enter__(self) -> "Cache":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass  # frames close their own files; nothing is held open by the folder
+
     def __repr__(self):
         frames = self.frames
         span = f"{frames[0]}-{frames[-1]}" if frames else "empty"
         return f"<Cache {self.kind} {self.folder} frames {span}>"
 
 
-def open(path, kind="water"):  # noqa: A001 - mirrors builtins.open on purpose: foamfx.io.cache.open(DIR)
+def open(path: "str | Path", kind: str = "water") -> Cache:  # noqa: A001 - mirrors builtins.open on purpose: foamfx.io.cache.open(DIR)
     """Open a cache for reading.
 
     ``path`` is either the cache folder itself (``OUT/water``) or a simulation
@@ -371,7 +428,7 @@ def no_cache_error(path):
     return CacheError(f"{path}: no foamfx cache here (no {MANIFEST} in it, in water/ or in foam/)")
 
 
-def shot_caches(path):
+def shot_caches(path: "str | Path") -> dict:
     """``{kind: Cache}`` of the shot folder ``path``: ``path/water`` and ``path/foam``, water first.
 
     A foam pass written to its own folder (``foamfx foam --out OTHER``) has no
@@ -388,7 +445,7 @@ def shot_caches(path):
     return caches
 
 
-def open_shot(path):
+def open_shot(path: "str | Path") -> list:
     """The caches of one shot: ``OUT`` (its water and foam caches) or one cache folder.
 
     Returns a list of :class:`Cache`, water first; CacheError when there is none.
@@ -403,7 +460,7 @@ def open_shot(path):
     return caches
 
 
-def exists(path, kind="water"):
+def exists(path: "str | Path", kind: str = "water") -> bool:
     """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
     path = Path(path)
     return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()

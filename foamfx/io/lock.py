@@ -135,11 +135,6 @@ def release(key, failed=False):
         os.close(fd)  # closing the descriptor drops the flock
 
 
-def is_held(folder):
-    """Whether this process holds the lock of ``folder``."""
-    return Path(folder).resolve() in _held
-
-
 @contextlib.contextmanager
 def output_lock(folder, command):
     """``with output_lock(out, "sim"):`` -- the run's body, alone in ``out``."""

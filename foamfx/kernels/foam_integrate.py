@@ -1,4 +1,4 @@
-"""Moving foam particles over one substep, by type (Ihmsen et al. 2012; methods.md §2.5).
+"""Moving foam particles over one substep, by type (Ihmsen et al. 2012; docs/methods.md §2.5).
 
 Every type integrates the same linear ODE exactly over the substep, with its
 own constant coefficients::

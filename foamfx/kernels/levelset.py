@@ -164,23 +164,3 @@ def classify_cells(phi, solid_phi, cell_type_out):
                     cell_type_out[i, j, k] = FLUID
                 else:
                     cell_type_out[i, j, k] = AIR
-
-
-@njit_parallel
-def mark_occupied_cells(cell_start, cell_type):
-    """Turn AIR cells that contain at least one particle into FLUID (optional pass).
-
-    cell_start : (nx*ny*nz + 1,) int64, particle ranges per flat cell.
-    cell_type : (nx, ny, nz) int8, updated in place (SOLID is kept).
-
-    Not needed with the recommended radius (every occupied cell already has
-    phi < 0, see docs/pressure.md); useful with a small radius so that no
-    particle ends up in an AIR cell.
-    """
-    nx, ny, nz = cell_type.shape
-    for i in prange(nx):
-        for j in range(ny):
-            for k in range(nz):
-                c = (i * ny + j) * nz + k
-                if cell_type[i, j, k] == AIR and cell_start[c + 1] > cell_start[c]:
-                    cell_type[i, j, k] = FLUID

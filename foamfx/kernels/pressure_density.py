@@ -27,9 +27,10 @@ water as well as spreading packed water.
 
 from foamfx.core.jit import njit_inline, njit_parallel, prange
 from foamfx.core.grid import AIR, FLUID, SOLID
+from foamfx.core import constants
 
 #: Particles per cell at the seeding density (2 x 2 x 2).
-PARTICLES_PER_CELL = 8.0
+PARTICLES_PER_CELL = float(constants.PARTICLES_PER_CELL)
 
 
 @njit_parallel

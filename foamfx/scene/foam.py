@@ -27,7 +27,7 @@ class BirthSection(_Model):
     auto_beta_quantile: float = Field(0.9, gt=0, lt=1)  # beta = this quantile of f over C
     auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
     auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
-    # emission (Weber number, methods.md §1.2)
+    # emission (Weber number, docs/methods.md §1.2)
     rate: float = Field(1.0e5, ge=0, le=1.0e9)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
     weber_min: float = Field(12.0, ge=0)  # Phi = 0 below (droplet break-up onset)
     weber_max: float = Field(600.0, gt=0)  # Phi = 1 above

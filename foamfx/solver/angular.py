@@ -37,6 +37,7 @@ from foamfx.core.errors import NumericalError, SceneError
 from foamfx.kernels import angular as kernels
 from foamfx.kernels import angular_grid
 from foamfx.scene.model import MIN_INERTIA_FACTOR
+from foamfx.core.constants import PAPER_INERTIA_FACTOR
 
 SOURCES = ("torque", "apic")
 METHODS = ("grid", "exact")
@@ -52,7 +53,6 @@ SCALED_FACTORS = {("grid", False): 1.0 / 6.0, ("grid", True): 1.0 / 6.0,
                   ("exact", False): 2.0 / 11.0, ("exact", True): 1.0 / 5.0}
 
 #: The paper's k in I = k m (kg m^2 per kg: it carries m^2).
-PAPER_FACTOR = 1.0 / 30.0
 
 
 
@@ -91,7 +91,7 @@ def _vectors(name, a, n=None):
 def default_inertia_factor(inertia="scaled", method="grid", planar=False):
     """k of :func:`moment_of_inertia` when the scene gives none (dimensionless, or m^2 for "paper")."""
     if inertia == "paper":
-        return PAPER_FACTOR
+        return PAPER_INERTIA_FACTOR
     return SCALED_FACTORS[(method, bool(planar))]
 
 

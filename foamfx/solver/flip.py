@@ -47,6 +47,7 @@ from foamfx.world.geometry import build_colliders
 from foamfx.solver.pressure import PressureSolver
 from foamfx.solver.state import Particles
 from foamfx.solver.timestep import cells_per_substep, substeps_needed
+from foamfx.core.constants import PARTICLES_PER_CELL
 
 
 #: Cells this close (Chebyshev distance, cells) to an AIR cell are left to the pressure solve:
@@ -131,7 +132,7 @@ class FlipSolver:
         self.grid = grid = make_grid(m.domain)
         self.planar = grid.is_2d
         self.fps = m.scene.fps
-        self.particle_volume = grid.cell_volume / 8.0  # 2 x 2 x 2 seeds per cell
+        self.particle_volume = grid.cell_volume / PARTICLES_PER_CELL  # 2 x 2 x 2 seeds per cell
         self.particle_mass = m.solver.density * self.particle_volume
         self.particle_radius = 0.25 * grid.dx  # half the spacing of 2x2x2 seeding
         # Union-of-spheres radius: half a cell diagonal, so every cell holding a

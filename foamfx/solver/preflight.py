@@ -32,6 +32,7 @@ from foamfx.io.cache import WATER_ATTRIBUTES
 from foamfx.core.errors import FoamfxError, SceneError
 from foamfx.solver.water_checkpoint import KEEP
 from foamfx.solver.state import Particles
+from foamfx.core.constants import PARTICLES_PER_CELL
 
 #: Peak resident bytes the solver adds per grid cell and per particle (angular
 #: stage on, frames and checkpoints written), fitted by ``python -m benchmarks
@@ -51,7 +52,6 @@ CHECKPOINT_BYTES_PER_CELL = 8
 #: foamfx.solver.water_checkpoint keeps KEEP of them, and writes the next before the oldest goes.
 CHECKPOINTS_ON_DISK = KEEP + 1
 #: Seeding: 2 x 2 x 2 particles per cell.
-PARTICLES_PER_CELL = 8
 #: A scene is dubious when its water can cross this many times more cells per frame
 #: than cfl * max_substeps allow (the speed is an upper bound: free fall over the
 #: domain's diagonal plus the fastest source). A frame that merely needs a few more

@@ -26,6 +26,7 @@ from tqdm import tqdm
 from foamfx.io import cache as cache_io
 from foamfx.core.errors import CacheError, SceneError
 from foamfx.io.failures import FailureLog
+from foamfx.core.constants import PARTICLES_PER_CELL
 
 
 def wave_motion(x0, t, speed, amplitude, wavelength, frequency, rest_y=0.0):
@@ -59,7 +60,7 @@ class PrescribedWave:
         self.section = p = m.prescribed
         self.fps = m.scene.fps
         self.grid = g = make_grid(m.domain)
-        self.particle_volume = g.cell_volume / 8.0  # as the solver's 2 x 2 x 2 seeding
+        self.particle_volume = g.cell_volume / PARTICLES_PER_CELL  # as the solver's seeding
         self.particle_mass = m.solver.density * self.particle_volume
         self.particle_radius = 0.25 * g.dx
         inertia = scene_inertia(m.angular, g.dx, self.particle_mass, g.is_2d) if m.angular.enabled else None
