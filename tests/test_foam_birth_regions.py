@@ -92,12 +92,12 @@ def test_wave_and_surface_regions_never_overlap_and_fill_c(noise):
         D, F = 5.0 + 3.0 * smooth_field(shape, 1, 8.0), 4.0 * smooth_field(shape, 2, 6.0)
     gamma, beta = 4.0, 2.0
     labels = regions.region_labels(D, F, gamma, beta)
-    assert set(np.unique(labels)) == {regions.OUTSIDE, regions.SURFACE, regions.WAVE}
+    assert set(np.unique(labels)) == {regions.OUTSIDE, regions.IN_C, regions.IN_C_STAR}
     # Eq. (10): C* is the part of C where f > beta
-    assert np.all(D[labels == regions.WAVE] > gamma) and np.all(F[labels == regions.WAVE] > beta)
+    assert np.all(D[labels == regions.IN_C_STAR] > gamma) and np.all(F[labels == regions.IN_C_STAR] > beta)
     joins = regions.saddle_centres(labels, D, F, gamma, beta)
-    wave, _ = regions.triangulate(labels == regions.WAVE, joins[regions.WAVE])
-    surface, _ = regions.triangulate(labels == regions.SURFACE, joins[regions.SURFACE])
+    wave, _ = regions.triangulate(labels == regions.IN_C_STAR, joins[regions.IN_C_STAR])
+    surface, _ = regions.triangulate(labels == regions.IN_C, joins[regions.IN_C])
     both = coverage(np.concatenate([wave, surface]), shape)
     assert both.max() == 1  # the two never overlap, saddles of either kind included
     c_tri, _ = regions.triangulate(labels != regions.OUTSIDE, _centre_in_c(D, gamma))

@@ -59,7 +59,7 @@ class BirthMaps:
 
     @property
     def C_star(self):
-        return self.labels == regions.WAVE
+        return self.labels == regions.IN_C_STAR
 
 
 def load_mask(path, nodes, where="mask"):
@@ -133,7 +133,7 @@ class Birth:
         joins = regions.saddle_centres(maps.labels, maps.D, maps.F, self.gamma, self.beta)
         parts, stats = [], {"water_nodes": int(maps.water.sum()), "C_nodes": int(maps.C.sum()),
                             "C_star_nodes": int(maps.C_star.sum()), "gamma": self.gamma, "beta": self.beta}
-        for label, kind in ((regions.WAVE, "wave"), (regions.SURFACE, "surface")):
+        for label, kind in ((regions.IN_C_STAR, "wave"), (regions.IN_C, "surface")):
             t1 = time.perf_counter()
             tri_xy, tri_node = regions.triangulate(maps.labels == label, joins[label])
             seconds["triangulate"] = seconds.get("triangulate", 0.0) + time.perf_counter() - t1

@@ -10,8 +10,6 @@ not import it.)
 """
 
 import json
-import zipfile
-from pathlib import Path
 
 import numpy as np
 
@@ -43,16 +41,8 @@ def write(foam_dir, frame, foam, rng, next_id, fingerprint):
 def restore(foam_dir, frame, rng, fingerprint):
     """(FoamParticles, next_id) of the checkpoint of ``frame``; sets ``rng``'s state."""
     path = path_for(foam_dir, frame)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {k[len("foam_"):]: data[k] for k in data.files if k.startswith("foam_")}
-            checkpoints.check_arrays(path, arrays, FoamParticles.TRAILING)
-            foam = FoamParticles.from_arrays(arrays)
-    except FileNotFoundError:
-        raise CacheError(f"{path}: checkpoint missing") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
-        raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
+    meta, arrays, _ = checkpoints.load(path, "foam_", FoamParticles.TRAILING)
+    foam = FoamParticles.from_arrays(arrays)
     if meta.get("fingerprint") != fingerprint:
         raise CacheError(f"{path}: fingerprint: the checkpoint is of other settings; rerun with --force")
     checkpoints.restore_rng(path, rng, meta.get("rng"))

@@ -30,23 +30,23 @@ import numpy as np
 
 from foamfx.core.jit import njit_inline, njit_parallel, prange
 
-#: Labels of the region map: nothing, surface foam region (C minus C*), wave region C*.
-OUTSIDE, SURFACE, WAVE = 0, 1, 2
+#: Node labels of the two birth regions: outside both, in C (acceleration, Eq. 6) only, in C* (Eq. 10).
+OUTSIDE, IN_C, IN_C_STAR = 0, 1, 2
 #: Counter-clockwise corners of a cell (di, dj) from its lower-left node, y up.
 _CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.int64)
 
 
 def region_labels(D, F, gamma, beta):
-    """(ny, nx) int8 labels: WAVE where d > gamma and f > beta, SURFACE where only d > gamma."""
+    """(ny, nx) int8 labels: IN_C_STAR where d > gamma and f > beta, IN_C where only d > gamma."""
     labels = np.zeros(D.shape, dtype=np.int8)
     in_c = D > gamma
-    labels[in_c] = SURFACE
-    labels[in_c & (F > beta)] = WAVE
+    labels[in_c] = IN_C
+    labels[in_c & (F > beta)] = IN_C_STAR
     return labels
 
 
 def saddle_centres(labels, D, F, gamma, beta):
-    """{WAVE: (ny-1, nx-1) bool, SURFACE: ...}: whether a region joins its saddle cells' diagonal.
+    """{IN_C_STAR: (ny-1, nx-1) bool, IN_C: ...}: whether a region joins its saddle cells' diagonal.
 
     Only matters in cells where the region holds two opposite corners and not
     the other two. The other diagonal decides: both outside C -> join when the
@@ -61,8 +61,8 @@ def saddle_centres(labels, D, F, gamma, beta):
                                           (slice(1, None), slice(1, None)), (slice(1, None), slice(None, -1))))
     centre_f = 0.25 * (F[:-1, :-1] + F[:-1, 1:] + F[1:, 1:] + F[1:, :-1])
     out = {}
-    for label, other in ((WAVE, SURFACE), (SURFACE, WAVE)):
-        wins_tie = (centre_f > beta) if label == WAVE else (centre_f <= beta)
+    for label, other in ((IN_C_STAR, IN_C), (IN_C, IN_C_STAR)):
+        wins_tie = (centre_f > beta) if label == IN_C_STAR else (centre_f <= beta)
         join = np.zeros(centre_d.shape, dtype=bool)
         for p, q in ((0, 2), (1, 3)):  # the label's diagonal; (r, s) the other one
             r, t = (1, 3) if p == 0 else (0, 2)

@@ -9,6 +9,8 @@ the foam pass need not import the solver for it.
 import re
 from pathlib import Path
 
+import numpy as np
+
 from foamfx.io.atomic import remove_stale_temporaries
 
 FOLDER = "checkpoints"
@@ -51,6 +53,34 @@ def check_arrays(path, arrays, trailing):
         elif a.shape[0] != rows:
             raise CacheError(f"{path}: {name}: {a.shape[0]} rows where the other arrays have {rows}; "
                              "rerun with --force")
+
+
+def load(path, prefix, trailing, extra=()):
+    """(meta, arrays, extra_arrays) of the checkpoint file ``path``.
+
+    ``arrays``: every array saved as ``prefix + name`` (checked against the
+    per-row ``trailing`` shapes, :func:`check_arrays`); ``extra_arrays``: the
+    arrays named in ``extra``; ``meta``: the JSON object saved as ``meta``.
+    A missing or broken file is a CacheError naming it.
+    """
+    import json
+    import zipfile
+
+    from foamfx.core.errors import CacheError
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {k[len(prefix):]: data[k] for k in data.files if k.startswith(prefix)}
+            others = {k: data[k] for k in extra}
+    except FileNotFoundError:
+        raise CacheError(f"{path}: checkpoint missing") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
+        raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
+    if not isinstance(meta, dict):
+        raise CacheError(f"{path}: meta: not a JSON object; rerun with --force")
+    check_arrays(path, arrays, trailing)
+    return meta, arrays, others
 
 
 def restore_rng(path, rng, state):

@@ -16,8 +16,6 @@ more than the frame itself, so ``foamfx sim`` writes one on a
 
 import json
 import time
-import zipfile
-from pathlib import Path
 
 import numpy as np
 
@@ -65,17 +63,9 @@ def write(cache_dir, frame, solver, extra=None, sync=None):
 def restore(cache_dir, frame, solver):
     """Load the checkpoint of ``frame`` into ``solver`` (built from the same scene)."""
     path = path_for(cache_dir, frame)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {k[len("particles_"):]: data[k] for k in data.files if k.startswith("particles_")}
-            checkpoints.check_arrays(path, arrays, Particles.TRAILING)
-            particles = Particles.from_arrays(arrays)
-            pressure = data["pressure"]
-    except FileNotFoundError:
-        raise CacheError(f"{path}: checkpoint missing") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
-        raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
+    meta, arrays, others = checkpoints.load(path, "particles_", Particles.TRAILING, extra=("pressure",))
+    particles = Particles.from_arrays(arrays)
+    pressure = others["pressure"]
     if pressure.shape != solver.grid.shape:
         raise CacheError(f"{path}: pressure: grid {pressure.shape} does not match the scene's "
                          f"{solver.grid.shape}; rerun with --force")
