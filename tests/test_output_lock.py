@@ -75,7 +75,7 @@ def test_second_sim_into_a_busy_folder_exits_2_and_the_first_is_unharmed(tmp_pat
 ])
 def test_every_writing_command_refuses_a_folder_another_process_holds(water_cache, command):
     out, _ = water_cache
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from foamfx import lock; "
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from foamfx.io import lock; "
                                f"lock.acquire({str(out)!r}, 'test'); print('held', flush=True); "
                                "sys.stdin.read()"],
                               cwd=ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
