@@ -41,7 +41,7 @@ def measure(water, frames, settings, camera, spacing, picture, seed=0):
     from foamfx.foam.birth import Birth
     from foamfx.foam.context import context_from_water
     from foamfx.foam.water import WaterFrame
-    from foamfx.foam.run import _water_density
+    from foamfx.foam.foam_pass import _water_density
 
     nodes = [int(round(picture[0] / spacing)), int(round(picture[1] / spacing))]
     params = settings.params.model_copy(update={"nodes": nodes, "spacing": float(spacing)})
@@ -65,10 +65,10 @@ def measure(water, frames, settings, camera, spacing, picture, seed=0):
 
 
 def run(args):
-    from foamfx.camera import select_camera
-    from foamfx.foam.run import open_water
+    from foamfx.world.camera import select_camera
+    from foamfx.foam.foam_pass import open_water
     from foamfx.foam.settings import load_settings
-    from foamfx.frames import parse_frames, select_frames
+    from foamfx.core.frames import parse_frames, select_frames
 
     water = open_water(args.water)
     settings = load_settings(args.scene, args.preset, args.sets)

@@ -4,12 +4,12 @@ import numba
 import numpy as np
 import pytest
 
-from foamfx.camera import Camera
+from foamfx.world.camera import Camera
 from foamfx.foam import projection
 from foamfx.foam.birth import Birth
 from foamfx.foam.context import FoamContext
 from foamfx.foam.curvature import curvature_flow, flow_schedule
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 from foamfx.foam.water import WaterFrame
 from foamfx.foam.projection import ProjectiveSpace, depth_maps
 from foamfx.foam.regions import unproject

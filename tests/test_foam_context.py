@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx.camera import select_camera
-from foamfx.errors import CacheError, NumericalError
+from foamfx.io import cache as cache_io
+from foamfx.world.camera import select_camera
+from foamfx.core.errors import CacheError, NumericalError
 from foamfx.foam.context import context_from_water
-from foamfx.foam.params import FoamSection
+from foamfx.scene.foam import FoamSection
 from foamfx.foam.water import WaterFrame
-from foamfx.solver.run import simulate
+from foamfx.solver.simulate import simulate
 from helpers import SCENES
 
 
@@ -104,8 +104,8 @@ def test_nan_in_the_water_cache_stops_at_the_stage_boundary(tmp_path):
 
 def test_old_caches_wave_type_settings_read_as_the_fast_surface_type():
     # caches written before the rename hold wave_speed / wave_decay in their manifests; code 2 is kept
-    from foamfx.cache import FOAM_TYPES
-    from foamfx.foam.params import FoamSection
+    from foamfx.io.cache import FOAM_TYPES
+    from foamfx.scene.foam import FoamSection
 
     old = FoamSection.model_validate({"motion": {"wave_speed": 2.5}, "dissolution": {"wave_decay": 0.7}})
     assert old.motion.fast_speed == 2.5 and old.dissolution.fast_surface_decay == 0.7

@@ -10,8 +10,8 @@ passes must agree within their noise.
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx.solver.run import simulate
+from foamfx.io import cache as cache_io
+from foamfx.solver.simulate import simulate
 
 from foam_helpers import foam_pass, scene_file
 

@@ -1,6 +1,6 @@
 """Eq. (15)'s alpha against what it does: the saturation figure of docs/foam_motion.md.
 
-Runs the Fig. 9 experiment (foamfx/validate/fig9.py: foam clumps on a 2D wave
+Runs the Fig. 9 experiment (foamfx/experiments/fig9.py: foam clumps on a 2D wave
 whose water particles spin at random) for a range of alpha and measures, over
 the second half of the run:
 
@@ -36,7 +36,7 @@ def alignment(foam, water):
 
 def measure(alpha, frames):
     from foamfx.foam import motion
-    from foamfx.validate import fig9
+    from foamfx.experiments import fig9
 
     rng = np.random.default_rng(fig9.SEED)
     x0 = np.arange(fig9.WATER) * fig9.SPACING
@@ -62,7 +62,7 @@ def main(argv=None):
     parser.add_argument("--out", type=Path, default=Path("docs/images/alpha_saturation.png"))
     parser.add_argument("--frames", type=int, default=30)
     args = parser.parse_args(argv)
-    from foamfx.foam.params import transfer_fraction_of
+    from foamfx.scene.foam import transfer_fraction_of
 
     rows = []
     for alpha in ALPHAS:

@@ -90,7 +90,7 @@ TESTS_FOR = {
     "foamfx/foam/types.py": ["tests/test_foam_motion.py"],
     "foamfx/kernels/foam_integrate.py": ["tests/test_foam_motion.py"],
     "foamfx/kernels/foam_sample.py": ["tests/test_foam_motion.py"],
-    "foamfx/foam/transfer.py": ["tests/test_foam_motion.py"],
+    "foamfx/foam/spin_transfer.py": ["tests/test_foam_motion.py"],
     "foamfx/kernels/foam_nearest.py": ["tests/test_foam_motion_diagnostics.py", "-k", "not every_frame"],
 }
 
