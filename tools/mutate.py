@@ -79,19 +79,21 @@ NAMED = [
 
 #: module -> fast tests that exercise it (pytest arguments) for the sampled mutants.
 TESTS_FOR = {
-    "foamfx/foam/projection.py": ["tests/test_foam_birth_maps.py"],
-    "foamfx/foam/curvature.py": ["tests/test_foam_birth_maps.py"],
+    "foamfx/foam/projection.py": ["tests/test_foam_birth_maps.py", "-k", "not particle_sphere and not ball"],
+    "foamfx/foam/curvature.py": ["tests/test_foam_birth_maps.py", "-k", "curvature or flow"],
     "foamfx/foam/regions.py": ["tests/test_foam_birth_regions.py", "tests/test_foam_birth_emission.py"],
     "foamfx/foam/emission.py": ["tests/test_foam_birth_emission.py"],
-    "foamfx/foam/birth.py": ["tests/test_foam_birth_emission.py", "tests/test_foam_birth_maps.py"],
+    "foamfx/foam/birth.py": ["tests/test_foam_birth_emission.py", "tests/test_foam_birth_maps.py", "-k",
+                             "sheet or cap or hides or mask or slow or same_part"],
     "foamfx/foam/dissolution.py": ["tests/test_foam_dissolution.py"],
     "foamfx/kernels/foam_dissolve.py": ["tests/test_foam_dissolution.py"],
     "foamfx/foam/diagnostics.py": ["tests/test_foam_motion_diagnostics.py", "-k", "not every_frame"],
-    "foamfx/foam/types.py": ["tests/test_foam_motion.py"],
-    "foamfx/kernels/foam_integrate.py": ["tests/test_foam_motion.py"],
+    "foamfx/foam/types.py": ["tests/test_foam_motion.py", "-k", "types or hold or integrat or spray or bubble"],
+    "foamfx/kernels/foam_integrate.py": ["tests/test_foam_motion.py", "-k",
+                                         "types or hold or integrat or spray or bubble or orbit"],
+    "foamfx/foam/spin_transfer.py": ["tests/test_foam_motion.py", "-k", "eq14 or eq15 or transfer or rotating"],
     "foamfx/kernels/foam_sample.py": ["tests/test_foam_motion.py"],
-    "foamfx/foam/spin_transfer.py": ["tests/test_foam_motion.py"],
-    "foamfx/kernels/foam_nearest.py": ["tests/test_foam_motion_diagnostics.py", "-k", "not every_frame"],
+    "foamfx/kernels/foam_nearest.py": ["tests/test_foam_motion_diagnostics.py", "-k", "nearest or clark"],
 }
 
 #: text mutations per token: (regex, replacement)
@@ -145,11 +147,12 @@ def run_tests(selection, timeout):
     t0 = time.perf_counter()
     try:
         r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env)
-        status = "survived" if r.returncode == 0 else ("killed" if r.returncode == 1 else f"error {r.returncode}")
+        # 1: a test failed; 2: collection failed (the mutant broke an import): both caught
+        status = "survived" if r.returncode == 0 else ("killed" if r.returncode in (1, 2) else f"error {r.returncode}")
         if r.returncode == 5:
             status = "no tests"
     except subprocess.TimeoutExpired:
-        status = "killed (timeout)"
+        status = "timeout"  # not counted as killed: on a loaded machine it may only be slow
     return status, time.perf_counter() - t0
 
 
@@ -185,7 +188,8 @@ def run_sample(args):
         pool += candidates(path)
     rng = random.Random(args.seed)
     chosen = sorted(rng.sample(pool, min(args.count, len(pool))), key=lambda c: (c[0], c[1], c[2]))
-    print(f"{len(pool)} candidate mutants in {len(TESTS_FOR)} modules, {len(chosen)} sampled (seed {args.seed})",
+    print(f"{len(pool)} candidate mutants in {len(args.modules or TESTS_FOR)} modules, {len(chosen)} sampled "
+          f"(seed {args.seed})",
           flush=True)
     rows = []
     for path, line, col, old, new in chosen:
@@ -200,9 +204,12 @@ def run_sample(args):
             target.write_text(original)
         rows.append({"file": path, "line": line, "old": old.strip(), "new": new.strip(), "status": status,
                      "seconds": round(seconds, 1)})
+        if args.json:  # after every mutant, so an interrupted run keeps what it measured
+            args.json.write_text(json.dumps(rows, indent=1) + "\n")
         print(f"{status:>18}  {seconds:6.1f} s  {path}:{line}  {new.strip()}", flush=True)
-    killed = sum(r["status"].startswith("killed") for r in rows)
-    print(f"killed {killed} of {len(rows)}; survived {sum(r['status'] == 'survived' for r in rows)}")
+    killed = sum(r["status"] == "killed" for r in rows)
+    print(f"killed {killed} of {len(rows)}; survived {sum(r['status'] == 'survived' for r in rows)}; "
+          f"timed out {sum(r['status'] == 'timeout' for r in rows)}")
     return rows
 
 
