@@ -125,7 +125,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     ones (the frame works on them in grid-cell order): re-read them afterwards.
     Updates x, v, foam_type, omega, L, omega_pf and age. Returns stats: counts
     by type, substeps, max_speed_ratio (largest |v_f| / U_loc of surface and
-    wave foam over the substeps, U_loc = max over the water neighbours of
+    fast-surface foam over the substeps, U_loc = max over the water neighbours of
     |v_p| + h |omega_p|; bounded by 1 + sqrt(alpha)), water ids matched /
     removed / born, water_sampled (rows in the frame's last water field) and
     seconds per sub-stage (``fields``: how many were built).
