@@ -1,5 +1,7 @@
 """Emission (docs/methods.md §1.2): Weber clamp, stochastic rounding, sampling, and the births of known sheets."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -144,3 +146,16 @@ def test_births_lie_near_water_where_one_sheet_hides_part_of_another():
     assert near_water.all(), f"{(~near_water).sum()} of {len(born)} births have no water within h"
     # both sheets birth foam: the near one in front, the far one where it is seen
     assert (born.x[:, 2] > 0.25).sum() > 100 and (born.x[:, 2] < -0.25).sum() > 100
+
+
+def test_the_birth_stage_timings_are_durations_within_the_call():
+    ctx = context(rate=2.0e5)
+    water = sheet(0.4, 0.3, 0.005)
+    Birth(ctx).emit(water, ctx, np.random.default_rng(0), 0, 5)  # compiled
+    t0 = time.perf_counter()
+    _, stats = Birth(ctx).emit(water, ctx, np.random.default_rng(3), 0, 5)
+    wall = time.perf_counter() - t0
+    seconds = stats["seconds"]
+    assert set(seconds) == {"depth", "merge", "gather", "curvature", "triangulate", "emission"}
+    assert all(0.0 <= s <= wall for s in seconds.values()), (seconds, wall)
+    assert sum(seconds.values()) <= wall
