@@ -189,6 +189,14 @@ def test_curvature_of_planes_is_zero_and_of_a_sphere_is_one_over_r():
         _, F = curvature_flow(dist, space, 0, 0.4, 1.0)
         j, i = np.unravel_index(np.argmin(dist), dist.shape)
         assert F[j, i] == pytest.approx(1.0 / R, rel=0.01)  # convex toward the camera: positive
+        # and everywhere off the silhouette, where the map is sloped both ways (mixed terms F, M != 0)
+        rays = node_rays(space)
+        rays = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+        offset = np.asarray(centre) - np.asarray(CAM.position)
+        closest = np.linalg.norm(np.cross(rays, offset), axis=-1)
+        ring = interior(dist) & (closest > 0.3 * R) & (closest < 0.8 * R)
+        assert ring.sum() > 200
+        np.testing.assert_allclose(F[ring], 1.0 / R, rtol=0.05)
 
 
 def test_curvature_flow_on_a_particle_sphere_recovers_its_mean_curvature():
