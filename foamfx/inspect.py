@@ -21,9 +21,9 @@ from foamfx import failures
 from foamfx.atomic import atomic_path
 from foamfx.errors import FoamfxError
 from foamfx.frames import parse_frames, select_frames
+from foamfx.usd_stage import USD_SUFFIXES, open_stage as _open_stage
 
 PERCENTILES = (1, 5, 50, 95, 99)
-USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 VDB_SUFFIXES = (".vdb",)
 
 
@@ -173,22 +173,6 @@ def inspect_cache(path, frame=None, *, frames=None):
 
 
 # --- USD ----------------------------------------------------------------------------------------
-
-def _open_stage(path):
-    from pxr import Usd
-
-    path = Path(path)
-    if not path.is_file():
-        raise FoamfxError(f"{path}: no such file")
-    try:
-        stage = Usd.Stage.Open(str(path))
-    except Exception as e:  # noqa: BLE001 - pxr raises Tf.ErrorException for unreadable layers
-        why = (str(e).strip().splitlines() or [type(e).__name__])[-1].split(" : ")[-1].strip()
-        raise FoamfxError(f"{path}: not a readable USD file ({why})") from None
-    if stage is None:
-        raise FoamfxError(f"{path}: not a readable USD file")
-    return stage
-
 
 def _point_prims(stage):
     from pxr import UsdGeom

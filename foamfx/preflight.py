@@ -80,9 +80,18 @@ def grid_shape(domain):
     return tuple(shape), dx
 
 
-def _shape_volume(shape, dx, planar):
-    """Volume (m^3) a scene shape holds; in a 2D run its cross-section times one cell."""
+def _shape_volume(shape, dx, planar, scene=None, key="volume"):
+    """Volume (m^3) a scene shape holds; in a 2D run its cross-section times one cell.
+
+    A USD mesh (``scene`` resolves its file) counts its enclosed volume, in 2D
+    divided by its depth in z and times one cell.
+    """
     kind = shape.shape
+    if kind == "usd":
+        from foamfx.solids.usd_solids import usd_mesh_volume
+
+        volume, depth = usd_mesh_volume(shape, scene, key)
+        return volume / max(depth, dx) * dx if planar else volume
     if kind == "box":
         sx, sy, sz = shape.size
         return sx * sy * (dx if planar else sz)
@@ -103,11 +112,11 @@ def estimate(scene, frames_left=None):
     capacity = PARTICLES_PER_CELL * cells
     water = sum(min(_shape_volume(f.volume, dx, planar), cells * cell_volume) for f in m.fluids)
     first, last = m.scene.frames
-    for e in m.emitters:
+    for i, e in enumerate(m.emitters):
         a, b = max(first, e.frames[0]), min(last, e.frames[1])
         if b < a:
             continue
-        volume = _shape_volume(e.volume, dx, planar)
+        volume = _shape_volume(e.volume, dx, planar, scene, f"emitters.{i}.volume")
         speed = math.sqrt(sum(v * v for v in e.velocity))
         water += volume + speed * volume ** (2.0 / 3.0) * (b - a + 1) / m.scene.fps
     particles = min(water / cell_volume * PARTICLES_PER_CELL, capacity)

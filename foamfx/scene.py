@@ -26,8 +26,8 @@ from foamfx.errors import SceneError
 from foamfx.foam.params import FoamSection
 from foamfx.output_settings import ExportSection, RenderSection
 from foamfx.scene_cameras import Camera, CameraKey  # noqa: F401 - part of this module's schema
-from foamfx.scene_shapes import (BoxShape, CylinderShape, MeshShape, Motion, Shape, SphereShape,  # noqa: F401
-                                 VolumeShape, require_nonzero, require_ordered_frames)
+from foamfx.scene_shapes import (BoxShape, CylinderShape, EmitterShape, MeshShape, Motion, Shape,  # noqa: F401
+                                 SphereShape, UsdShape, VolumeShape, require_nonzero, require_ordered_frames)
 from foamfx.schema import (MAX_ACCEL, MAX_COORD, Accel3, Finite, Frame, Length, Point3, Rate3, Size3,
                            StrictModel as _Model, Time, Vec3, Velocity3, describe, read_toml)
 
@@ -160,7 +160,7 @@ class Emitter(_Model):
     """Adds water inside ``volume`` on a frame range, moving at ``velocity``."""
 
     name: str = ""
-    volume: VolumeShape
+    volume: EmitterShape
     velocity: Velocity3 = [0.0, 0.0, 0.0]  # m/s in the emitter's frame (rotates with it)
     frames: EmitFrames = [1, 1_000_000]  # inclusive
     motion: Optional[Motion] = None
@@ -174,7 +174,7 @@ class Emitter(_Model):
 class Collider(_Model):
     name: str = ""
     solid: Shape
-    motion: Optional[Motion] = None
+    motion: Optional[Motion] = None  # with a "usd" solid: moves its first frame's pose, when the file has no animation
     invert: bool = False  # solid outside the shape (a container)
     friction: Finite = Field(0.0, ge=0, le=1)
 
@@ -340,4 +340,14 @@ def load(path, preset=None):
         if isinstance(collider.solid, MeshShape) and not scene.resolve(collider.solid.file).is_file():
             raise SceneError(f"{where}: colliders.{i}.solid.file: mesh file "
                              f"{scene.resolve(collider.solid.file)} not found")
+    for key, shape in usd_shapes(model):
+        if not scene.resolve(shape.file).is_file():
+            raise SceneError(f"{where}: {key}.file: USD file {scene.resolve(shape.file)} not found")
     return scene
+
+
+def usd_shapes(model):
+    """(dotted key, UsdShape) of every USD solid and emitter volume of a Scene model, in order."""
+    out = [(f"colliders.{i}.solid", c.solid) for i, c in enumerate(model.colliders)]
+    out += [(f"emitters.{i}.volume", e.volume) for i, e in enumerate(model.emitters)]
+    return [(key, shape) for key, shape in out if isinstance(shape, UsdShape)]

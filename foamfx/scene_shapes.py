@@ -58,8 +58,28 @@ class MeshShape(_Model):
     scale: Finite = Field(1.0, gt=0, le=1e4)
 
 
-Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, MeshShape], Field(discriminator="shape")]
+class UsdShape(_Model):
+    """A UsdGeom.Mesh prim of a USD file, placed by its xform hierarchy (foamfx/solids/usd_solids.py).
+
+    Static, moved by time-sampled transforms, or deforming (time-sampled
+    points): what the file holds decides. Units and up axis are the stage's.
+    """
+
+    shape: Literal["usd"]
+    file: str  # .usd / .usda / .usdc / .usdz, relative to the scene file
+    prim: str  # absolute path of a Mesh prim, e.g. "/set/hull"
+
+    @model_validator(mode="after")
+    def _prim(self):
+        if not self.prim.startswith("/"):
+            raise ValueError(f"prim: {self.prim!r} is not an absolute prim path (starts with /)")
+        return self
+
+
+Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, MeshShape, UsdShape], Field(discriminator="shape")]
 VolumeShape = Annotated[Union[BoxShape, SphereShape, CylinderShape], Field(discriminator="shape")]
+#: An emitter's volume: a built-in shape or a USD mesh prim.
+EmitterShape = Annotated[Union[BoxShape, SphereShape, CylinderShape, UsdShape], Field(discriminator="shape")]
 
 
 class Motion(_Model):

@@ -106,7 +106,7 @@ def read_toml(path):
 
 
 #: Tags of the discriminated unions: pydantic puts them in an error's location, a scene key never is one.
-_UNION_TAGS = {"box", "sphere", "cylinder", "mesh", "uniform", "tornado"}
+_UNION_TAGS = {"box", "sphere", "cylinder", "mesh", "usd", "uniform", "tornado"}
 _KEY_PREFIX = re.compile(r"([A-Za-z_]\w*): (.*)", re.S)
 
 

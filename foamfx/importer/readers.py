@@ -20,10 +20,9 @@ import numpy as np
 
 from foamfx.atomic import atomic_open
 from foamfx.errors import FoamfxError
-
-#: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
-Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+from foamfx.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
+                              mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,
+                              world_transform)
 MESH_SUFFIXES = (".ply", ".vtu")
 SOURCE_ATTRIBUTES = ("position", "velocity", "id")
 _HASHES = re.compile(r"#+")
@@ -65,12 +64,6 @@ def check_frame(sf):
     if sf.ids is not None and np.unique(sf.ids).size != n:
         raise FoamfxError(f"{sf.where}: id: {n - np.unique(sf.ids).size} repeated ids")
     return sf
-
-
-def to_foamfx_axes(a, meters_per_unit, z_up):
-    """(n, 3) source vectors -> metres (scaled by meters_per_unit) and y up, float64."""
-    a = np.asarray(a, dtype=np.float64) * float(meters_per_unit)
-    return a @ Z_UP_TO_Y_UP.T if z_up else a
 
 
 def sequence_files(src):
@@ -118,21 +111,6 @@ def open_source(src, mapping=None, prim=None, fps=None):
 
 
 # -- USD ---------------------------------------------------------------------------------------------
-
-
-def _open_stage(path):
-    from pxr import Tf, Usd
-
-    try:
-        stage = Usd.Stage.Open(str(path))
-    except Tf.ErrorException as e:
-        # the last quoted part of USD's message says what failed ('Failed to open layer @x@')
-        parts = str(e).strip().split("'")
-        reason = parts[-2].strip() if len(parts) >= 3 else "error"
-        raise FoamfxError(f"{path}: not a readable USD file ({reason})") from None
-    if stage is None:
-        raise FoamfxError(f"{path}: not a readable USD file")
-    return stage
 
 
 def find_points_prim(stage, path, prim=None):
@@ -275,26 +253,18 @@ class UsdSource:
 
 def collider_mesh_from_usd(stage_path, prim_path, out_obj):
     """Write the USD mesh ``prim_path`` of ``stage_path`` as an OBJ in foamfx units/axes (world space)."""
-    from pxr import Usd, UsdGeom
+    from pxr import Usd
 
     stage = _open_stage(stage_path)
-    prim = stage.GetPrimAtPath(prim_path)
-    if not prim or not prim.IsA(UsdGeom.Mesh):
-        raise FoamfxError(f"{stage_path}: --collider {prim_path}: no UsdGeomMesh there")
-    mesh = UsdGeom.Mesh(prim)
+    mesh = mesh_prim(stage, prim_path, f"{stage_path}: --collider")
     t = Usd.TimeCode.EarliestTime()
-    pts = np.asarray(mesh.GetPointsAttr().Get(t), dtype=np.float64)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(t), dtype=np.int64)
-    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t), dtype=np.int64)
-    xf = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t), dtype=np.float64)
-    pts = pts @ xf[:3, :3] + xf[3, :3]
-    pts = to_foamfx_axes(pts, UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage) == "Z")
+    where = f"{stage_path}: --collider {prim_path}"
+    local = mesh_points(mesh, t, where)
+    tris = mesh_triangles(mesh, t, local.shape[0], where)
+    rot, shift = world_transform(mesh.GetPrim(), t, stage_axes(stage))
+    pts = local @ rot.T + shift
     lines = [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in pts]
-    start = 0
-    for c in counts:  # fan triangulation of each polygon
-        face = index[start:start + c] + 1
-        lines += [f"f {face[0]} {face[k]} {face[k + 1]}" for k in range(1, c - 1)]
-        start += c
+    lines += [f"f {a} {b} {c}" for a, b, c in tris + 1]
     with atomic_open(out_obj, "w") as f:
         f.write("\n".join(lines) + "\n")
     return out_obj

@@ -8,13 +8,16 @@ row per collider (built by ``foamfx.solids.colliders``):
 - ``kinds`` (m,) int64: :data:`BOX`, :data:`SPHERE`, :data:`CYLINDER`, :data:`MESH`.
 - ``params`` (m, 8) float64: box half sizes (3); sphere radius; cylinder
   radius and half height; mesh grid origin (3) and spacing (all m).
-- ``meta`` (m, 4) int64: mesh grid offset into ``data`` and its (nx, ny, nz).
-- ``data`` (k,) float64: all mesh SDF grids, C order, concatenated (m).
+- ``meta`` (m, 5) int64: mesh grid offset into ``data``, its (nx, ny, nz), and
+  the offset of its velocity grid (-1: none; a deforming mesh has one).
+- ``data`` (k,) float64: all mesh SDF grids, C order, concatenated (m), and
+  the velocity grids, (nx, ny, nz, 3) C order in the shape's local axes (m/s).
 - ``frames`` (m, 12) float64: world-to-local rotation (row-major 3x3) then the
   local origin in world (3): ``local = Rinv @ (x - origin)``.
 - ``inverts`` (m,) bool: container shapes (solid outside).
 - ``motions`` (m, 9) float64: linear velocity (m/s), angular velocity (rad/s)
-  and pivot (m) at the current time: ``v(x) = v + w x (x - pivot)``.
+  and pivot (m) at the current time: ``v(x) = v + w x (x - pivot)``; a
+  deforming mesh adds its velocity grid's trilinear sample.
 - ``bounds`` (m, 5) float64: world bounding-sphere centre (3), radius (m; < 0
   means "no bound", e.g. inverted shapes) and the central-difference step (m).
 - ``frictions`` (m,) float64: Coulomb friction coefficient (dimensionless).
@@ -137,6 +140,62 @@ def rigid_velocity(c, x, y, z, motions):
             motions[c, 2] + motions[c, 3] * ry - motions[c, 4] * rx)
 
 
+@njit_inline
+def grid_velocity(px, py, pz, c, params, meta, data):
+    """Trilinear sample (clamped to the grid) of collider ``c``'s velocity grid at a local point (m).
+
+    Returns (vx, vy, vz) m/s in the local axes; the grid shares the SDF grid's
+    nodes (params[c, 0:4], meta[c, 1:4]) and starts at data[meta[c, 4]].
+    """
+    h = params[c, 3]
+    off = meta[c, 4]
+    nx = meta[c, 1]
+    ny = meta[c, 2]
+    nz = meta[c, 3]
+    cx = min(max((px - params[c, 0]) / h, 0.0), nx - 1.0)
+    cy = min(max((py - params[c, 1]) / h, 0.0), ny - 1.0)
+    cz = min(max((pz - params[c, 2]) / h, 0.0), nz - 1.0)
+    i = min(int(cx), nx - 2)
+    j = min(int(cy), ny - 2)
+    k = min(int(cz), nz - 2)
+    fx = cx - i
+    fy = cy - j
+    fz = cz - k
+    vx = 0.0
+    vy = 0.0
+    vz = 0.0
+    for di in range(2):
+        wx = fx if di else 1.0 - fx
+        for dj in range(2):
+            wy = fy if dj else 1.0 - fy
+            for dk in range(2):
+                w = wx * wy * (fz if dk else 1.0 - fz)
+                base = off + (((i + di) * ny + (j + dj)) * nz + k + dk) * 3
+                vx += w * data[base]
+                vy += w * data[base + 1]
+                vz += w * data[base + 2]
+    return vx, vy, vz
+
+
+@njit_inline
+def solid_velocity(c, x, y, z, params, meta, data, frames, motions):
+    """Velocity (m/s) of collider ``c``'s solid at world (x, y, z): rigid part plus its velocity grid."""
+    vx, vy, vz = rigid_velocity(c, x, y, z, motions)
+    if meta[c, 4] < 0:
+        return vx, vy, vz
+    dx = x - frames[c, 9]
+    dy = y - frames[c, 10]
+    dz = z - frames[c, 11]
+    lx = frames[c, 0] * dx + frames[c, 1] * dy + frames[c, 2] * dz
+    ly = frames[c, 3] * dx + frames[c, 4] * dy + frames[c, 5] * dz
+    lz = frames[c, 6] * dx + frames[c, 7] * dy + frames[c, 8] * dz
+    gx, gy, gz = grid_velocity(lx, ly, lz, c, params, meta, data)
+    # local -> world: the transpose of the world-to-local rotation
+    return (vx + frames[c, 0] * gx + frames[c, 3] * gy + frames[c, 6] * gz,
+            vy + frames[c, 1] * gx + frames[c, 4] * gy + frames[c, 7] * gz,
+            vz + frames[c, 2] * gx + frames[c, 5] * gy + frames[c, 8] * gz)
+
+
 # --------------------------------------------------------------------------- collider sets
 
 
@@ -219,8 +278,18 @@ def solid_face_velocity(axis, cell_phi, origin, dx, kinds, params, meta, data, f
                     if d < best:
                         best = d
                         which = c
-                vel = rigid_velocity(which, x, y, z, motions)
+                vel = solid_velocity(which, x, y, z, params, meta, data, frames, motions)
                 face[i, j, k] = vel[axis]
+
+
+@njit_parallel
+def collider_velocity_points(c, points, params, meta, data, frames, motions, out):
+    """Solid velocity of collider row ``c`` at world points (n, 3) m -> out (n, 3) float64 m/s."""
+    for p in prange(points.shape[0]):
+        v = solid_velocity(c, points[p, 0], points[p, 1], points[p, 2], params, meta, data, frames, motions)
+        out[p, 0] = v[0]
+        out[p, 1] = v[1]
+        out[p, 2] = v[2]
 
 
 @njit_inline
@@ -289,7 +358,7 @@ def push_out_particles(x, v, radius, dim, friction, kinds, params, meta, data, f
             x[p, 1] += step * ny
             if dim == 3:
                 x[p, 2] += step * nz
-            vs = rigid_velocity(c, x[p, 0], x[p, 1], x[p, 2], motions)
+            vs = solid_velocity(c, x[p, 0], x[p, 1], x[p, 2], params, meta, data, frames, motions)
             rx = v[p, 0] - vs[0]
             ry = v[p, 1] - vs[1]
             rz = v[p, 2] - vs[2] if dim == 3 else 0.0
@@ -392,6 +461,48 @@ def mesh_band_distance(triangles, pseudonormals, origin, h, band, dist2, closest
                         n = pseudonormals[t, feature]
                         s = (px - qx) * n[0] + (py - qy) * n[1] + (pz - qz) * n[2]
                         sign[i, j, k] = 1 if s >= 0.0 else -1
+
+
+@njit_parallel
+def closest_point_velocity(triangles, corner_velocities, origin, h, closest, out):
+    """Velocity of each node's closest surface point: its triangle's corner velocities, barycentric.
+
+    triangles (t, 3, 3) float64 m; corner_velocities (t, 3, 3) float64 m/s
+    (per triangle, per corner); nodes at origin + (i, j, k) * h (m); closest
+    (nx, ny, nz) int64 from the SDF build (-1: none, velocity 0) -> out
+    (nx, ny, nz, 3) float64 m/s.
+    """
+    nx, ny, nz = closest.shape
+    for i in prange(nx):
+        px = origin[0] + i * h
+        for j in range(ny):
+            py = origin[1] + j * h
+            for k in range(nz):
+                pz = origin[2] + k * h
+                t = closest[i, j, k]
+                if t < 0:
+                    out[i, j, k, 0] = 0.0
+                    out[i, j, k, 1] = 0.0
+                    out[i, j, k, 2] = 0.0
+                    continue
+                tri = triangles[t]
+                qx, qy, qz, _ = closest_point_on_triangle(px, py, pz, tri)
+                # barycentric coordinates of q (Ericson, Real-Time Collision Detection 3.4)
+                v0x, v0y, v0z = tri[1, 0] - tri[0, 0], tri[1, 1] - tri[0, 1], tri[1, 2] - tri[0, 2]
+                v1x, v1y, v1z = tri[2, 0] - tri[0, 0], tri[2, 1] - tri[0, 1], tri[2, 2] - tri[0, 2]
+                v2x, v2y, v2z = qx - tri[0, 0], qy - tri[0, 1], qz - tri[0, 2]
+                d00 = v0x * v0x + v0y * v0y + v0z * v0z
+                d01 = v0x * v1x + v0y * v1y + v0z * v1z
+                d11 = v1x * v1x + v1y * v1y + v1z * v1z
+                d20 = v2x * v0x + v2y * v0y + v2z * v0z
+                d21 = v2x * v1x + v2y * v1y + v2z * v1z
+                denom = d00 * d11 - d01 * d01
+                b = (d11 * d20 - d01 * d21) / denom if denom > 0.0 else 0.0
+                g = (d00 * d21 - d01 * d20) / denom if denom > 0.0 else 0.0
+                a = 1.0 - b - g
+                for e in range(3):
+                    out[i, j, k, e] = (a * corner_velocities[t, 0, e] + b * corner_velocities[t, 1, e]
+                                       + g * corner_velocities[t, 2, e])
 
 
 @njit

@@ -57,6 +57,8 @@ class Shape:
     rotation = np.eye(3)
     translation = np.zeros(3)
     grad_step = 1e-5  # m, central-difference step for push-out normals
+    #: True for shapes whose geometry changes with time (a deforming mesh): they have ``at(t)``.
+    time_varying = False
 
     def params(self):
         return np.zeros(sdf_kernels.N_PARAMS)
@@ -64,6 +66,14 @@ class Shape:
     def grid_data(self):
         """Flattened SDF grid (mesh shapes) and its (nx, ny, nz), else None."""
         return None
+
+    def velocity_data(self):
+        """Flattened (nx, ny, nz, 3) solid velocity grid on the SDF grid's nodes (m/s), else None."""
+        return None
+
+    def at(self, t):
+        """Bring a time-varying shape to time t s; True if its geometry changed (others: False)."""
+        return False
 
     def local_bound(self):
         """Bounding sphere in the local frame: centre (3,) m, radius m."""
@@ -168,35 +178,29 @@ class Cylinder(Shape):
         return np.zeros(3), math.hypot(self.radius, 0.5 * self.height)
 
 
-class Mesh(Shape):
-    """Triangle mesh file (OBJ / STL / PLY), converted once to an SDF grid.
+class TriangleMesh(Shape):
+    """Triangles in the shape's local frame, converted once to an SDF grid.
 
-    Placement: ``world = R(rotate_deg) @ (scale * file_point) + translate``.
+    vertices (v, 3) float64 m, triangles (t, 3) int64 (closed or nearly
+    closed; orientation is fixed by :func:`meshes.build_sdf_grid`).
     ``resolution`` is the SDF grid spacing in m (pass the simulation dx;
     default: 1/64 of the mesh's largest extent). ``band_cells`` nodes around
-    the surface get exact distances.
+    the surface get exact distances. ``name`` labels errors.
     """
 
     kind = sdf_kernels.MESH
 
-    def __init__(self, path, translate=(0.0, 0.0, 0.0), rotate_deg=(0.0, 0.0, 0.0), scale=1.0,
-                 resolution=None, band_cells=4, key=None):
-        self.path = str(path)
-        key = key or f"{path}: mesh"
-        self.translation = _vec3(translate, f"{key}.translate")
-        self.rotate_deg = _vec3(rotate_deg, f"{key}.rotate")
-        self.rotation = euler_xyz_matrix(self.rotate_deg)
-        self.scale = _positive(scale, f"{key}.scale")
-        points, self.triangles = meshes.read_triangles(path)
-        self.vertices = points * self.scale  # local frame = scaled file frame
+    def __init__(self, vertices, triangles, resolution=None, band_cells=4, name="mesh", key="mesh"):
+        self.vertices = np.asarray(vertices, dtype=np.float64)
+        self.triangles = np.asarray(triangles, dtype=np.int64)
         self.lo = self.vertices.min(axis=0)
         self.hi = self.vertices.max(axis=0)
         if resolution is None:
             resolution = max((self.hi - self.lo).max(), 1e-6) / 64.0
         self.resolution = _positive(resolution, f"{key}: SDF resolution")
+        self.band_cells = int(band_cells)
         self.phi_grid, self.grid_origin = meshes.build_sdf_grid(
-            self.vertices, self.triangles, self.resolution, int(band_cells),
-            name=self.path if key.startswith(str(path)) else f"{key} ({self.path})")
+            self.vertices, self.triangles, self.resolution, self.band_cells, name=name)
         self.grad_step = 0.5 * self.resolution
 
     def params(self):
@@ -210,6 +214,26 @@ class Mesh(Shape):
 
     def local_bound(self):
         return 0.5 * (self.lo + self.hi), 0.5 * float(np.linalg.norm(self.hi - self.lo))
+
+
+class Mesh(TriangleMesh):
+    """Triangle mesh file (OBJ / STL / PLY), converted once to an SDF grid.
+
+    Placement: ``world = R(rotate_deg) @ (scale * file_point) + translate``.
+    ``resolution`` and ``band_cells`` as in :class:`TriangleMesh`.
+    """
+
+    def __init__(self, path, translate=(0.0, 0.0, 0.0), rotate_deg=(0.0, 0.0, 0.0), scale=1.0,
+                 resolution=None, band_cells=4, key=None):
+        self.path = str(path)
+        key = key or f"{path}: mesh"
+        self.translation = _vec3(translate, f"{key}.translate")
+        self.rotate_deg = _vec3(rotate_deg, f"{key}.rotate")
+        self.rotation = euler_xyz_matrix(self.rotate_deg)
+        self.scale = _positive(scale, f"{key}.scale")
+        points, triangles = meshes.read_triangles(path)
+        super().__init__(points * self.scale, triangles, resolution, band_cells,  # local = scaled file frame
+                         name=self.path if key.startswith(str(path)) else f"{key} ({self.path})", key=key)
 
 
 class Motion:
@@ -317,7 +341,8 @@ class Collider:
 
     @property
     def is_kinematic(self):
-        return self.motion is not None and self.motion.is_moving
+        """True when the solid moves or deforms (its SDF depends on time)."""
+        return self.shape.time_varying or (self.motion is not None and self.motion.is_moving)
 
     def transform(self, t):
         """Shape local -> world at time t: (R (3, 3), translation (3,)), world = R @ local + T."""
@@ -337,6 +362,7 @@ class Collider:
 
     def bound_row(self, t):
         """Packed world bounding sphere (centre, radius; -1 when inverted) and gradient step."""
+        self.shape.at(t)
         c, radius = self.shape.local_bound()
         r, tr = self.transform(t)
         return np.concatenate([r @ c + tr, [-1.0 if self.invert else radius, self.shape.grad_step]])
@@ -344,15 +370,23 @@ class Collider:
     def phi(self, points, t):
         """World SDF (n,) float64 m at world points (n, 3) m and time t s."""
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        if self.shape.at(t):
+            self.shape.__dict__.pop("_packs", None)
         phi, _ = self.shape.solo_pack(self.invert).phi_points(pts, self.frame_row(t)[None])
         return phi
 
     def velocity(self, points, t):
         """Solid velocity (n, 3) float64 m/s at world points (n, 3) m and time t s."""
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        if self.motion is None:
-            return np.zeros_like(pts)
-        return self.motion.velocity(pts, t)
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        if not self.shape.time_varying:
+            return np.zeros_like(pts) if self.motion is None else self.motion.velocity(pts, t)
+        if self.shape.at(t):
+            self.shape.__dict__.pop("_packs", None)
+        pack = self.shape.solo_pack(self.invert)
+        out = np.empty_like(pts)
+        sdf_kernels.collider_velocity_points(0, pts, pack.params, pack.meta, pack.data, self.frame_row(t)[None],
+                                             self.motion_row(t)[None], out)
+        return out
 
 
 def _identity_frames(m):
@@ -360,28 +394,39 @@ def _identity_frames(m):
 
 
 class _Pack:
-    """Time-independent kernel arrays for a list of shapes (mesh grids concatenated)."""
+    """Kernel arrays for a list of shapes (mesh and velocity grids concatenated into ``data``).
 
-    def __init__(self, shapes, inverts, data=None, offsets=None):
+    With ``data`` and ``meta`` given (rows of another pack's), the pack is a
+    view of that pack's shapes and shares its data.
+    """
+
+    def __init__(self, shapes, inverts, data=None, meta=None):
         m = len(shapes)
         self.kinds = np.array([s.kind for s in shapes], dtype=np.int64)
         self.params = np.zeros((m, sdf_kernels.N_PARAMS))
-        self.meta = np.zeros((m, 4), dtype=np.int64)
         self.inverts = np.array(inverts, dtype=np.bool_).reshape(m)
-        chunks, offset = [], 0
         for c, shape in enumerate(shapes):
             self.params[c] = shape.params()
+        if data is not None:
+            self.meta = np.ascontiguousarray(meta, dtype=np.int64).reshape(m, 5)
+            self.data = data
+            return
+        self.meta = np.zeros((m, 5), dtype=np.int64)
+        self.meta[:, 4] = -1
+        chunks, offset = [], 0
+        for c, shape in enumerate(shapes):
             grid = shape.grid_data()
             if grid is not None:
                 flat, dims = grid
-                start = offset if offsets is None else offsets[c]
-                self.meta[c] = (start, *dims)
-                if data is None:
-                    chunks.append(flat)
-                    offset += flat.size
-        if data is None:
-            data = np.concatenate(chunks) if chunks else np.zeros(1)
-        self.data = data
+                self.meta[c, :4] = (offset, *dims)
+                chunks.append(flat)
+                offset += flat.size
+                velocity = shape.velocity_data()
+                if velocity is not None:
+                    self.meta[c, 4] = offset
+                    chunks.append(velocity)
+                    offset += velocity.size
+        self.data = np.concatenate(chunks) if chunks else np.zeros(1)
 
     def phi_points(self, points, frames):
         n = points.shape[0]
@@ -398,21 +443,36 @@ class ColliderSet:
     def __init__(self, colliders, grid):
         self.colliders = list(colliders)
         self.grid = grid
-        shapes = [c.shape for c in self.colliders]
-        self._all = _Pack(shapes, [c.invert for c in self.colliders])
-        offsets = self._all.meta[:, 0]
         self._static_ids = [i for i, c in enumerate(self.colliders) if not c.is_kinematic]
         self._moving_ids = [i for i, c in enumerate(self.colliders) if c.is_kinematic]
-        self._static = self._subset(self._static_ids, offsets)
-        self._moving = self._subset(self._moving_ids, offsets)
+        self._deforming = [c.shape for c in self.colliders if c.shape.time_varying]
+        self._pack()
         self._frictions = np.array([c.friction for c in self.colliders], dtype=np.float64)
         self._static_cell_phi = None
         #: SDF value given to cells when no collider is near: larger than the domain.
         self.far_value = float(np.linalg.norm(grid.size)) + grid.dx
 
-    def _subset(self, ids, offsets):
+    def _pack(self):
+        self._all = _Pack([c.shape for c in self.colliders], [c.invert for c in self.colliders])
+        self._static = self._subset(self._static_ids)
+        self._moving = self._subset(self._moving_ids)
+
+    def _subset(self, ids):
         return _Pack([self.colliders[i].shape for i in ids], [self.colliders[i].invert for i in ids],
-                     data=self._all.data, offsets=offsets[ids])
+                     data=self._all.data, meta=self._all.meta[ids])
+
+    def _sync(self, t):
+        """Bring deforming solids to time t; repack the kernel arrays when one changed.
+
+        A deforming mesh rebuilds its SDF and velocity grids once per new time
+        (foamfx/solids/usd_solids.py); the static meshes' grids are copied
+        into the new pack (a memory copy, small next to the rebuild).
+        """
+        changed = False
+        for shape in self._deforming:
+            changed |= bool(shape.at(t))
+        if changed:
+            self._pack()
 
     def __len__(self):
         return len(self.colliders)
@@ -446,6 +506,7 @@ class ColliderSet:
 
         Static colliders are evaluated once and cached.
         """
+        self._sync(t)
         if self._static_cell_phi is None:
             static = np.full(self.grid.shape, self.far_value)
             if self._static_ids:
@@ -467,6 +528,7 @@ class ColliderSet:
         """
         if self.is_empty:
             return
+        self._sync(t)
         frames, motions, _ = self._rows(t)
         p, g = self._all, self.grid
         for axis, face in enumerate((u_s, v_s, w_s)):
@@ -485,6 +547,7 @@ class ColliderSet:
             return
         if dim not in (2, 3):
             raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+        self._sync(t)
         frames, motions, bounds = self._rows(t)
         p = self._all
         mu = -1.0 if friction is None else float(friction)
@@ -496,5 +559,6 @@ class ColliderSet:
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         if self.is_empty:
             return np.full(pts.shape[0], self.far_value)
+        self._sync(t)
         phi, _ = self._all.phi_points(pts, self._rows(t)[0])
         return phi

@@ -3,7 +3,7 @@
 import math
 
 from foamfx.errors import SceneError
-from foamfx.scene import BoxShape, CylinderShape, MeshShape, SphereShape
+from foamfx.scene import BoxShape, CylinderShape, MeshShape, SphereShape, UsdShape
 from foamfx.solids.colliders import Box, Collider, ColliderSet, Cylinder, Mesh, Motion, Sphere
 
 
@@ -21,7 +21,26 @@ def make_shape(model, scene, dx, key="shape"):
     if isinstance(model, MeshShape):
         return Mesh(scene.resolve(model.file), model.translate, model.rotate, model.scale, resolution=dx,
                     key=key)
+    if isinstance(model, UsdShape):
+        shape, motion = make_body(model, None, scene, dx, key)
+        if motion is not None:
+            raise SceneError(f"{key}: {model.file}: {model.prim} is animated; a still shape is needed here")
+        return shape
     raise TypeError(f"unknown shape {model!r}")
+
+
+def make_body(model, motion_model, scene, dx, key="shape", motion_key="motion"):
+    """(shape, motion or None) of a scene shape table and its optional ``motion`` table.
+
+    A USD prim brings its own motion when its file animates it
+    (foamfx/solids/usd_solids.py); any other shape moves by ``motion_model``.
+    """
+    if isinstance(model, UsdShape):
+        from foamfx.solids.usd_solids import usd_body
+
+        shape, motion = usd_body(model, scene, dx, key, has_motion=motion_model is not None)
+        return shape, motion if motion is not None else make_motion(motion_model, key=motion_key)
+    return make_shape(model, scene, dx, key), make_motion(motion_model, key=motion_key)
 
 
 def make_motion(model, key="motion"):
@@ -39,9 +58,9 @@ def build_colliders(scene, grid):
     """
     try:
         colliders = [
-            Collider(make_shape(c.solid, scene, grid.dx, key=f"colliders.{i}.solid"),
-                     make_motion(c.motion, key=f"colliders.{i}.motion"), invert=c.invert,
-                     friction=c.friction, name=c.name or f"colliders.{i}")
+            Collider(*make_body(c.solid, c.motion, scene, grid.dx, key=f"colliders.{i}.solid",
+                                motion_key=f"colliders.{i}.motion"),
+                     invert=c.invert, friction=c.friction, name=c.name or f"colliders.{i}")
             for i, c in enumerate(scene.model.colliders)
         ]
     except SceneError as e:

@@ -61,23 +61,42 @@ def read_triangles(path):
     tris = np.concatenate(faces).astype(np.int64)
     if tris.min() < 0 or tris.max() >= points.shape[0] or not np.isfinite(points).all():
         raise SceneError(f"{path}: mesh has invalid vertex indices or coordinates")
+    return clean_triangles(points, tris, path)
+
+
+def clean_triangles(points, tris, name):
+    """Weld duplicate vertices and drop zero-area triangles: (points (v, 3), tris (t, 3) int64).
+
+    SceneError naming ``name`` when no triangle with area is left.
+    """
     points, tris = weld_vertices(points, tris)
+    tris = tris[nonzero_area(points, tris)]
+    if tris.shape[0] == 0:
+        raise SceneError(f"{name}: mesh has no triangles with non-zero area")
+    return points, tris
+
+
+def nonzero_area(points, tris):
+    """(t,) bool: triangles whose area is above round-off of the mesh's extent."""
     a, b, c = (points[tris[:, i]] for i in range(3))
     area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
     extent = np.ptp(points, axis=0).max()
-    tris = tris[area2 > 1e-12 * max(extent, 1e-300) ** 2]
-    if tris.shape[0] == 0:
-        raise SceneError(f"{path}: mesh has no triangles with non-zero area")
-    return points, tris
+    return area2 > 1e-12 * max(extent, 1e-300) ** 2
 
 
 def weld_vertices(points, tris, rel_tol=1e-7):
     """Merge vertices closer than rel_tol * bounding-box diagonal; returns (points, tris)."""
+    first, inverse = weld_map(points, rel_tol)
+    return points[first], inverse[tris]
+
+
+def weld_map(points, rel_tol=1e-7):
+    """(first (w,), inverse (v,)) int64: kept vertex of each weld group, and each vertex's group."""
     diag = np.linalg.norm(np.ptp(points, axis=0))
     tol = rel_tol * diag if diag > 0 else 1.0
     keys = np.round((points - points.min(axis=0)) / tol).astype(np.int64)
     _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    return points[first], inverse.reshape(-1)[tris]
+    return first, inverse.reshape(-1)
 
 
 def orient_outward(points, tris):
@@ -116,13 +135,15 @@ def pseudonormals(points, tris):
     return out
 
 
-def build_sdf_grid(points, tris, resolution, band_cells=4, name="mesh"):
+def build_sdf_grid(points, tris, resolution, band_cells=4, name="mesh", with_closest=False):
     """Signed distance grid of a closed (or nearly closed) triangle mesh.
 
     points (v, 3) float64 m, tris (t, 3) int64, resolution node spacing m.
     The grid covers the mesh bounding box padded by band_cells + 2 nodes.
     Returns (phi (nx, ny, nz) float64 m, negative inside; origin (3,) m of
-    node (0, 0, 0)). ``name`` only labels errors.
+    node (0, 0, 0)), and with ``with_closest`` also each node's closest
+    triangle (nx, ny, nz) int64 (row of ``tris``, -1 where none) and the
+    triangles as oriented (t, 3) int64. ``name`` only labels errors.
     """
     h = float(resolution)
     tris = orient_outward(points, tris)
@@ -154,4 +175,6 @@ def build_sdf_grid(points, tris, resolution, band_cells=4, name="mesh"):
     dist2[~in_band] = np.inf
     closest[~in_band] = -1
     sdf_kernels.sweep_distance(triangles, origin, h, dist2, closest, in_band)
+    if with_closest:
+        return sign * np.sqrt(dist2), origin, closest, tris
     return sign * np.sqrt(dist2), origin

@@ -10,7 +10,7 @@ import numpy as np
 
 from foamfx.errors import SceneError
 from foamfx.solids.colliders import Collider
-from foamfx.solids.geometry import make_motion, make_shape
+from foamfx.solids.geometry import make_body, make_shape
 from foamfx.solver.seeding import cell_centers, cells_in_box, flat_index, samples_in_cells
 from foamfx.solver.state import Particles
 
@@ -86,10 +86,11 @@ def seed_fluid_blocks(blocks, grid, colliders, rng, radius, first_id, inertia, j
 class EmitterSet:
     """The scene's emitters; ``emit`` is called once per substep after the cell sort."""
 
-    def __init__(self, emitters, grid, colliders, fps, frame_start, radius, jitter):
+    def __init__(self, emitters, grid, colliders, fps, frame_start, radius, jitter, scene=None):
+        """``scene`` (a LoadedScene) resolves USD volumes' files and names the scene in their errors."""
         self.models = list(emitters)
-        self.volumes = [Collider(make_shape(e.volume, None, grid.dx, key=f"emitters.{i}.volume"),
-                                 make_motion(e.motion, key=f"emitters.{i}.motion"))
+        self.volumes = [Collider(*make_body(e.volume, e.motion, scene, grid.dx, key=f"emitters.{i}.volume",
+                                            motion_key=f"emitters.{i}.motion"))
                         for i, e in enumerate(self.models)]
         self.grid = grid
         self.colliders = colliders
@@ -104,8 +105,8 @@ class EmitterSet:
     def check(self, where="scene"):
         """SceneError if a still emitter covers no cell centre of the domain (it could never emit)."""
         for i, volume in enumerate(self.volumes):
-            if volume.motion is not None and volume.motion.is_moving:
-                continue  # it may move into the domain
+            if volume.is_kinematic:
+                continue  # it may move (or deform) into the domain
             cells = cells_in_box(*_world_bounds(volume, 0.0), self.grid)
             if not (volume.phi(cell_centers(cells, self.grid), 0.0) < 0.0).any():
                 raise SceneError(f"{where}: emitters.{i}.volume: covers no cell centre of the domain: it lies "

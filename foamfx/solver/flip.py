@@ -140,7 +140,7 @@ class FlipSolver:
         self.forces = ForceField(m.solver.gravity, m.forces, self.planar)
         self.colliders = build_colliders(scene, grid)
         self.emitters = EmitterSet(m.emitters, grid, self.colliders, self.fps, m.scene.frames[0],
-                                   self.particle_radius, m.solver.seed_jitter)
+                                   self.particle_radius, m.solver.seed_jitter, scene=scene)
         self.pressure = PressureSolver(grid, tolerance=m.solver.pressure.tolerance,
                                        max_iterations=m.solver.pressure.max_iterations,
                                        preconditioner=m.solver.pressure.preconditioner)

@@ -35,8 +35,8 @@ from foamfx import preflight
 from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
 from foamfx.lock import locks_output
-from foamfx.errors import CacheError, NumericalError, SceneError
-from foamfx.scene import LoadedScene, Scene, deep_merge, load
+from foamfx.errors import CacheError, FoamfxError, NumericalError, SceneError
+from foamfx.scene import LoadedScene, Scene, deep_merge, load, usd_shapes
 from foamfx.solver import checkpoint
 from foamfx.solver.flip import FlipSolver
 
@@ -71,8 +71,26 @@ def fingerprint(scene):
         params.pop(section, None)    # written before these sections existed keep their fingerprint)
     for key in RUN_SETTINGS:  # nor how often the run checkpoints
         params["solver"].pop(key, None)
+    usd = usd_digests(scene)
+    if usd:  # a changed USD file re-simulates (added only then: other caches keep their fingerprint)
+        params["usd_files"] = {key: entry["sha256"] for key, entry in usd.items()}
     text = json.dumps(params, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def usd_digests(scene):
+    """{dotted key: {"path", "sha256"}} of the scene's USD solids and emitter volumes (foamfx/usd_stage.py)."""
+    out = {}
+    for key, shape in usd_shapes(scene.model):
+        from foamfx.usd_stage import file_digest  # pxr only for scenes that use USD
+
+        path = scene.resolve(shape.file)
+        try:
+            digest = file_digest(path)
+        except FoamfxError as e:
+            raise SceneError(f"{scene.label}: {key}.file: {e}") from None
+        out[key] = {"path": str(path.resolve()), "prim": shape.prim, "sha256": digest}
+    return out
 
 
 def default_camera(solver):
@@ -111,6 +129,7 @@ def build_manifest(scene, solver, failures=None):
         "meters_per_unit": 1.0,
         "cameras": cameras,
         "seed": m.scene.seed,
+        "usd_files": usd_digests(scene),
         "failures": (failures or FailureLog()).as_dict(),
     }
 
