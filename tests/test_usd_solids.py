@@ -87,16 +87,24 @@ def run(s, frames):
 
 # -- static: a tank --------------------------------------------------------------------------------
 
-def test_a_usd_tank_in_cm_z_up_holds_the_same_water_as_the_tank_as_a_mesh_file(tmp_path):
-    """The tank authored in centimetres, z up, under a translated parent = the tank as an OBJ in metres."""
-    pts_m, tris = tank_mesh((0.2, 0.1, 0.2), (0.8, 0.9, 0.8), 0.1)
+@pytest.mark.parametrize("units", ["m_y_up", "cm_z_up"])
+def test_a_usd_tank_holds_the_same_water_as_the_tank_as_a_mesh_file(tmp_path, units):
+    """The tank as a USD mesh = the tank as an OBJ in metres.
+
+    In metres, y up, with float32-exact corners: bit for bit. In centimetres,
+    z up, under a translated parent: the same to round-off.
+    """
+    pts_m, tris = tank_mesh((0.1875, 0.125, 0.1875), (0.8125, 0.875, 0.8125), 0.125)
     write_obj(tmp_path / "tank.obj", pts_m, tris)
-    # foamfx (x, y, z) is USD z-up (x, -z, y); in cm, and the parent moves it by (10, -20, 5) cm
-    offset_cm = np.array([10.0, -20.0, 5.0])
-    pts_cm = np.stack([pts_m[:, 0], -pts_m[:, 2], pts_m[:, 1]], axis=1) * 100.0 - offset_cm
-    stage = new_stage(tmp_path / "set.usda", meters_per_unit=0.01, up="Z")
-    UsdGeom.Xform.Define(stage, "/set").AddTranslateOp().Set(Gf.Vec3d(*offset_cm))
-    define_mesh(stage, "/set/tank", pts_cm, tris)
+    if units == "m_y_up":
+        stage = new_stage(tmp_path / "set.usda")
+        define_mesh(stage, "/set/tank", pts_m, tris)
+    else:  # foamfx (x, y, z) is USD z-up (x, -z, y); in cm, and the parent moves it by (10, -20, 5) cm
+        offset_cm = np.array([10.0, -20.0, 5.0])
+        pts_cm = np.stack([pts_m[:, 0], -pts_m[:, 2], pts_m[:, 1]], axis=1) * 100.0 - offset_cm
+        stage = new_stage(tmp_path / "set.usda", meters_per_unit=0.01, up="Z")
+        UsdGeom.Xform.Define(stage, "/set").AddTranslateOp().Set(Gf.Vec3d(*offset_cm))
+        define_mesh(stage, "/set/tank", pts_cm, tris)
     stage.Save()
     water = {"volume": {"shape": "box", "center": [0.5, 0.35, 0.5], "size": [0.5, 0.4, 0.5]}}
     results = []
@@ -105,11 +113,14 @@ def test_a_usd_tank_in_cm_z_up_holds_the_same_water_as_the_tank_as_a_mesh_file(t
         cells = solver.colliders.cell_phi(0.0).copy()
         results.append((cells, solver.particles.x.copy(), solver.particles.v.copy()))
     (phi_a, x_a, v_a), (phi_b, x_b, v_b) = results
-    np.testing.assert_allclose(phi_b, phi_a, rtol=0, atol=1e-9)
-    assert (phi_a < 0).sum() > 100  # the tank is there
-    assert x_a.shape == x_b.shape
-    np.testing.assert_allclose(x_b, x_a, rtol=0, atol=1e-7)
-    np.testing.assert_allclose(v_b, v_a, rtol=0, atol=1e-6)
+    assert (phi_a < 0).sum() > 100 and x_a.shape == x_b.shape  # the tank is there, so is the water
+    assert np.abs(v_a[:, 1]).max() > 0.1  # and it has moved
+    if units == "m_y_up":
+        assert np.array_equal(phi_b, phi_a) and np.array_equal(x_b, x_a) and np.array_equal(v_b, v_a)
+    else:
+        np.testing.assert_allclose(phi_b, phi_a, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(x_b, x_a, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(v_b, v_a, rtol=0, atol=1e-6)
 
 
 # -- rigid: xform time samples ---------------------------------------------------------------------
@@ -179,7 +190,7 @@ def test_a_plate_whose_points_move_pushes_water_and_keeps_it_out(tmp_path):
     np.testing.assert_allclose(plate.velocity(probe, 0.1), [[speed, 0, 0]] * 2, atol=1e-6)
     from foamfx.solids.colliders import Collider, TriangleMesh
 
-    moved = Collider(TriangleMesh(pts + [speed * 0.1, 0.0, 0.0], tris, solver.grid.dx))
+    moved = Collider(TriangleMesh(pts + [speed * 0.1, 0.0, 0.0], tris, solver.grid.dx, plate.shape.band_cells))
     grid_points = np.random.default_rng(2).uniform(0.0, 1.0, (500, 3))
     np.testing.assert_allclose(plate.phi(grid_points, 0.1), moved.phi(grid_points, 0.0), atol=1e-6)
     assert plate.phi(probe, 0.1)[0] < -0.04 and plate.phi(probe, 0.1)[1] == pytest.approx(0.04, abs=1e-6)
@@ -254,3 +265,35 @@ def test_bad_usd_input_exits_2_with_one_line_naming_file_and_key(tmp_path, capsy
     path.write_text(base + '[[emitters]]\nvolume = { shape = "usd", file = "set.usda", prim = "/set/cam" }\n')
     code = main(["sim", str(path), "--out", str(tmp_path / "out"), "--quiet"])
     assert_one_line(code, capsys.readouterr().err, "emitters.0.volume.prim", "Camera", "set.usda")
+
+
+# -- the cache knows the file ----------------------------------------------------------------------
+
+def test_the_manifest_records_the_usd_file_and_a_changed_file_is_not_resumed(tmp_path, capsys):
+    import json
+
+    from foamfx.cli import main
+
+    pts, tris = box_mesh([0.375, 0.0, 0.375], [0.625, 0.25, 0.625])
+    stage = new_stage(tmp_path / "rock.usda")
+    define_mesh(stage, "/rock", pts, tris)
+    stage.Save()
+    path = tmp_path / "scene.toml"
+    path.write_text('[scene]\nname = "rock"\nframes = [1, 2]\n[domain]\nresolution = 8\n'
+                    '[angular]\nenabled = false\n[[fluids]]\n'
+                    'volume = { shape = "box", center = [0.5, 0.6, 0.5], size = [0.5, 0.2, 0.5] }\n'
+                    '[[colliders]]\nsolid = { shape = "usd", file = "rock.usda", prim = "/rock" }\n')
+    out = tmp_path / "out"
+    assert main(["sim", str(path), "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    manifest = json.loads((out / "water" / "manifest.json").read_text())
+    entry = manifest["usd_files"]["colliders.0.solid"]
+    assert entry["path"] == str((tmp_path / "rock.usda").resolve()) and entry["prim"] == "/rock"
+    assert len(entry["sha256"]) == 16
+    # the same file again: the finished cache is kept; a moved point: the cache is of another scene
+    assert main(["sim", str(path), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/rock"))
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, p)) for p in pts + [0.0, 0.125, 0.0]]))
+    stage.Save()
+    code = main(["sim", str(path), "--out", str(out), "--quiet"])
+    assert_one_line(code, capsys.readouterr().err, "different scene", "--force")

@@ -42,6 +42,10 @@ VELOCITY_STEP = 1e-3
 RIGID_TOLERANCE = 1e-6
 #: Times (time codes) whose deforming grids are kept.
 KEPT_TIMES = 2
+#: Nodes around a deforming mesh's surface with exact distances (a still mesh has 4): the
+#: exact band is most of a rebuild's cost, and push-out and the solid cells need only the
+#: first cell or two; beyond the band distances are swept (foamfx/solids/meshes.py).
+DEFORMING_BAND_CELLS = 2
 
 
 def polar_rotation(m):
@@ -245,7 +249,7 @@ class DeformingUsdMesh(Shape):
     kind = sdf_kernels.MESH
     time_varying = True
 
-    def __init__(self, source, resolution, band_cells=4):
+    def __init__(self, source, resolution, band_cells=DEFORMING_BAND_CELLS):
         self.source = source
         self.resolution = _positive(resolution, f"{source.key}: SDF resolution")
         self.band_cells = int(band_cells)
