@@ -2,10 +2,10 @@
 
 A sphere of radius 0.2 m whose points pulse (time-sampled once a frame, as a
 DCC writes a deforming mesh) is read as a ``shape = "usd"`` solid
-(foamfx/solids/usd_solids.py) at spacing ``1 / N`` m, the dx of an N^3 grid
+(foamfx/world/usd_solids.py) at spacing ``1 / N`` m, the dx of an N^3 grid
 on a 1 m domain. Each row is one (triangles, N): the median over ``--repeat``
 new times of a rebuild (reading the points through pxr, the SDF grid of
-foamfx/solids/meshes.py, the closest-point velocity grid), the SDF grid's
+foamfx/world/meshes.py, the closest-point velocity grid), the SDF grid's
 nodes, and the share of that spent in the SDF build alone.
 """
 
@@ -80,9 +80,9 @@ class _Scene:
 
 
 def run(args):
-    from foamfx.scene import UsdShape
-    from foamfx.solids import meshes
-    from foamfx.solids.usd_solids import usd_body
+    from foamfx.scene.model import UsdShape
+    from foamfx.world import meshes
+    from foamfx.world.usd_solids import usd_body
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="foamfx-bench-usd-") as folder:

@@ -9,9 +9,9 @@ conservation law.
 import numpy as np
 import pytest
 
-from foamfx.errors import SceneError
+from foamfx.core.errors import SceneError
 from foamfx.solver.flip import FlipSolver
-from foamfx.validate.common import scene_from_dict
+from foamfx.experiments.common import scene_from_dict
 from helpers import assert_one_line, foamfx_cli
 
 pxr = pytest.importorskip("pxr")
@@ -188,7 +188,7 @@ def test_a_plate_whose_points_move_pushes_water_and_keeps_it_out(tmp_path):
     # the solid's velocity is the points' velocity, its SDF the moved plate's
     probe = np.array([[0.125 + speed * 0.1, 0.2, 0.5], [0.24 + speed * 0.1, 0.2, 0.5]])
     np.testing.assert_allclose(plate.velocity(probe, 0.1), [[speed, 0, 0]] * 2, atol=1e-6)
-    from foamfx.solids.colliders import Collider, TriangleMesh
+    from foamfx.world.colliders import Collider, TriangleMesh
 
     moved = Collider(TriangleMesh(pts + [speed * 0.1, 0.0, 0.0], tris, solver.grid.dx, plate.shape.band_cells))
     grid_points = np.random.default_rng(2).uniform(0.0, 1.0, (500, 3))
@@ -236,7 +236,7 @@ def test_a_usd_box_emitter_emits_the_same_water_as_the_built_in_box(tmp_path):
 # -- bad input -------------------------------------------------------------------------------------
 
 def test_bad_usd_input_exits_2_with_one_line_naming_file_and_key(tmp_path, capsys):
-    from foamfx.cli import main
+    from foamfx.cli.main import main
 
     pts, tris = box_mesh([0.4, 0.1, 0.4], [0.6, 0.3, 0.6])
     stage = new_stage(tmp_path / "set.usda")
@@ -272,7 +272,7 @@ def test_bad_usd_input_exits_2_with_one_line_naming_file_and_key(tmp_path, capsy
 def test_the_manifest_records_the_usd_file_and_a_changed_file_is_not_resumed(tmp_path, capsys):
     import json
 
-    from foamfx.cli import main
+    from foamfx.cli.main import main
 
     pts, tris = box_mesh([0.375, 0.0, 0.375], [0.625, 0.25, 0.625])
     stage = new_stage(tmp_path / "rock.usda")

@@ -18,9 +18,9 @@ from typing import Optional
 
 import numpy as np
 
-from foamfx.atomic import atomic_open
-from foamfx.errors import FoamfxError
-from foamfx.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
+from foamfx.io.atomic import atomic_open
+from foamfx.core.errors import FoamfxError
+from foamfx.io.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
                               mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,
                               world_transform)
 MESH_SUFFIXES = (".ply", ".vtu")
