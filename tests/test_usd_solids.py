@@ -196,16 +196,20 @@ def test_a_plate_whose_points_move_pushes_water_and_keeps_it_out(tmp_path):
     assert plate.phi(probe, 0.1)[0] < -0.04 and plate.phi(probe, 0.1)[1] == pytest.approx(0.04, abs=1e-6)
     n0 = len(solver.particles)
     p0 = solver.particle_mass * solver.particles.v[:, 0].sum()
-    momentum, inside = [], []
+    momentum, inside, contact = [], [], []
     for _ in range(6):
         solver.advance_frame()
         p = solver.particles
         momentum.append(solver.particle_mass * p.v[:, 0].sum())
-        inside.append(int((plate.phi(p.x, solver.time) < 0.0).sum()))
+        phi = plate.phi(p.x, solver.time)
+        inside.append(int((phi < 0.0).sum()))
+        touching = phi < solver.grid.dx  # the water against the plate's face moves with it
+        contact.append(float(p.v[touching, 0].mean()))
     assert p0 == 0.0
     assert min(momentum) > 0.0 and momentum[-1] > 0.5 * solver.particle_mass * n0 * speed * 0.05
     assert len(solver.particles) == n0  # no water lost or made
     assert max(inside) == 0, inside  # none inside the plate at any frame's end
+    assert min(contact) > 0.8 * speed, contact
     front = solver.particles.x[:, 0].min()
     assert front > lo[0] + speed * solver.time + 0.5 * (hi[0] - lo[0])  # the water ahead of the plate
     shape = plate.shape
