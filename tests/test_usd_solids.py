@@ -281,18 +281,31 @@ def test_the_manifest_records_the_usd_file_and_a_changed_file_is_not_resumed(tmp
     pts, tris = box_mesh([0.375, 0.0, 0.375], [0.625, 0.25, 0.625])
     stage = new_stage(tmp_path / "rock.usda")
     define_mesh(stage, "/rock", pts, tris)
+    define_mesh(stage, "/nozzle", *box_mesh([0.125, 0.625, 0.125], [0.375, 0.875, 0.375]))  # 2 cells wide
     stage.Save()
     path = tmp_path / "scene.toml"
     path.write_text('[scene]\nname = "rock"\nframes = [1, 2]\n[domain]\nresolution = 8\n'
                     '[angular]\nenabled = false\n[[fluids]]\n'
                     'volume = { shape = "box", center = [0.5, 0.6, 0.5], size = [0.5, 0.2, 0.5] }\n'
-                    '[[colliders]]\nsolid = { shape = "usd", file = "rock.usda", prim = "/rock" }\n')
+                    '[[colliders]]\nsolid = { shape = "usd", file = "rock.usda", prim = "/rock" }\n'
+                    '[[emitters]]\nvolume = { shape = "usd", file = "rock.usda", prim = "/nozzle" }\n')
     out = tmp_path / "out"
     assert main(["sim", str(path), "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
     manifest = json.loads((out / "water" / "manifest.json").read_text())
     entry = manifest["usd_files"]["colliders.0.solid"]
     assert entry["path"] == str((tmp_path / "rock.usda").resolve()) and entry["prim"] == "/rock"
-    assert len(entry["sha256"]) == 16
+    assert len(entry["sha256"]) == 16 and manifest["usd_files"]["emitters.0.volume"]["prim"] == "/nozzle"
+    from foamfx.io.cache import open as open_cache
+    from foamfx.scene.model import LoadedScene, load
+    from foamfx.solver.preflight import estimate
+
+    water = open_cache(out / "water")
+    assert water[2]["position"].shape[0] > water[1]["position"].shape[0]  # the nozzle emitted
+    # pre-flight counts the nozzle's volume: 0.25^3 m^3 more water than without it
+    loaded = load(path)
+    without = LoadedScene(loaded.model.model_copy(update={"emitters": []}), path, None, {})
+    with_nozzle, without = estimate(loaded), estimate(without)
+    assert with_nozzle.particles - without.particles == pytest.approx(0.25 ** 3 / (1 / 8) ** 3 * 8, rel=1e-6)
     # the same file again: the finished cache is kept; a moved point: the cache is of another scene
     assert main(["sim", str(path), "--out", str(out), "--quiet"]) == 0
     capsys.readouterr()
