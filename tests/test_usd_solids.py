@@ -314,3 +314,35 @@ def test_the_manifest_records_the_usd_file_and_a_changed_file_is_not_resumed(tmp
     stage.Save()
     code = main(["sim", str(path), "--out", str(out), "--quiet"])
     assert_one_line(code, capsys.readouterr().err, "different scene", "--force")
+
+
+def test_a_usd_emitter_turned_by_its_xform_samples_emits_like_the_still_prim_turned_by_a_motion(tmp_path):
+    """rotateY sampled per frame on the nozzle's parent = the unanimated nozzle with angular_velocity."""
+    rate = np.pi  # rad/s about +y, through the nozzle's centre
+    center = np.array([0.5, 0.625, 0.5])
+    pts, tris = box_mesh([-0.125, -0.0625, -0.0625], [0.125, 0.0625, 0.0625])
+    stage = new_stage(tmp_path / "fx.usda")
+    still = UsdGeom.Xform.Define(stage, "/still")
+    still.AddTranslateOp().Set(Gf.Vec3d(*center))
+    define_mesh(stage, "/still/nozzle", pts, tris)
+    spun = UsdGeom.Xform.Define(stage, "/spun")
+    spun.AddTranslateOp().Set(Gf.Vec3d(*center))
+    turn = spun.AddRotateYOp(precision=UsdGeom.XformOp.PrecisionDouble)
+    for frame in range(1, 30):
+        turn.Set(float(np.degrees(rate * (frame - 1) / 24.0)), frame)
+    define_mesh(stage, "/spun/nozzle", pts, tris)
+    stage.Save()
+    emitters = [
+        {"volume": {"shape": "usd", "file": "fx.usda", "prim": "/still/nozzle"}, "velocity": [1.0, 0.0, 0.0],
+         "motion": {"angular_velocity": [0.0, rate, 0.0]}},
+        {"volume": {"shape": "usd", "file": "fx.usda", "prim": "/spun/nozzle"}, "velocity": [1.0, 0.0, 0.0]}]
+    out = []
+    for e in emitters:
+        solver = run(scene(tmp_path, emitters=[e], solver={"gravity": [0.0, 0.0, 0.0]}), 4)
+        out.append((solver.particles.x.copy(), solver.particles.v.copy()))
+    (xa, va), (xb, vb) = out
+    assert xa.shape[0] > 150 and xa.shape == xb.shape
+    np.testing.assert_allclose(xb, xa, atol=1e-7)
+    np.testing.assert_allclose(vb, va, atol=1e-6)
+    # the jet turned with the nozzle: after 4 frames (pi/6 rad) the newest water leaves along -z too
+    assert va[:, 2].min() < -0.3
