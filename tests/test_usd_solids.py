@@ -214,6 +214,9 @@ def test_a_plate_whose_points_move_pushes_water_and_keeps_it_out(tmp_path):
     assert front > lo[0] + speed * solver.time + 0.5 * (hi[0] - lo[0])  # the water ahead of the plate
     shape = plate.shape
     assert shape.builds <= 6 * solver.params.max_substeps + 2  # one rebuild per substep, not three
+    # the collider set repacks when the plate was moved to a new time by someone else
+    later = solver.time + 0.02
+    np.testing.assert_array_equal(solver.colliders.phi(grid_points, later), plate.phi(grid_points, later))
 
 
 # -- emitters --------------------------------------------------------------------------------------

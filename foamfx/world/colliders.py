@@ -59,6 +59,8 @@ class Shape:
     grad_step = 1e-5  # m, central-difference step for push-out normals
     #: True for shapes whose geometry changes with time (a deforming mesh): they have ``at(t)``.
     time_varying = False
+    #: Bumped by ``at`` each time the geometry changes (who packed the shape knows when to repack).
+    version = 0
 
     def params(self):
         return np.zeros(sdf_kernels.N_PARAMS)
@@ -453,6 +455,7 @@ class ColliderSet:
         self.far_value = float(np.linalg.norm(grid.size)) + grid.dx
 
     def _pack(self):
+        self._versions = [shape.version for shape in self._deforming]
         self._all = _Pack([c.shape for c in self.colliders], [c.invert for c in self.colliders])
         self._static = self._subset(self._static_ids)
         self._moving = self._subset(self._moving_ids)
@@ -468,10 +471,10 @@ class ColliderSet:
         (foamfx/world/usd_solids.py); the static meshes' grids are copied
         into the new pack (a memory copy, small next to the rebuild).
         """
-        changed = False
         for shape in self._deforming:
-            changed |= bool(shape.at(t))
-        if changed:
+            shape.at(t)
+        versions = [shape.version for shape in self._deforming]
+        if versions != self._versions:  # also when someone else moved a shape (Collider.phi)
             self._pack()
 
     def __len__(self):

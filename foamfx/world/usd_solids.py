@@ -291,6 +291,7 @@ class DeformingUsdMesh(Shape):
             self._kept[tc] = self._build(tc)
         self.phi_grid, self.grid_origin, self.velocity_grid, self.lo, self.hi = self._kept[tc]
         self._tc = tc
+        self.version += 1
         self.__dict__.pop("_packs", None)
         return True
 
