@@ -216,7 +216,8 @@ def test_a_plate_whose_points_move_pushes_water_and_keeps_it_out(tmp_path):
     assert shape.builds <= 6 * solver.params.max_substeps + 2  # one rebuild per substep, not three
     # the collider set repacks when the plate was moved to a new time by someone else
     later = solver.time + 0.02
-    np.testing.assert_array_equal(solver.colliders.phi(grid_points, later), plate.phi(grid_points, later))
+    alone = plate.phi(grid_points, later)  # first: the plate is at `later` before the set asks
+    np.testing.assert_array_equal(solver.colliders.phi(grid_points, later), alone)
 
 
 # -- emitters --------------------------------------------------------------------------------------
