@@ -318,6 +318,9 @@ def test_the_manifest_records_the_usd_file_and_a_changed_file_is_not_resumed(tmp
     stage.Save()
     code = main(["sim", str(path), "--out", str(out), "--quiet"])
     assert_one_line(code, capsys.readouterr().err, "different scene", "--force")
+    # nor does the foam pass rebuild the solids from the changed file
+    code = main(["foam", str(path), "--water", str(out / "water"), "--out", str(out), "--quiet"])
+    assert_one_line(code, capsys.readouterr().err, "usd_files.colliders.0.solid", "rock.usda", "changed")
 
 
 def test_a_usd_emitter_turned_by_its_xform_samples_emits_like_the_still_prim_turned_by_a_motion(tmp_path):

@@ -95,6 +95,30 @@ def water_scene(manifest, where):
     return LoadedScene(model, scene_path, manifest.get("scene", {}).get("preset"), manifest["parameters"])
 
 
+def check_usd_files(manifest, where):
+    """CacheError when a USD file the water was simulated with has changed since (its digest differs).
+
+    The foam pass rebuilds the solids from the files: another file would
+    keep foam out of solids the water never saw.
+    """
+    entries = manifest.get("usd_files") or {}
+    if not entries:
+        return
+    from foamfx.core.errors import FoamfxError
+    from foamfx.io.usd_stage import file_digest
+
+    for key, entry in entries.items():
+        try:
+            digest = file_digest(entry["path"])
+        except FoamfxError as e:
+            raise CacheError(f"{where}: usd_files.{key}: {e}") from None
+        except (KeyError, TypeError):
+            raise CacheError(f"{where}: usd_files.{key}: malformed entry") from None
+        if digest != entry.get("sha256"):
+            raise CacheError(f"{where}: usd_files.{key}: {entry['path']} changed since the water was "
+                             "simulated; simulate again (foamfx sim --force)")
+
+
 def context_from_water(water, params, camera, with_colliders=True):
     """A :class:`FoamContext` for ``water`` (a :class:`foamfx.io.cache.Cache`) and ``params``.
 
@@ -109,6 +133,7 @@ def context_from_water(water, params, camera, with_colliders=True):
     if with_colliders and scene.model.colliders:
         from foamfx.world.geometry import build_colliders
 
+        check_usd_files(m, where)
         colliders = build_colliders(scene, grid)
     planar = grid.is_2d
     gravity = ForceField(scene.model.solver.gravity, scene.model.forces, planar).gravity
