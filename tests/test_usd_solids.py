@@ -214,6 +214,12 @@ def test_a_plate_whose_points_move_pushes_water_and_keeps_it_out(tmp_path):
     assert front > lo[0] + speed * solver.time + 0.5 * (hi[0] - lo[0])  # the water ahead of the plate
     shape = plate.shape
     assert shape.builds <= 6 * solver.params.max_substeps + 2  # one rebuild per substep, not three
+    # after its last sample (frame 29) the plate rests: built once more, then never again
+    builds = shape.builds
+    for t in (1.2, 1.25, 2.0, 7.5):
+        shape.at(t)
+    assert shape.builds == builds + 1
+    np.testing.assert_array_equal(plate.velocity(probe, 2.0), np.zeros((2, 3)))
     # the collider set repacks when the plate was moved to a new time by someone else
     later = solver.time + 0.02
     alone = plate.phi(grid_points, later)  # first: the plate is at `later` before the set asks

@@ -281,8 +281,18 @@ class DeformingUsdMesh(Shape):
         self.builds += 1
         return phi, origin, velocity, pts.min(axis=0), pts.max(axis=0)
 
+    def geometry_time(self, tc):
+        """The time code whose geometry tc shows: after the last sample the last one, before the
+        first one a time just before it (points held, nothing moving), else tc itself."""
+        knots = self.source.knots
+        if knots.size and tc >= knots[-1]:
+            return float(knots[-1])
+        if knots.size and tc < knots[0]:
+            return float(knots[0]) - 1.0
+        return tc
+
     def at(self, t):
-        tc = self.source.time_code(t)
+        tc = self.geometry_time(self.source.time_code(t))  # a solid at rest is not rebuilt
         if tc == self._tc:
             return False
         if tc not in self._kept:
