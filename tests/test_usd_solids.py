@@ -9,10 +9,9 @@ conservation law.
 import numpy as np
 import pytest
 
-from foamfx.core.errors import SceneError
 from foamfx.solver.flip import FlipSolver
 from foamfx.experiments.common import scene_from_dict
-from helpers import assert_one_line, foamfx_cli
+from helpers import assert_one_line
 
 pxr = pytest.importorskip("pxr")
 from pxr import Gf, Usd, UsdGeom, Vt  # noqa: E402
