@@ -12,9 +12,7 @@ import pytest
 from foamfx.solver.flip import FlipSolver
 from foamfx.experiments.common import scene_from_dict
 from helpers import assert_one_line
-
-pxr = pytest.importorskip("pxr")
-from pxr import Gf, Usd, UsdGeom, Vt  # noqa: E402
+from pxr import Gf, Usd, UsdGeom, Vt  # a hard dependency: missing is a failure, not a skip
 
 
 def box_mesh(lo, hi):
