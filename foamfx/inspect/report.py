@@ -22,8 +22,7 @@ from foamfx.io.atomic import atomic_path
 from foamfx.core.errors import FoamfxError
 from foamfx.core.frames import parse_frames, select_frames
 from foamfx.inspect.stats import _number, attribute_stats, fmt as _fmt  # noqa: F401 (attribute_stats: public here too)
-
-USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+from foamfx.io.usd_stage import USD_SUFFIXES, open_stage as _open_stage
 VDB_SUFFIXES = (".vdb",)
 
 
@@ -131,22 +130,6 @@ def inspect_cache(path: "str | Path", frame: "int | None" = None, *, frames=None
 
 
 # --- USD ----------------------------------------------------------------------------------------
-
-def _open_stage(path):
-    from pxr import Usd
-
-    path = Path(path)
-    if not path.is_file():
-        raise FoamfxError(f"{path}: no such file")
-    try:
-        stage = Usd.Stage.Open(str(path))
-    except Exception as e:  # noqa: BLE001 - pxr raises Tf.ErrorException for unreadable layers
-        why = (str(e).strip().splitlines() or [type(e).__name__])[-1].split(" : ")[-1].strip()
-        raise FoamfxError(f"{path}: not a readable USD file ({why})") from None
-    if stage is None:
-        raise FoamfxError(f"{path}: not a readable USD file")
-    return stage
-
 
 def _point_prims(stage):
     from pxr import UsdGeom
