@@ -4,6 +4,7 @@
 
 Wall-clock timings in frame metadata are the only fields allowed to differ; a VDB file
 carries a random UUID, so grids are compared by active voxels, values and transform.
+"""
 import sys, json
 from pathlib import Path
 import numpy as np
