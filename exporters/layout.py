@@ -164,14 +164,19 @@ def load_set(cache, frame):
 
 
 def stage_settings(caches):
-    """fps, metres per unit and up axis shared by every root and frame layer."""
+    """fps, metres per unit and up axis shared by every root and frame layer; the shot's cameras."""
     first = next(iter(caches.values())).manifest
     try:
         fps = float(first["fps"])
     except (KeyError, TypeError, ValueError):
         raise CacheError(f"{next(iter(caches.values())).folder / fcache.MANIFEST}: fps: missing or not a number") from None
+    from foamfx.exporters.usd_camera import shot_cameras
+    from foamfx.output_settings import from_manifests
+
     return {"fps": fps, "meters_per_unit": float(first.get("meters_per_unit", 1.0)),
-            "up_axis": str(first.get("up_axis", "Y")).upper()}
+            "up_axis": str(first.get("up_axis", "Y")).upper(),
+            # the root stage's UsdGeom.Cameras (exporters/usd_camera.py), seen through [render] size
+            "cameras": shot_cameras(caches), "render_size": list(from_manifests(caches.values(), "render").size)}
 
 
 @contextlib.contextmanager

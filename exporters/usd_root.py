@@ -1,5 +1,6 @@
 """The root stage ``DIR/usd/foamfx.usda``: value clips over the frame layers,
-plus a UsdVolVolume whose fields point at the per-frame VDB files.
+a UsdVolVolume whose fields point at the per-frame VDB files, and the shot's
+cameras under ``/foamfx/cameras`` (exporters/usd_camera.py).
 
 The root is rebuilt from what is on disk after every export, so exporting a
 shot in pieces (``--frames 1:50`` then ``--frames 51:100``) ends with one root
@@ -15,6 +16,7 @@ from foamfx.atomic import atomic_path
 from foamfx.exporters.layout import (MANIFEST_NAME, ROOT_NAME, STEM, TOPOLOGY_NAME, USD_FRAME_PATTERN,
                                      VDB_FRAME_PATTERN, list_frames)
 from foamfx.exporters.usd import ROOT_PATH, refresh_layer, set_stage_metadata
+from foamfx.exporters.usd_camera import write_cameras
 
 VOLUME_PATH = f"{ROOT_PATH}/volume"
 
@@ -154,6 +156,8 @@ def write_root(out_dir, settings):
             _author_clips(prim, usd_dir, frames)
         if vdb_files:
             _author_volume(stage, usd_dir, vdb_files, summary)
+        write_cameras(stage, ROOT_PATH, settings.get("cameras") or [], all_frames, settings["meters_per_unit"],
+                      settings.get("render_size"))
         set_stage_metadata(stage, settings, all_frames[0], all_frames[-1])
         layer.documentation = f"{STEM} export: {len(frames)} frame layers, {len(vdb_files)} VDB files"
         layer.Save()

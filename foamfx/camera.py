@@ -60,6 +60,7 @@ class Camera:
     rotation: tuple = None
     resolution: tuple = None
     keyframes: tuple = ()
+    aperture: float = None  # mm, vertical film size when the camera was given by focal length (USD export)
 
     def view_matrix(self):
         """World -> eye (4, 4) float64, as ``gluLookAt`` (or from ``rotation``)."""
@@ -117,6 +118,8 @@ class Camera:
             out["rotation"] = list(self.rotation)
         if self.resolution is not None:
             out["resolution"] = list(self.resolution)
+        if self.aperture is not None:
+            out["aperture"] = self.aperture
         if self.keyframes:
             out["keyframes"] = [dict(_key_dict(cam), frame=frame) for frame, cam in self.keyframes]
         return out
@@ -247,8 +250,13 @@ def camera_from_dict(spec, where):
             resolution = ()
         if len(resolution) != 2 or min(resolution) < 1:
             raise FoamfxError(f"{where}.resolution: expected [width, height] in pixels, got {spec['resolution']!r}")
+    aperture = _number(spec, "aperture", where)
+    if aperture is not None and not aperture > 0.0:
+        raise FoamfxError(f"{where}.aperture: must be > 0 mm, got {aperture}")
+    if aperture is None and _number(spec, "focal_length", where) is not None:
+        aperture = DEFAULT_APERTURE
     camera = Camera(str(spec.get("name", "camera")), position, look_at, up, fov, near, far, rotation,
-                    resolution)
+                    resolution, aperture=aperture)
     keys = spec.get("keyframes") or []
     if not isinstance(keys, list):
         raise FoamfxError(f"{where}.keyframes: expected a list of tables with a frame each")
