@@ -28,7 +28,7 @@ their range (:meth:`Camera.at_frame`).
 """
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -61,6 +61,8 @@ class Camera:
     resolution: tuple = None
     keyframes: tuple = ()
     aperture: float = None  # mm, vertical film size when the camera was given by focal length (USD export)
+    #: where a camera read from USD came from: {"file", "prim", "sha256"} (foamfx.camera_usd)
+    source: dict = field(default=None, compare=False, hash=False)
 
     def view_matrix(self):
         """World -> eye (4, 4) float64, as ``gluLookAt`` (or from ``rotation``)."""
@@ -120,6 +122,8 @@ class Camera:
             out["resolution"] = list(self.resolution)
         if self.aperture is not None:
             out["aperture"] = self.aperture
+        if self.source is not None:
+            out["usd"] = dict(self.source)
         if self.keyframes:
             out["keyframes"] = [dict(_key_dict(cam), frame=frame) for frame, cam in self.keyframes]
         return out
@@ -256,7 +260,8 @@ def camera_from_dict(spec, where):
     if aperture is None and _number(spec, "focal_length", where) is not None:
         aperture = DEFAULT_APERTURE
     camera = Camera(str(spec.get("name", "camera")), position, look_at, up, fov, near, far, rotation,
-                    resolution, aperture=aperture)
+                    resolution, aperture=aperture,
+                    source=dict(spec["usd"]) if isinstance(spec.get("usd"), dict) else None)
     keys = spec.get("keyframes") or []
     if not isinstance(keys, list):
         raise FoamfxError(f"{where}.keyframes: expected a list of tables with a frame each")

@@ -30,11 +30,25 @@ class CameraKey(_Model):
         return self
 
 
+class UsdCameraRef(_Model):
+    """``usd = {file, prim}``: the camera is the UsdGeom.Camera ``prim`` of ``file`` (foamfx.camera_usd)."""
+
+    file: str = Field(min_length=1)  # relative to the scene file's folder
+    prim: str = Field(pattern=r"^/")  # absolute prim path, e.g. "/shot/cam"
+
+
+#: Keys a camera read from USD takes from there, not from the scene file.
+USD_CAMERA_KEYS = ("position", "look_at", "rotation", "fov_deg", "focal_length", "aperture", "near", "far",
+                   "keyframes")
+
+
 class Camera(_Model):
-    """A pinhole camera (foamfx.camera): look_at or rotation, fov_deg or focal_length + aperture."""
+    """A pinhole camera (foamfx.camera): look_at or rotation, fov_deg or focal_length + aperture;
+    or ``usd`` = a camera prim of a USD file (then only name and resolution besides)."""
 
     name: str
-    position: Point3
+    usd: Optional[UsdCameraRef] = None
+    position: Optional[Point3] = None  # m; required unless usd is given
     look_at: Optional[Point3] = None  # m; required unless rotation is given
     rotation: Optional[Angles3] = None  # Euler XYZ degrees of a camera looking down its -z
     up: Vec3 = [0.0, 1.0, 0.0]
@@ -49,6 +63,14 @@ class Camera(_Model):
 
     @model_validator(mode="after")
     def _orientation(self):
+        if self.usd is not None:
+            given = [k for k in USD_CAMERA_KEYS if getattr(self, k) != type(self).model_fields[k].default]
+            if given:
+                raise ValueError(f"{given[0]}: comes from the USD camera (usd.prim); give only name, usd "
+                                 "and resolution")
+            return self
+        if self.position is None:
+            raise ValueError("position: required (or give usd = {file, prim})")
         if self.look_at is None and self.rotation is None:
             raise ValueError("look_at: required (or give rotation)")
         require_nonzero(self.up, "up")

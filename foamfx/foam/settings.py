@@ -86,5 +86,7 @@ def load_settings(scene_path, preset=None, sets=(), gamma=None, beta=None, auto=
         from_cli = mask is not None or any(path[:3] == ["foam", "birth", "mask"] for path, _ in sources)
         mask_path = Path(params.birth.mask) if from_cli else scene.resolve(params.birth.mask)
         mask_path = mask_path.resolve()
-    cameras = [c.model_dump(mode="json") for c in model.cameras]
+    from foamfx.camera_usd import scene_camera_dicts
+
+    cameras = scene_camera_dicts(model.cameras, scene.path, model.scene.fps)
     return FoamSettings(params, cameras, scene.path, preset, mask_path)

@@ -87,9 +87,11 @@ def default_camera(solver):
 
 
 def build_manifest(scene, solver, failures=None):
+    from foamfx.camera_usd import scene_camera_dicts
+
     m = scene.model
     g = solver.grid
-    cameras = [c.model_dump(mode="json") for c in m.cameras] or [default_camera(solver)]
+    cameras = scene_camera_dicts(m.cameras, scene.path, m.scene.fps) or [default_camera(solver)]
     return {
         "kind": "water",
         "foamfx_version": __version__,
