@@ -38,8 +38,12 @@ def register(sub):
     p.add_argument("--vdb", action="store_true", help="OpenVDB volumes, one file per frame (DIR/vdb)")
     p.add_argument("--ply", action="store_true", help="binary PLY point clouds per cache and frame (DIR/ply)")
     p.add_argument("--vtu", action="store_true", help="VTK .vtu point clouds per cache and frame (DIR/vtu)")
-    p.add_argument("--points", action="store_true",
-                   help="also write UsdGeomPoints prims (waterPoints, foamPoints) next to the instancers")
+    p.add_argument("--points", action=argparse.BooleanOptionalAction, default=None,
+                   help="UsdGeomPoints prims (waterPoints, foamPoints) next to the instancers; Blender reads "
+                        "the attributes from these (default: export.points, on)")
+    p.add_argument("--attributes", metavar="A,B", type=lambda t: [x.strip() for x in t.split(",") if x.strip()],
+                   help="cache attributes that go to USD and VDB besides position and id, or 'all' "
+                        "(default: export.attributes: velocity, omega, foam_type, lifespan, age, opacity)")
     cli_common.add_frames(p, "frames to export")
     p.add_argument("--voxel-size", type=_positive_length, metavar="M",
                    help="VDB voxel size in metres (default: export.voxel_size, else the simulation's dx)")
@@ -75,7 +79,9 @@ def _export(args):
     out = args.out if args.out is not None else shot
     with farm_client(args, paths=[shot], outputs=[out]) as client:
         report = export(args.dir, out=args.out, usd="usd" in formats, vdb="vdb" in formats,
-                        ply="ply" in formats, vtu="vtu" in formats, points=args.points or scene.points,
+                        ply="ply" in formats, vtu="vtu" in formats,
+                        points=scene.points if args.points is None else args.points,
+                        attributes=scene.attributes if args.attributes is None else args.attributes,
                         frames=args.frames,
                         voxel_size=args.voxel_size if args.voxel_size is not None else scene.voxel_size,
                         half=not (args.full_float or scene.full_float), force=args.force, quiet=args.quiet,

@@ -23,6 +23,7 @@ import numpy as np
 
 from foamfx import cache as fcache
 from foamfx.errors import CacheError, FoamfxError
+from foamfx.output_settings import DEFAULT_EXPORT_ATTRIBUTES
 
 STEM = "foamfx"
 ROOT_NAME = f"{STEM}.usda"
@@ -111,6 +112,39 @@ def domain_origin(manifest):
     return np.asarray(origin, dtype=np.float64)
 
 
+#: What ``foamfx export`` writes by default (``[export] attributes``, docs/attributes.md): what
+#: renderers shade, fade and blur with. ``position`` and ``id`` always go.
+DEFAULT_ATTRIBUTES = DEFAULT_EXPORT_ATTRIBUTES
+ALWAYS_EXPORTED = ("position", "id")
+#: Export-only data named like attributes: the instancer's angularVelocities (degrees/s, from omega).
+EXTRAS = ("angular_velocities",)
+
+
+def check_attribute_names(names, caches, where="export.attributes"):
+    """FoamfxError naming ``where`` for a name that is no water or foam attribute (nor "all")."""
+    if names is None:
+        return
+    known = set(EXTRAS).union(fcache.WATER_ATTRIBUTES, fcache.FOAM_ATTRIBUTES,
+                              *(c.attributes for c in caches.values()))
+    for name in names:
+        if name != "all" and name not in known:
+            raise FoamfxError(f"{where}: {name!r}: no such attribute in the shot's caches "
+                              f"(has: {', '.join(sorted(known))}; or \"all\")")
+
+
+def select_attributes(pset, names):
+    """``pset`` with only ``position``, ``id`` and the attributes in ``names`` (None or "all": every one).
+
+    Names a cache lacks are skipped (a foam-only name on the water).
+    """
+    if names is None or "all" in names:
+        return pset
+    keep = set(names) | set(ALWAYS_EXPORTED)
+    return ParticleSet(pset.kind, pset.frame, {k: v for k, v in pset.attributes.items() if k in keep},
+                       {k: v for k, v in pset.arrays.items() if k in keep}, pset.manifest, pset.path,
+                       extras=tuple(x for x in EXTRAS if x in keep))
+
+
 @dataclass
 class ParticleSet:
     """One cache's particles at one frame: what every exporter writes.
@@ -125,6 +159,7 @@ class ParticleSet:
     arrays: dict
     manifest: dict
     path: Path
+    extras: tuple = EXTRAS  # the EXTRAS to write
 
     @property
     def count(self):

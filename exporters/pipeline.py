@@ -23,8 +23,6 @@ from pathlib import Path
 
 from foamfx.atomic import remove_stale_temporaries
 from foamfx.cache import shot_root
-from foamfx.exporters.filecheck import is_whole
-from foamfx.lock import locks_output
 from foamfx.errors import FoamfxError
 from foamfx.exporters import layout
 from foamfx.exporters.filecheck import is_whole
@@ -75,6 +73,7 @@ class ExportPlan:
     settings: dict
     grid_settings: object = None
     shot_dir: Path = None  # where the caches are (default: out_dir)
+    attributes: tuple = None  # cache attributes to USD and VDB (layout.select_attributes); None: every one
 
     def caches(self):
         return layout.open_caches(self.shot_dir or self.out_dir)
@@ -84,13 +83,14 @@ class ExportPlan:
 
 
 def plan_export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
-                voxel_size=None, half=True):
+                voxel_size=None, half=True, attributes=None):
     """Check the caches and options of an export and fix its frames and settings (see :func:`export`).
 
     Also removes temporaries a killed writer left behind: call it once, in the
     process that plans, before any :func:`export_frame`.
     """
     caches = layout.open_caches(shot_dir)
+    layout.check_attribute_names(attributes, caches)
     out_dir = Path(out) if out is not None else shot_root(shot_dir)
     span = frames if isinstance(frames, tuple) else parse_frames(frames)
     grid_settings = None
@@ -111,7 +111,8 @@ def plan_export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False,
     _remove_temporaries(out_dir)
     return ExportPlan(out_dir=out_dir.resolve(), frames=selected, kinds=list(caches), usd=usd, vdb=vdb,
                       point_formats=point_formats, points=points, settings=settings, grid_settings=grid_settings,
-                      shot_dir=Path(shot_dir).resolve())
+                      shot_dir=Path(shot_dir).resolve(),
+                      attributes=None if attributes is None else tuple(attributes))
 
 
 def export_frame(plan, frame, force=False, caches=None):
@@ -128,15 +129,16 @@ def export_frame(plan, frame, force=False, caches=None):
         return [(fmt, False) for fmt, _, _ in done]
     caches = plan.caches() if caches is None else caches
     sets = {kind: layout.load_set(caches[kind], frame) for kind in plan.kinds}
+    chosen = {kind: layout.select_attributes(pset, plan.attributes) for kind, pset in sets.items()}
     for fmt, path, which in todo:
         if fmt == "usd":
             from foamfx.exporters.usd import write_frame_layer
 
-            write_frame_layer(path, frame, [sets[k] for k in which], plan.settings, points=plan.points)
+            write_frame_layer(path, frame, [chosen[k] for k in which], plan.settings, points=plan.points)
         elif fmt == "vdb":
             from foamfx.exporters.vdb import write_vdb_frame
 
-            write_vdb_frame(path, frame, [sets[k] for k in which], plan.grid_settings)
+            write_vdb_frame(path, frame, [chosen[k] for k in which], plan.grid_settings)
         else:
             from foamfx.exporters.ply import write_point_cloud
 
@@ -153,7 +155,7 @@ def finish_export(plan):
 
 @locks_output(lambda a: a["out"] if a["out"] is not None else shot_root(a["shot_dir"]), "export", create=False)
 def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
-           voxel_size=None, half=True, force=False, quiet=True, client=None):
+           voxel_size=None, half=True, force=False, quiet=True, client=None, attributes=None):
     """Export the water and foam caches of the shot ``shot_dir`` (into ``out``, default the shot folder).
 
     Parameters
@@ -169,11 +171,14 @@ def export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, poin
     force : rewrite frames whose files already exist.
     quiet : no progress bar.
     client : a ``distributed.Client`` to export the frames on (foamfx.farm); None: here, in order.
+    attributes : cache attribute names that go to USD and VDB besides position and id (``"all"``:
+        every one, the instancers' angularVelocities included); None: every one. ``foamfx export``
+        and ``foamfx run`` pass the scene's ``[export] attributes`` (layout.DEFAULT_ATTRIBUTES).
 
     Returns an :class:`ExportReport`. Bad input raises FoamfxError.
     """
     plan = plan_export(shot_dir, out=out, usd=usd, vdb=vdb, ply=ply, vtu=vtu, points=points, frames=frames,
-                       voxel_size=voxel_size, half=half)
+                       voxel_size=voxel_size, half=half, attributes=attributes)
     report = ExportReport(frames=plan.frames)
     try:
         if client is None:

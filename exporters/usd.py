@@ -114,6 +114,14 @@ class VtArrays:
         self.count = pset.count
         self.positions = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pset.arrays["position"], dtype=np.float32))
         self.ids = Vt.Int64Array.FromNumpy(np.ascontiguousarray(pset.arrays["id"], dtype=np.int64))
+        self.int_ids = None  # the ids again as an int32 primvar "id": Blender reads no int64
+        info = np.iinfo(np.int32)
+        ids = pset.arrays["id"]
+        if not ids.size or (ids.min() >= info.min and ids.max() <= info.max):
+            self.int_ids = Vt.IntArray.FromNumpy(np.ascontiguousarray(ids, dtype=np.int32))
+        else:
+            warnings.warn(f"{pset.kind} ids exceed int32: no primvars:id (Blender's particle id) written",
+                          stacklevel=2)
         self.velocities = None
         if "velocity" in pset.arrays:
             self.velocities = Vt.Vec3fArray.FromNumpy(
@@ -129,6 +137,8 @@ class VtArrays:
         from pxr import UsdGeom
 
         api = UsdGeom.PrimvarsAPI(prim)
+        if self.int_ids is not None:
+            api.CreatePrimvar("id", sdf_type("int"), UsdGeom.Tokens.vertex).Set(self.int_ids, time)
         for pv, key, value in self.primvars:
             api.CreatePrimvar(pv, sdf_type(key), UsdGeom.Tokens.vertex).Set(value, time)
 
@@ -166,16 +176,17 @@ def write_instancer(stage, path, pset, time, vt=None):
     inst.CreatePrototypesRel().SetTargets([sphere.GetPath()])
 
     n = vt.count
-    scales = _scales(pset)
+    scales = _scales(pset) if "radius" in pset.arrays else None
     inst.CreatePositionsAttr().Set(vt.positions, time)
     inst.CreateIdsAttr().Set(vt.ids, time)
-    # constant arrays are filled in C++ (one prototype, identity orientation: Gf.Quath is (real, i, j, k))
+    # filled in C++ (one prototype). No orientations (identity is the schema's fallback) and scales
+    # only where a radius attribute sizes the instances: 20 B per instance saved
     inst.CreateProtoIndicesAttr().Set(Vt.IntArray(n, 0), time)
-    inst.CreateOrientationsAttr().Set(Vt.QuathArray(n, Gf.Quath(1.0, Gf.Vec3h(0.0, 0.0, 0.0))), time)
-    inst.CreateScalesAttr().Set(scales, time)
+    if "radius" in pset.arrays:
+        inst.CreateScalesAttr().Set(scales, time)
     if vt.velocities is not None:
         inst.CreateVelocitiesAttr().Set(vt.velocities, time)
-    if "omega" in pset.arrays:  # rad/s in the cache, degrees/s on instancers (P8)
+    if "omega" in pset.arrays and "angular_velocities" in pset.extras:  # rad/s -> degrees/s (P8)
         inst.CreateAngularVelocitiesAttr().Set(
             Vt.Vec3fArray.FromNumpy(np.multiply(pset.arrays["omega"], np.float32(180.0 / np.pi),
                                                 dtype=np.float32)), time)

@@ -129,7 +129,8 @@ def water_grids(pset, settings, frame, timings=None):
     omega = _grid(vdb, vdb.Vec3SGrid, "omega", (0.0, 0.0, 0.0), settings, frame, "rad/s", vdb.GridClass.UNKNOWN)
     for g in (vel, omega):
         g.vectorType = vdb.VectorType.CONTRAVARIANT_RELATIVE
-    grids = [density, surface, vel] + ([omega] if "omega" in pset.arrays else [])
+    grids = [density, surface] + ([vel] if "velocity" in pset.arrays else []) + (
+        [omega] if "omega" in pset.arrays else [])
     n = pset.count
     if n == 0:
         return grids
@@ -153,7 +154,8 @@ def water_grids(pset, settings, frame, timings=None):
         raster.finish_fields(weight, particle_volume(pset.manifest) / voxel ** 3, vel_a, omega_a, density_a)
     with timed(timings, "copy"):
         density.copyFromArray(density_a, ijk=ijk, tolerance=1e-7)
-        vel.copyFromArray(vel_a, ijk=ijk, tolerance=(1e-7,) * 3)
+        if "velocity" in pset.arrays:
+            vel.copyFromArray(vel_a, ijk=ijk, tolerance=(1e-7,) * 3)
         if "omega" in pset.arrays:
             omega.copyFromArray(omega_a, ijk=ijk, tolerance=(1e-7,) * 3)
         del vel_a, omega_a

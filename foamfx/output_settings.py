@@ -23,6 +23,9 @@ from foamfx.errors import CacheError
 from foamfx.schema import StrictModel as _Model  # strict types, no unknown keys, finite floats
 
 EXPORT_FORMATS = ("usd", "vdb", "ply", "vtu")
+#: ``[export] attributes`` by default: what renderers shade, fade and blur with (= the exporters'
+#: layout.DEFAULT_ATTRIBUTES; docs/attributes.md)
+DEFAULT_EXPORT_ATTRIBUTES = ("velocity", "omega", "foam_type", "lifespan", "age", "opacity")
 
 
 class ExportSection(_Model):
@@ -30,7 +33,10 @@ class ExportSection(_Model):
 
     # DIR/usd (point instancers + value-clip root), DIR/vdb, DIR/ply, DIR/vtu
     formats: list[Literal["usd", "vdb", "ply", "vtu"]] = Field(["usd", "vdb"], min_length=1)
-    points: bool = False  # also UsdGeomPoints prims next to the point instancers
+    # UsdGeomPoints prims next to the point instancers: Blender reads primvars only from these
+    points: bool = True
+    # cache attributes that go to USD and VDB besides position and id; ["all"]: every one
+    attributes: list[str] = Field(default_factory=lambda: list(DEFAULT_EXPORT_ATTRIBUTES), min_length=0)
     voxel_size: Optional[float] = Field(None, gt=0, le=1e5)  # m, VDB voxel size; None: the simulation's dx
     full_float: bool = False  # VDB float grids as 32-bit floats (default 16-bit halves)
 

@@ -109,7 +109,7 @@ def export_stage(job):
     report = export(job.out, usd="usd" in formats, vdb="vdb" in formats, ply="ply" in formats,
                     vtu="vtu" in formats, points=section.points, frames=job.frames,
                     voxel_size=section.voxel_size, half=not section.full_float, force=job.force,
-                    quiet=job.quiet, client=job.client)
+                    quiet=job.quiet, client=job.client, attributes=section.attributes)
     return {"usd": report.root if "usd" in formats else None,
             "vdb": job.out / "vdb" if "vdb" in formats else None,
             **{fmt: job.out / fmt for fmt in ("ply", "vtu") if fmt in formats}}

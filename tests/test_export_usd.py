@@ -88,9 +88,8 @@ def test_clip_root_reads_back_every_frame_exactly(foam_cache):
             np.testing.assert_allclose(_array(inst.GetAngularVelocitiesAttr(), frame), np.degrees(w["omega"]),
                                        rtol=1e-6, atol=1e-5)  # degrees/s on instancers (P8)
             np.testing.assert_array_equal(_array(inst.GetProtoIndicesAttr(), frame), np.zeros(n))
-            np.testing.assert_array_equal(_array(inst.GetScalesAttr(), frame), np.ones((n, 3)))
-            q = [inst.GetOrientationsAttr().Get(frame)[i] for i in (0, n - 1)]
-            assert all(x.GetReal() == 1.0 and x.GetImaginary() == pxr.Gf.Vec3h(0, 0, 0) for x in q)  # P3
+            # no radius attribute: unit scales and identity orientations are the schema's fallbacks
+            assert not inst.GetScalesAttr().HasAuthoredValue() and not inst.GetOrientationsAttr().HasAuthoredValue()
             _check_primvars(inst.GetPrim(), w, frame, kind)
 
             np.testing.assert_array_equal(_array(pts.GetPointsAttr(), frame), w["position"])

@@ -285,6 +285,15 @@ class _Run:
 
     # -- manifest --------------------------------------------------------------------------------
 
+    def _cameras(self, parameters):
+        """The manifest cameras: the scene's, USD references read (foamfx.camera_usd)."""
+        from foamfx.camera_usd import scene_camera_dicts
+        from foamfx.scene import Scene
+
+        model = Scene.model_validate(parameters)
+        where = self.setup.scene_path if self.setup.scene_path is not None else "import"
+        return scene_camera_dicts(model.cameras, where, self.source.fps)
+
     def manifest(self):
         s, p = self.setup, self.props
         domain, parameters = s.domain_and_parameters(self.bounds, p["dx"], self.frames, self.source.fps)
@@ -297,7 +306,7 @@ class _Run:
             "frame_start": self.frames[0], "frame_end": self.frames[-1], "dx": p["dx"], "dim": 3,
             "domain": domain, "particle_radius": p["radius"], "particle_volume": p["volume"],
             "particle_mass": p["mass"], "particle_inertia": p["inertia"], "up_axis": "Y",
-            "meters_per_unit": 1.0, "cameras": parameters["cameras"], "seed": 0,
+            "meters_per_unit": 1.0, "cameras": self._cameras(parameters), "seed": 0,
             "failures": FailureLog().as_dict(),
             "import": {"source": self.source.describe(), "omega_method": self.omega, "spacing": self.spacing,
                        "particles": p, "bounds": [list(map(float, self.bounds[0])), list(map(float, self.bounds[1]))],
