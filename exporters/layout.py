@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx import cache as fcache
-from foamfx.errors import CacheError, FoamfxError
-from foamfx.output_settings import DEFAULT_EXPORT_ATTRIBUTES
+from foamfx.io import cache as fcache
+from foamfx.core.errors import CacheError, FoamfxError
+from foamfx.scene.outputs import DEFAULT_EXPORT_ATTRIBUTES
 
 STEM = "foamfx"
 ROOT_NAME = f"{STEM}.usda"
@@ -205,8 +205,8 @@ def stage_settings(caches):
         fps = float(first["fps"])
     except (KeyError, TypeError, ValueError):
         raise CacheError(f"{next(iter(caches.values())).folder / fcache.MANIFEST}: fps: missing or not a number") from None
-    from foamfx.exporters.usd_camera import shot_cameras
-    from foamfx.output_settings import from_manifests
+    from exporters.usd_camera import shot_cameras
+    from foamfx.scene.outputs import from_manifests
 
     return {"fps": fps, "meters_per_unit": float(first.get("meters_per_unit", 1.0)),
             "up_axis": str(first.get("up_axis", "Y")).upper(),

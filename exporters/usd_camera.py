@@ -1,6 +1,6 @@
 """The shot's cameras as UsdGeom.Camera prims under ``/foamfx/cameras`` of the root stage.
 
-A foamfx camera (foamfx.camera) is a pinhole with a vertical field of view;
+A foamfx camera (foamfx.world.camera) is a pinhole with a vertical field of view;
 the image it looks through has the aspect of the camera's ``resolution``, or
 else of the ``[render] size``. The USD camera gets the same frustum:
 
@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from foamfx.camera import DEFAULT_APERTURE, camera_from_dict
+from foamfx.world.camera import DEFAULT_APERTURE, camera_from_dict
 
 CAMERAS_SCOPE = "cameras"
 #: Image size assumed when neither the camera nor ``[render]`` gives one (the [render] default).
@@ -57,7 +57,7 @@ def _gf_matrix(to_world):
 
 
 def write_camera(stage, path, camera, frames, image, meters_per_unit):
-    """Author ``camera`` (foamfx.camera.Camera) at ``path``; samples at ``frames`` when keyed."""
+    """Author ``camera`` (foamfx.world.camera.Camera) at ``path``; samples at ``frames`` when keyed."""
     from pxr import Gf, UsdGeom, Vt
 
     width, height = image

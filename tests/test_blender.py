@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from conftest import make_manifest, write_synthetic_cache
 
-from foamfx.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES, CacheWriter
-from foamfx.camera import camera_from_dict
-from foamfx.exporters.pipeline import export
-from foamfx.output_settings import ExportSection
+from foamfx.io.cache import FOAM_ATTRIBUTES, WATER_ATTRIBUTES, CacheWriter
+from foamfx.world.camera import camera_from_dict
+from exporters.pipeline import export
+from foamfx.scene.outputs import ExportSection
 
 REPO = Path(__file__).resolve().parent.parent
 BLENDER_VENV = REPO / ".venv-blender"

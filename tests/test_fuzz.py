@@ -7,13 +7,13 @@ removed or retyped, frame files truncated or swapped for a bare .npy), and
 runs ``foamfx.cli.main`` in this process. Every example must end with exit
 status 0, 2 or 3; a failure must print exactly one error line (warnings may
 come before it) and no traceback; no temporary file (``.NAME.PID.tmp.EXT``,
-foamfx.atomic) may be left, and every frame file a successful run leaves
+foamfx.io.atomic) may be left, and every frame file a successful run leaves
 must read back. An exception escaping ``main`` is a bug and fails the test
 with Hypothesis' smallest example.
 
 The default tier is bounded and deterministic (``derandomize``, a few dozen
 examples, a few seconds). The long tier runs the same properties with many
-more examples: ``FOAMFX_FUZZ_EXAMPLES=2000 pytest -m fuzz`` (README, "Tests").
+more examples: ``FOAMFX_FUZZ_EXAMPLES=2000 pytest -m fuzz`` (README, the fuzz-tier paragraph under "Two commands").
 """
 
 import copy
@@ -30,8 +30,8 @@ import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from foamfx import cache
-from foamfx.cli import main
+from foamfx.io import cache
+from foamfx.cli.main import main
 
 pytestmark = pytest.mark.fuzz
 
@@ -178,7 +178,7 @@ def mutate(scene, path, how, value):
 
 
 def leftovers(folder):
-    """Temporary files (foamfx.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
+    """Temporary files (foamfx.io.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
     return [p for p in Path(folder).rglob("*") if p.name.startswith(".") and ".tmp" in p.name]
 
 

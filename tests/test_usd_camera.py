@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import write_synthetic_cache
 
-from foamfx.camera import camera_from_dict
-from foamfx.exporters.pipeline import export
+from foamfx.world.camera import camera_from_dict
+from exporters.pipeline import export
 
 from pxr import Gf, Usd, UsdGeom  # noqa: E402 - a hard dependency
 

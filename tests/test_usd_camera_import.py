@@ -8,13 +8,13 @@ import pytest
 from conftest import write_synthetic_cache
 from test_usd_camera import foamfx_pixels, frustum_points, usd_pixels
 
-from foamfx import cache as cache_io
-from foamfx.camera import camera_from_dict
-from foamfx.camera_usd import read_usd_camera
-from foamfx.errors import SceneError
-from foamfx.exporters.pipeline import export
-from foamfx.foam.run import run_foam
-from foamfx.scene import load
+from foamfx.io import cache as cache_io
+from foamfx.world.camera import camera_from_dict
+from foamfx.world.camera_usd import read_usd_camera
+from foamfx.core.errors import SceneError
+from exporters.pipeline import export
+from foamfx.foam.foam_pass import run_foam
+from foamfx.scene.model import load
 
 from pxr import Gf, Usd, UsdGeom  # noqa: E402
 

@@ -1,7 +1,7 @@
 """The settings of one foam pass: the scene's ``[foam]`` section, ``--set`` and CLI overrides.
 
 Everything goes through the same pydantic schema as the scene file
-(:class:`foamfx.scene.Scene`), so an override is checked exactly like the key
+(:class:`foamfx.scene.model.Scene`), so an override is checked exactly like the key
 written in the file, and a bad one is a one-line error naming it::
 
     foamfx: error: --set foam.birth.gama=2: foam.birth.gama: unknown key
@@ -14,8 +14,8 @@ from typing import Optional
 
 from pydantic import ValidationError
 
-from foamfx.errors import SceneError
-from foamfx.scene import Scene, _describe, deep_merge, load
+from foamfx.core.errors import SceneError
+from foamfx.scene.model import Scene, _describe, deep_merge, load
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ def load_settings(scene_path, preset=None, sets=(), gamma=None, beta=None, auto=
         from_cli = mask is not None or any(path[:3] == ["foam", "birth", "mask"] for path, _ in sources)
         mask_path = Path(params.birth.mask) if from_cli else scene.resolve(params.birth.mask)
         mask_path = mask_path.resolve()
-    from foamfx.camera_usd import scene_camera_dicts
+    from foamfx.world.camera_usd import scene_camera_dicts
 
     cameras = scene_camera_dicts(model.cameras, scene.path, model.scene.fps)
     return FoamSettings(params, cameras, scene.path, preset, mask_path)

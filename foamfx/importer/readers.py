@@ -18,11 +18,11 @@ from typing import Optional
 
 import numpy as np
 
-from foamfx.atomic import atomic_open
-from foamfx.errors import FoamfxError
+from foamfx.io.atomic import atomic_open
+from foamfx.world.usd_stage import Z_UP_TO_Y_UP, to_foamfx_axes  # noqa: F401 - part of this module
+from foamfx.world.usd_stage import open_stage as _open_stage
+from foamfx.core.errors import FoamfxError
 
-#: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
-Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 MESH_SUFFIXES = (".ply", ".vtu")
 SOURCE_ATTRIBUTES = ("position", "velocity", "id")
@@ -65,12 +65,6 @@ def check_frame(sf):
     if sf.ids is not None and np.unique(sf.ids).size != n:
         raise FoamfxError(f"{sf.where}: id: {n - np.unique(sf.ids).size} repeated ids")
     return sf
-
-
-def to_foamfx_axes(a, meters_per_unit, z_up):
-    """(n, 3) source vectors -> metres (scaled by meters_per_unit) and y up, float64."""
-    a = np.asarray(a, dtype=np.float64) * float(meters_per_unit)
-    return a @ Z_UP_TO_Y_UP.T if z_up else a
 
 
 def sequence_files(src):
@@ -118,21 +112,6 @@ def open_source(src, mapping=None, prim=None, fps=None):
 
 
 # -- USD ---------------------------------------------------------------------------------------------
-
-
-def _open_stage(path):
-    from pxr import Tf, Usd
-
-    try:
-        stage = Usd.Stage.Open(str(path))
-    except Tf.ErrorException as e:
-        # the last quoted part of USD's message says what failed ('Failed to open layer @x@')
-        parts = str(e).strip().split("'")
-        reason = parts[-2].strip() if len(parts) >= 3 else "error"
-        raise FoamfxError(f"{path}: not a readable USD file ({reason})") from None
-    if stage is None:
-        raise FoamfxError(f"{path}: not a readable USD file")
-    return stage
 
 
 def find_points_prim(stage, path, prim=None):
