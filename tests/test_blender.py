@@ -27,11 +27,12 @@ BLENDER_PYTHON = Path(os.environ.get("FOAMFX_BLENDER_PYTHON", BLENDER_VENV / "bi
 FRAMES = (1, 2, 3)
 CHECKED = (1, 3)
 SIZE = (96, 54)
-#: A camera that dollies and turns between frames 1 and 3 (a still lens: see docs/dcc.md).
+#: A camera that dollies, turns and zooms between frames 1 and 3.
 CAMERA = {"name": "main", "position": [0.5, 0.6, 2.5], "look_at": [0.5, 0.45, 0.5], "up": [0.0, 1.0, 0.0],
           "fov_deg": 40.0, "near": 0.05, "far": 50.0, "resolution": list(SIZE),
           "keyframes": [{"frame": 1, "position": [0.5, 0.6, 2.5]},
-                        {"frame": 3, "position": [1.9, 1.1, 1.9], "look_at": [0.45, 0.4, 0.5]}]}
+                        {"frame": 3, "position": [1.9, 1.1, 1.9], "look_at": [0.45, 0.4, 0.5],
+                         "fov_deg": 32.0}]}
 #: Blender is Z up: it turns a Y-up stage's root by +90 degrees about x.
 Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
 
@@ -112,8 +113,8 @@ def test_instances_and_points_arrive_with_every_default_attribute(blender_report
 def test_camera_lens_and_transform_at_two_frames(blender_report):
     report, _ = blender_report
     camera = camera_from_dict(CAMERA, "test")
-    lens_mm = 0.5 * 24.0 / math.tan(math.radians(CAMERA["fov_deg"]) / 2.0)
     for f in CHECKED:
+        lens_mm = 0.5 * 24.0 / math.tan(math.radians(camera.at_frame(f).fov_deg) / 2.0)
         seen = report["frames"][str(f)]["objects"]["main"]
         assert seen["type"] == "CAMERA" and seen["camera_type"] == "PERSP"
         assert seen["lens"] == pytest.approx(lens_mm, rel=1e-5)
