@@ -3,8 +3,9 @@
 For every PointInstancer and Points prim that ``foamfx export`` wrote (its
 customData ``foamfx:cache`` names the cache kind):
 
-* its primvars are exactly those the cache's attributes map to
-  (:func:`exporters.usd.primvar_plan`), each with the planned type,
+* its primvars are exactly those the exported attributes map to (the
+  prim's customData ``foamfx:attributes``, else every cache attribute;
+  :func:`exporters.usd.primvar_plan`) plus the int32 ``id``, each with the planned type,
   ``vertex`` interpolation and element size 1;
 * at every time sample the point count and the ``ids`` equal the cache's
   frame (zero points where the cache lacks the frame), when ``DIR/<kind>``
@@ -83,7 +84,11 @@ def _schema_findings(prim, where, attributes):
     from pxr import UsdGeom
 
     out = []
+    chosen = prim.GetCustomDataByKey("foamfx:attributes")  # [export] attributes as written
+    if chosen is not None:
+        attributes = {k: v for k, v in attributes.items() if k in set(chosen)}
     expected = _expected_primvars(attributes)
+    expected["id"] = ("int[]", True)  # the ids' low 32 bits, for Blender
     authored = {str(pv.GetPrimvarName()): pv for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithAuthoredValues()}
     for name, (type_name, required) in expected.items():
         pv = authored.get(name)

@@ -114,14 +114,11 @@ class VtArrays:
         self.count = pset.count
         self.positions = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pset.arrays["position"], dtype=np.float32))
         self.ids = Vt.Int64Array.FromNumpy(np.ascontiguousarray(pset.arrays["id"], dtype=np.int64))
-        self.int_ids = None  # the ids again as an int32 primvar "id": Blender reads no int64
-        info = np.iinfo(np.int32)
-        ids = pset.arrays["id"]
-        if not ids.size or (ids.min() >= info.min and ids.max() <= info.max):
-            self.int_ids = Vt.IntArray.FromNumpy(np.ascontiguousarray(ids, dtype=np.int32))
-        else:
-            warnings.warn(f"{pset.kind} ids exceed int32: no primvars:id (Blender's particle id) written",
-                          stacklevel=2)
+        # the ids again as the int32 primvar "id", since Blender reads no int64: their low 32 bits,
+        # which are the ids themselves below 2^31 (the solver's and the foam pass's counters) and
+        # stay unique while a shot's ids span less than 2^32
+        ids = np.ascontiguousarray(pset.arrays["id"], dtype=np.int64)
+        self.int_ids = Vt.IntArray.FromNumpy((ids & 0xFFFFFFFF).astype(np.uint32).view(np.int32))
         self.velocities = None
         if "velocity" in pset.arrays:
             self.velocities = Vt.Vec3fArray.FromNumpy(
@@ -137,8 +134,7 @@ class VtArrays:
         from pxr import UsdGeom
 
         api = UsdGeom.PrimvarsAPI(prim)
-        if self.int_ids is not None:
-            api.CreatePrimvar("id", sdf_type("int"), UsdGeom.Tokens.vertex).Set(self.int_ids, time)
+        api.CreatePrimvar("id", sdf_type("int"), UsdGeom.Tokens.vertex).Set(self.int_ids, time)
         for pv, key, value in self.primvars:
             api.CreatePrimvar(pv, sdf_type(key), UsdGeom.Tokens.vertex).Set(value, time)
 
@@ -199,6 +195,7 @@ def write_instancer(stage, path, pset, time, vt=None):
     out = np.clip(out, -FLT_MAX, FLT_MAX)  # empty: USD's own empty range (+max, -max)
     inst.CreateExtentAttr().Set(Vt.Vec3fArray.FromNumpy(out.astype(np.float32)), time)
     inst.GetPrim().SetCustomDataByKey("foamfx:cache", pset.kind)
+    inst.GetPrim().SetCustomDataByKey("foamfx:attributes", Vt.StringArray(sorted(pset.attributes)))
     return inst
 
 
@@ -218,6 +215,7 @@ def write_points(stage, path, pset, time, vt=None):
     extent = UsdGeom.Boundable.ComputeExtentFromPlugins(pts, Usd.TimeCode(time))
     pts.CreateExtentAttr().Set(extent, time)
     pts.GetPrim().SetCustomDataByKey("foamfx:cache", pset.kind)
+    pts.GetPrim().SetCustomDataByKey("foamfx:attributes", Vt.StringArray(sorted(pset.attributes)))
     return pts
 
 

@@ -54,7 +54,10 @@ def _check_primvars(prim, written, t, kind):
     expected = PRIMVARS[kind]
     assert set(expected) | {"position", "velocity", "id"} == set(written), "test table out of date with the cache"
     authored = {str(pv.GetPrimvarName()) for pv in api.GetPrimvarsWithAuthoredValues()}
-    assert authored == {pv for pv, _ in expected.values()}, authored
+    assert authored == {pv for pv, _ in expected.values()} | {"id"}, authored
+    ids = _array(api.GetPrimvar("id"), t)  # int32 for Blender: the int64 ids' low 32 bits
+    assert ids.dtype == np.int32
+    np.testing.assert_array_equal(ids.view(np.uint32), written["id"] & 0xFFFFFFFF)
     for name, (primvar, type_name) in expected.items():
         pv = api.GetPrimvar(primvar)
         assert str(pv.GetTypeName()) == type_name, (primvar, pv.GetTypeName())
