@@ -95,7 +95,7 @@ def _assert_exports_equal(serial, farm):
     a, b = _usd_values(serial), _usd_values(farm)
     assert a.keys() == b.keys()
     primvars = {k[1] for k in a if k[1].startswith("primvars:")}
-    assert {"primvars:omega", "primvars:angularMomentum", "primvars:lifespan"} <= primvars
+    assert {"primvars:omega", "primvars:id", "primvars:lifespan"} <= primvars  # the default [export] attributes
     assert {k[2] for k in a} == set(FRAMES)
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=str(key))
