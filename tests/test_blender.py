@@ -37,13 +37,13 @@ CAMERA = {"name": "main", "position": [0.5, 0.6, 2.5], "look_at": [0.5, 0.45, 0.
 Y_UP_TO_Z_UP = np.array([[1.0, 0, 0, 0], [0, 0, -1.0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])
 
 
-def blender_python():
+def blender_python(venv=BLENDER_VENV):
     """The bpy interpreter, or a skip whose reason says loudly why there is none."""
-    if BLENDER_PYTHON.exists():
-        return BLENDER_PYTHON
-    marker = BLENDER_VENV / "UNAVAILABLE"
+    if "FOAMFX_BLENDER_PYTHON" in os.environ or (venv / ".installed").exists():
+        return BLENDER_PYTHON if venv == BLENDER_VENV else venv / "bin" / "python"
+    marker = venv / "UNAVAILABLE"
     reason = (marker.read_text().strip() if marker.exists()
-              else f"no Blender environment at {BLENDER_VENV} (run `make blender-venv`)")
+              else f"no Blender environment at {venv} (run `make blender-venv`)")
     print(f"\nWARNING: the real-Blender test tier did not run: {reason}", file=sys.stderr)
     pytest.skip(f"REAL-BLENDER TIER NOT RUN: {reason}")
 
@@ -157,3 +157,14 @@ def test_cycles_render_through_the_exported_camera_shows_the_particles_where_foa
     d = np.hypot(xs[:, None] + 0.5 - both[None, :, 0], ys[:, None] + 0.5 - both[None, :, 1]).min(axis=1)
     assert (d < 3.0).mean() > 0.98, np.percentile(d, [50, 90, 99])
     assert 0.02 < (alpha > 0.5).mean() < 0.9  # neither empty nor everything
+
+
+def test_without_bpy_the_tier_says_why_in_its_skip_reason(tmp_path, capsys):
+    """Where bpy cannot be installed the Makefile's reason becomes the skip reason, and a warning line."""
+    (tmp_path / "UNAVAILABLE").write_text("bpy 5.0.1 could not be installed for Python 3.99: no wheel\n")
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "python").write_text("")  # a venv without bpy is not a Blender
+    with pytest.raises(pytest.skip.Exception) as e:
+        blender_python(tmp_path)
+    assert "REAL-BLENDER TIER NOT RUN: bpy 5.0.1 could not be installed for Python 3.99" in str(e.value)
+    assert "WARNING: the real-Blender test tier did not run" in capsys.readouterr().err
