@@ -58,7 +58,7 @@ def test_units_axes_and_samples_are_converted(tmp_path):
         usd[:3, 3] *= 0.01
         np.testing.assert_allclose(np.linalg.inv(camera.at_frame(f).view_matrix()), z_up_to_y_up @ usd,
                                    atol=1e-12, err_msg=f"frame {f}")
-    assert spec["usd"]["prim"] == "/shot/dolly/cam" and len(spec["usd"]["sha256"]) == 64
+    assert spec["usd"]["prim"] == "/shot/dolly/cam" and len(spec["usd"]["sha256"]) == 16
 
 
 def _scene(tmp_path, camera_toml):

@@ -19,11 +19,10 @@ from typing import Optional
 import numpy as np
 
 from foamfx.io.atomic import atomic_open
-from foamfx.world.usd_stage import Z_UP_TO_Y_UP, to_foamfx_axes  # noqa: F401 - part of this module
-from foamfx.world.usd_stage import open_stage as _open_stage
 from foamfx.core.errors import FoamfxError
-
-USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+from foamfx.io.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
+                              mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,
+                              world_transform)
 MESH_SUFFIXES = (".ply", ".vtu")
 SOURCE_ATTRIBUTES = ("position", "velocity", "id")
 _HASHES = re.compile(r"#+")
@@ -254,26 +253,18 @@ class UsdSource:
 
 def collider_mesh_from_usd(stage_path, prim_path, out_obj):
     """Write the USD mesh ``prim_path`` of ``stage_path`` as an OBJ in foamfx units/axes (world space)."""
-    from pxr import Usd, UsdGeom
+    from pxr import Usd
 
     stage = _open_stage(stage_path)
-    prim = stage.GetPrimAtPath(prim_path)
-    if not prim or not prim.IsA(UsdGeom.Mesh):
-        raise FoamfxError(f"{stage_path}: --collider {prim_path}: no UsdGeomMesh there")
-    mesh = UsdGeom.Mesh(prim)
+    mesh = mesh_prim(stage, prim_path, f"{stage_path}: --collider")
     t = Usd.TimeCode.EarliestTime()
-    pts = np.asarray(mesh.GetPointsAttr().Get(t), dtype=np.float64)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(t), dtype=np.int64)
-    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t), dtype=np.int64)
-    xf = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t), dtype=np.float64)
-    pts = pts @ xf[:3, :3] + xf[3, :3]
-    pts = to_foamfx_axes(pts, UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage) == "Z")
+    where = f"{stage_path}: --collider {prim_path}"
+    local = mesh_points(mesh, t, where)
+    tris = mesh_triangles(mesh, t, local.shape[0], where)
+    rot, shift = world_transform(mesh.GetPrim(), t, stage_axes(stage))
+    pts = local @ rot.T + shift
     lines = [f"v {a:.9g} {b:.9g} {c:.9g}" for a, b, c in pts]
-    start = 0
-    for c in counts:  # fan triangulation of each polygon
-        face = index[start:start + c] + 1
-        lines += [f"f {face[0]} {face[k]} {face[k + 1]}" for k in range(1, c - 1)]
-        start += c
+    lines += [f"f {a} {b} {c}" for a, b, c in tris + 1]
     with atomic_open(out_obj, "w") as f:
         f.write("\n".join(lines) + "\n")
     return out_obj

@@ -8,7 +8,7 @@ camera. What is converted:
 
 * lengths from the stage's ``metersPerUnit`` to metres and a Z-up stage to
   foamfx's Y-up, by the importer's own conversion
-  (foamfx.world.usd_stage.to_foamfx_axes);
+  (foamfx.io.usd_stage.to_foamfx_axes);
 * time codes to frames: frame = time code × fps / the stage's
   timeCodesPerSecond (the same number when the two rates agree);
 * the pose: position = the camera's origin, look_at = one metre along its
@@ -20,12 +20,12 @@ camera. What is converted:
 * ``clippingRange`` (its first sample) to near/far in metres.
 
 The entry in the manifest keeps where the camera came from and the
-content hash (sha256) of every layer the stage used:
+content hash of every layer the stage used (foamfx.io.usd_stage.file_digest,
+the digest the USD colliders record too):
 ``"usd": {"file", "prim", "sha256"}``. Orthographic cameras and aperture
 offsets (off-centre lenses) have no foamfx equivalent and are refused.
 """
 
-import hashlib
 import math
 from pathlib import Path
 
@@ -34,27 +34,13 @@ import numpy as np
 from foamfx.core.errors import SceneError
 
 
-def _stage_fingerprint(stage):
-    """sha256 over the bytes of every layer ``stage`` used (the file, its sublayers and references)."""
-    digest = hashlib.sha256()
-    for layer in sorted(stage.GetUsedLayers(), key=lambda layer: layer.identifier):
-        path = layer.realPath
-        if path and Path(path).is_file():
-            digest.update(Path(path).name.encode() + b"\0")
-            digest.update(Path(path).read_bytes())
-    return digest.hexdigest()
-
-
 def _sample_times(prim):
     """Sorted time codes at which the camera's world transform or lens has samples."""
     from pxr import UsdGeom
 
-    times = set()
-    p = prim
-    while p and not p.IsPseudoRoot():
-        if p.IsA(UsdGeom.Xformable):
-            times.update(UsdGeom.Xformable(p).GetTimeSamples())
-        p = p.GetParent()
+    from foamfx.io.usd_stage import xform_time_samples
+
+    times = set(xform_time_samples(prim))
     cam = UsdGeom.Camera(prim)
     for attr in (cam.GetFocalLengthAttr(), cam.GetVerticalApertureAttr()):
         times.update(attr.GetTimeSamples())
@@ -65,7 +51,7 @@ def _pose(prim, time, meters_per_unit, z_up):
     """(position, look_at, up, fov_deg, aperture_mm) of the camera prim at ``time``, foamfx units and axes."""
     from pxr import Usd, UsdGeom
 
-    from foamfx.world.usd_stage import to_foamfx_axes
+    from foamfx.io.usd_stage import to_foamfx_axes
 
     tc = Usd.TimeCode(time) if time is not None else Usd.TimeCode.EarliestTime()
     m = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(tc), dtype=np.float64)  # rows: x, y, z, t
@@ -89,7 +75,7 @@ def read_usd_camera(path, prim_path, fps, where, name=None):
     from pxr import UsdGeom
 
     from foamfx.core.errors import FoamfxError
-    from foamfx.world.usd_stage import open_stage
+    from foamfx.io.usd_stage import file_digest, open_stage
 
     path = Path(path)
     if not path.is_file():
@@ -129,7 +115,7 @@ def read_usd_camera(path, prim_path, fps, where, name=None):
     out = {"name": name or prim.GetName(), "position": first["position"], "look_at": first["look_at"],
            "up": first["up"], "fov_deg": first["fov_deg"], "aperture": first["aperture"], "near": near,
            "far": far, "usd": {"file": str(path.resolve()), "prim": str(prim.GetPath()),
-                               "sha256": _stage_fingerprint(stage)}}
+                               "sha256": file_digest(path)}}
     if len(keys) > 1:
         out["keyframes"] = [{k: v for k, v in key.items() if k != "aperture"} for key in keys]
     return out
