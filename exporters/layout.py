@@ -23,6 +23,7 @@ import numpy as np
 
 from foamfx.io import cache as fcache
 from foamfx.core.errors import CacheError, FoamfxError
+from foamfx.scene.outputs import DEFAULT_EXPORT_ATTRIBUTES
 
 STEM = "foamfx"
 ROOT_NAME = f"{STEM}.usda"
@@ -111,6 +112,39 @@ def domain_origin(manifest):
     return np.asarray(origin, dtype=np.float64)
 
 
+#: What ``foamfx export`` writes by default (``[export] attributes``, docs/attributes.md): what
+#: renderers shade, fade and blur with. ``position`` and ``id`` always go.
+DEFAULT_ATTRIBUTES = DEFAULT_EXPORT_ATTRIBUTES
+ALWAYS_EXPORTED = ("position", "id")
+#: Export-only data named like attributes: the instancer's angularVelocities (degrees/s, from omega).
+EXTRAS = ("angular_velocities",)
+
+
+def check_attribute_names(names, caches, where="export.attributes"):
+    """FoamfxError naming ``where`` for a name that is no water or foam attribute (nor "all")."""
+    if names is None:
+        return
+    known = set(EXTRAS).union(fcache.WATER_ATTRIBUTES, fcache.FOAM_ATTRIBUTES,
+                              *(c.attributes for c in caches.values()))
+    for name in names:
+        if name != "all" and name not in known:
+            raise FoamfxError(f"{where}: {name!r}: no such attribute in the shot's caches "
+                              f"(has: {', '.join(sorted(known))}; or \"all\")")
+
+
+def select_attributes(pset, names):
+    """``pset`` with only ``position``, ``id`` and the attributes in ``names`` (None or "all": every one).
+
+    Names a cache lacks are skipped (a foam-only name on the water).
+    """
+    if names is None or "all" in names:
+        return pset
+    keep = set(names) | set(ALWAYS_EXPORTED)
+    return ParticleSet(pset.kind, pset.frame, {k: v for k, v in pset.attributes.items() if k in keep},
+                       {k: v for k, v in pset.arrays.items() if k in keep}, pset.manifest, pset.path,
+                       extras=tuple(x for x in EXTRAS if x in keep))
+
+
 @dataclass
 class ParticleSet:
     """One cache's particles at one frame: what every exporter writes.
@@ -125,6 +159,7 @@ class ParticleSet:
     arrays: dict
     manifest: dict
     path: Path
+    extras: tuple = EXTRAS  # the EXTRAS to write
 
     @property
     def count(self):
@@ -164,14 +199,19 @@ def load_set(cache, frame):
 
 
 def stage_settings(caches):
-    """fps, metres per unit and up axis shared by every root and frame layer."""
+    """fps, metres per unit and up axis shared by every root and frame layer; the shot's cameras."""
     first = next(iter(caches.values())).manifest
     try:
         fps = float(first["fps"])
     except (KeyError, TypeError, ValueError):
         raise CacheError(f"{next(iter(caches.values())).folder / fcache.MANIFEST}: fps: missing or not a number") from None
+    from exporters.usd_camera import shot_cameras
+    from foamfx.scene.outputs import from_manifests
+
     return {"fps": fps, "meters_per_unit": float(first.get("meters_per_unit", 1.0)),
-            "up_axis": str(first.get("up_axis", "Y")).upper()}
+            "up_axis": str(first.get("up_axis", "Y")).upper(),
+            # the root stage's UsdGeom.Cameras (exporters/usd_camera.py), seen through [render] size
+            "cameras": shot_cameras(caches), "render_size": list(from_manifests(caches.values(), "render").size)}
 
 
 @contextlib.contextmanager

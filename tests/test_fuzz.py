@@ -4,7 +4,7 @@ Hypothesis mutates a tiny valid scene (a value replaced by a wrong type,
 NaN/Inf, a huge or negative number, a nested table; a key deleted or added;
 the same inside a preset) and corrupts a tiny valid cache (manifest keys
 removed or retyped, frame files truncated or swapped for a bare .npy), and
-runs ``foamfx.cli.main.main`` in this process. Every example must end with exit
+runs ``foamfx.cli.main`` in this process. Every example must end with exit
 status 0, 2 or 3; a failure must print exactly one error line (warnings may
 come before it) and no traceback; no temporary file (``.NAME.PID.tmp.EXT``,
 foamfx.io.atomic) may be left, and every frame file a successful run leaves
@@ -183,7 +183,7 @@ def leftovers(folder):
 
 
 def run_main(capsys, args):
-    """(status, stderr lines) of foamfx.cli.main.main; an exception other than argparse's exit propagates."""
+    """(status, stderr lines) of foamfx.cli.main; an exception other than argparse's exit propagates."""
     try:
         status = main([str(a) for a in args])
     except SystemExit as e:  # argparse usage errors exit 2 through SystemExit
