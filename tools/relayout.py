@@ -36,7 +36,16 @@ def _path(module):
 
 def build_rules(mapping):
     olds = sorted(mapping, key=len, reverse=True)
-    dotted = re.compile(r"(?<![\w.])(" + "|".join(re.escape(o) for o in olds) + r")(?![\w])")
+    # an old module that is now a package (foamfx.scene, foamfx.cli, ...) is left alone where a
+    # new submodule follows it (foamfx.scene.foam): the rewrite is idempotent on new-layout code
+    alternatives = []
+    for o in olds:
+        folder = ROOT / _path(o)
+        children = sorted(p.stem if p.suffix == ".py" else p.name for p in folder.iterdir()
+                          if p.name != "__pycache__" and (p.suffix == ".py" or p.is_dir())) if folder.is_dir() else []
+        guard = r"(?!\.(?:" + "|".join(map(re.escape, children)) + r")(?![\w]))" if children else ""
+        alternatives.append(re.escape(o) + r"(?![\w])" + guard)
+    dotted = re.compile(r"(?<![\w.])(" + "|".join(alternatives) + r")")
     paths = {}
     for old, new in mapping.items():
         op, np_ = _path(old), _path(new)

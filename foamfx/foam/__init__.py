@@ -17,7 +17,7 @@ runs, per frame f::
 Motion and dissolution are ``(foam, water_prev, water, ctx, rng) -> stats``
 stages listed by :func:`foamfx.foam.foam_pass.default_stages`; the first frame of a
 pass gets births only. Settings are the scene's ``[foam]`` section
-(:mod:`foamfx.scene.model.foam`, :mod:`foamfx.foam.settings` for ``--set``);
+(:mod:`foamfx.scene.foam`, :mod:`foamfx.foam.settings` for ``--set``);
 :mod:`foamfx.foam.auto` picks gamma and beta from the shot itself. See
 docs/foam.md.
 """
