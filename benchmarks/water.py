@@ -63,6 +63,9 @@ def add_arguments(parser):
     parser.add_argument("--speeds", action="store_true",
                         help="instead: the substeps the dam break needs (uncapped, no angular stage, "
                              "nothing written), one row per size; use --frames 60 for its 2 s")
+    parser.add_argument("--preconditioner", nargs="+", default=None, choices=["mg", "mic0", "jacobi"],
+                        help="[solver.pressure] preconditioner of the runs (default: the scene's); "
+                             "several: rows for each, run one after the other per size")
     parser.add_argument("--volume-correction", nargs="+", default=["density"],
                         choices=["density", "divergence", "none"],
                         help="[solver] volume_correction of the runs (several: rows for each, "
@@ -77,7 +80,7 @@ def rss_mib():
     return float("nan")
 
 
-def worker(size, frames, angular, checkpoint_every=None, correction="density"):
+def worker(size, frames, angular, checkpoint_every=None, correction="density", preconditioner=""):
     """Run in a child process; prints one JSON line."""
     sys.path.insert(0, str(ROOT / "tests"))
     from helpers import scene_with
@@ -86,6 +89,8 @@ def worker(size, frames, angular, checkpoint_every=None, correction="density"):
     from foamfx.solver.run import simulate
 
     solver_keys = {"volume_correction": correction}
+    if preconditioner:
+        solver_keys["pressure"] = {"preconditioner": preconditioner}
     warm = FlipSolver(scene_with(SCENE, "tiny", angular={"enabled": angular}, solver=solver_keys))
     warm.initialize()
     warm.advance_frame()
@@ -100,7 +105,8 @@ def worker(size, frames, angular, checkpoint_every=None, correction="density"):
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     substeps = [s for frame in summary["frame_stats"] for s in frame]
     n = summary["particles"]
-    row = {"N": size, "angular": angular, "volume_correction": correction, "stage": "substep",
+    row = {"N": size, "angular": angular, "volume_correction": correction,
+           "preconditioner": scene.model.solver.pressure.preconditioner, "stage": "substep",
            "particles": n, "substeps": len(substeps)}
     totals = [sum(s.seconds.values()) for s in substeps]
     row["substep_s"] = statistics.median(totals)
@@ -173,36 +179,44 @@ def run(args):
         return rows
     rows = []
     for size in args.sizes:
-        reference = None  # the first correction's substep rows (without, with the angular stage)
-        for correction in args.volume_correction:
-            runs = []
-            for angular in ([False] if args.no_angular else [False, True]):
-                cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames),
-                       str(int(angular)), str(args.checkpoint_every or 0), correction]
-                out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
-                if out.returncode != 0:
-                    raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
-                runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-            frame = {"N": size, "angular": runs[-1]["angular"], "volume_correction": correction,
-                     "stage": "whole frame", "particles": runs[-1]["particles"], **runs[-1]["frame"],
-                     "bytes_per_particle": runs[-1]["bytes_per_particle"]}
-            for r in runs:
-                r.pop("frame", None)
-            if not args.no_angular:
-                # issue #3's measure: the stage's cost per substep over the substep without it;
-                # added_share also counts what the stage costs the other stages (cache, memory)
-                without, with_am = runs
-                with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
-                with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
-            if reference is None:
-                reference, reference_frame = runs, frame
-            else:  # the correction's cost: this substep over the reference correction's, same size
-                runs[0]["substep_ratio"] = runs[0]["substep_s"] / reference[0]["substep_s"]
-                if len(runs) > 1:
-                    runs[1]["angular_substep_ratio"] = runs[1]["substep_s"] / reference[1]["substep_s"]
-                frame["frame_ratio"] = frame["frame_s"] / reference_frame["frame_s"]
-            rows += runs
-            rows.append(frame)
+        for preconditioner in args.preconditioner or [""]:
+            rows += _size_rows(args, size, preconditioner)
+    return rows
+
+
+def _size_rows(args, size, preconditioner):
+    """One size's rows (each volume correction, without and with the angular stage)."""
+    rows = []
+    reference = None  # the first correction's substep rows (without, with the angular stage)
+    for correction in args.volume_correction:
+        runs = []
+        for angular in ([False] if args.no_angular else [False, True]):
+            cmd = [sys.executable, "-m", "benchmarks.water", str(size), str(args.frames),
+                   str(int(angular)), str(args.checkpoint_every or 0), correction, preconditioner]
+            out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=os.environ.copy())
+            if out.returncode != 0:
+                raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
+            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        frame = {"N": size, "angular": runs[-1]["angular"], "volume_correction": correction,
+                 "stage": "whole frame", "particles": runs[-1]["particles"], **runs[-1]["frame"],
+                 "bytes_per_particle": runs[-1]["bytes_per_particle"]}
+        for r in runs:
+            r.pop("frame", None)
+        if not args.no_angular:
+            # issue #3's measure: the stage's cost per substep over the substep without it;
+            # added_share also counts what the stage costs the other stages (cache, memory)
+            without, with_am = runs
+            with_am["angular_share"] = with_am["angular_s"] / without["substep_s"]
+            with_am["added_share"] = with_am["substep_s"] / without["substep_s"] - 1.0
+        if reference is None:
+            reference, reference_frame = runs, frame
+        else:  # the correction's cost: this substep over the reference correction's, same size
+            runs[0]["substep_ratio"] = runs[0]["substep_s"] / reference[0]["substep_s"]
+            if len(runs) > 1:
+                runs[1]["angular_substep_ratio"] = runs[1]["substep_s"] / reference[1]["substep_s"]
+            frame["frame_ratio"] = frame["frame_s"] / reference_frame["frame_s"]
+        rows += runs
+        rows.append(frame)
     return rows
 
 
@@ -211,4 +225,4 @@ if __name__ == "__main__":
         speeds_worker(int(sys.argv[2]), int(sys.argv[3]))
     else:
         worker(int(sys.argv[1]), int(sys.argv[2]), bool(int(sys.argv[3])), int(sys.argv[4]) or None,
-               *sys.argv[5:6])
+               *sys.argv[5:7])

@@ -71,7 +71,8 @@ class PressureSection(_Model):
     # max|residual| / max|rhs|; below 1e-12 float64 round-off is larger than the target
     tolerance: Finite = Field(1e-6, ge=1e-12, lt=1)
     max_iterations: int = Field(500, gt=0, le=1_000_000)
-    preconditioner: Literal["mic0", "jacobi"] = "mic0"
+    # "mg": multigrid V-cycle, iterations nearly flat in the grid size (docs/pressure.md)
+    preconditioner: Literal["mg", "mic0", "jacobi"] = "mic0"
     # "particles": each face has the density of the particles P2G put on it (rho * weight / 8),
     # so the pressure force neither makes momentum nor angular momentum where the particle
     # density varies (clouds, Fig. 5); Jacobi-preconditioned; docs/pressure.md, "Face density"

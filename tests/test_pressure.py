@@ -10,7 +10,7 @@ from foamfx.errors import NumericalError
 from foamfx.grid import AIR, FLUID, SOLID, MacGrid
 from foamfx.solver.pressure import PressureSolver
 
-PRECONDITIONERS = ["mic0", "jacobi"]
+PRECONDITIONERS = ["mg", "mic0", "jacobi"]
 GRAVITY = 9.81
 DENSITY = 1000.0
 
@@ -147,7 +147,8 @@ def test_two_preconditioners_agree_and_closed_regions_are_separate():
         assert np.abs(divergence(u, v, w, grid.dx)[fluid]).max() <= 1e-4 * scale
         assert stats.singular_regions == 2  # sealed bottom-left, and the cells above the lid
         pressures.append(stats.pressure.copy())
-    assert np.allclose(pressures[0], pressures[1], atol=1e-5 * np.abs(pressures[0]).max())
+    for other in pressures[1:]:
+        assert np.allclose(pressures[0], other, atol=1e-5 * np.abs(pressures[0]).max())
 
 
 def test_warm_start_reduces_iterations():
@@ -261,15 +262,16 @@ def test_outflow_source_gives_each_fluid_cell_that_net_outflow(preconditioner):
     np.testing.assert_allclose(net_outflow(u, v, w)[fluid], outflow[fluid], atol=1e-6)
 
 
+@pytest.mark.parametrize("preconditioner", ["mg", "mic0"])
 @pytest.mark.parametrize("shape", [(16, 16, 12), (24, 16, 1)])
-def test_potential_solve_reuses_the_system_and_its_gradient_has_the_rhs_as_outflow(shape):
+def test_potential_solve_reuses_the_system_and_its_gradient_has_the_rhs_as_outflow(shape, preconditioner):
     grid = MacGrid(shape, 1.0 / 16)
     phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.47)
     if not grid.is_2d:
         cell_type[6:9, 0:3, 4:8] = SOLID
     u, v, w = random_faces(grid, np.random.default_rng(5), grid.is_2d)
     zero_solid_faces(u, v, w, cell_type)
-    solver = PressureSolver(grid, tolerance=1e-8)
+    solver = PressureSolver(grid, tolerance=1e-8, preconditioner=preconditioner)
     projected = solver.project(u, v, w, cell_type, phi, dt=0.01)
     pressure = projected.pressure.copy()
     rhs = np.random.default_rng(6).normal(0.0, 0.05, grid.shape)  # a density deviation
@@ -285,6 +287,48 @@ def test_potential_solve_reuses_the_system_and_its_gradient_has_the_rhs_as_outfl
     assert np.all(du[[0, -1]] == 0.0) and np.all(dv[:, [0, -1]] == 0.0) and np.all(dw[:, :, [0, -1]] == 0.0)
     solid = cell_type == SOLID
     assert np.all(du[:-1][solid] == 0.0) and np.all(du[1:][solid] == 0.0)
+
+
+def dam_break_cells(n):
+    """The benchmark's dam-break layout at n^3 with a solid block in the water: phi, cell types."""
+    grid = MacGrid((n, n, n), 1.0 / n)
+    phi, cell_type = pool(grid, depth_x=0.5, depth_y=0.5)
+    cell_type[n // 8:n // 4, :n // 8, n // 3:n // 2] = SOLID
+    return grid, phi, cell_type
+
+
+def test_multigrid_iterations_stay_flat_as_the_grid_is_refined():
+    """Multigrid-preconditioned CG: the same problem at 16^3, 32^3 and 48^3 (cold start,
+    free surface, a solid block) takes nearly the same number of iterations (MIC(0)
+    takes 16, 21 and 27: its count grows with n) and gives the same divergence-free result."""
+    iterations = []
+    for n in (16, 32, 48):
+        grid, phi, cell_type = dam_break_cells(n)
+        u, v, w = random_faces(grid, np.random.default_rng(11))
+        zero_solid_faces(u, v, w, cell_type)
+        scale = max(np.abs(a).max() for a in (u, v, w)) / grid.dx
+        stats = PressureSolver(grid, preconditioner="mg").project(u, v, w, cell_type, phi, dt=0.01)
+        assert stats.converged
+        assert np.abs(divergence(u, v, w, grid.dx)[cell_type == FLUID]).max() <= 1e-5 * scale
+        iterations.append(stats.iterations)
+    assert max(iterations) <= 1.5 * min(iterations), iterations
+    assert max(iterations) <= 16, iterations
+
+
+def test_multigrid_and_mic0_give_the_same_pressure_with_surface_and_solids():
+    grid, phi, cell_type = dam_break_cells(24)
+    cell_type[2:5, 6:9, 10:14] = SOLID  # a second block, away from the walls
+    results = {}
+    for preconditioner in ("mg", "mic0"):
+        u, v, w = random_faces(grid, np.random.default_rng(12))
+        zero_solid_faces(u, v, w, cell_type)
+        stats = PressureSolver(grid, tolerance=1e-8, preconditioner=preconditioner).project(
+            u, v, w, cell_type, phi, dt=0.01)
+        assert stats.converged
+        results[preconditioner] = (stats.pressure.copy(), u)
+    (p_mg, u_mg), (p_mic, u_mic) = results["mg"], results["mic0"]
+    assert np.abs(p_mg - p_mic).max() <= 1e-6 * np.abs(p_mic).max()
+    assert np.abs(u_mg - u_mic).max() <= 1e-6 * np.abs(u_mic).max()
 
 
 def test_potential_solve_respects_its_iteration_cap():

@@ -266,3 +266,43 @@ def weighted_residual(nbr, coef, diag, x, b, r):
         if pmax[blk] > rmax:
             rmax = pmax[blk]
     return rmax
+
+
+# -- pieces for a preconditioner applied outside the update (multigrid) --------------------------
+
+@njit_parallel
+def residual_update(alpha, a_s, r):
+    """``r -= alpha * a_s``; returns max |r| (blocked)."""
+    n = r.shape[0]
+    nblock = (n + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK
+    pmax = np.zeros(nblock)
+    for b in prange(nblock):
+        m = 0.0
+        for c in range(b * REDUCTION_BLOCK, min(n, (b + 1) * REDUCTION_BLOCK)):
+            rc = r[c] - alpha * a_s[c]
+            r[c] = rc
+            if abs(rc) > m:
+                m = abs(rc)
+        pmax[b] = m
+    rmax = 0.0
+    for b in range(nblock):
+        if pmax[b] > rmax:
+            rmax = pmax[b]
+    return rmax
+
+
+@njit_parallel
+def dot(a, b):
+    """a . b (blocked, deterministic)."""
+    n = a.shape[0]
+    nblock = (n + REDUCTION_BLOCK - 1) // REDUCTION_BLOCK
+    partial = np.zeros(nblock)
+    for blk in prange(nblock):
+        acc = 0.0
+        for c in range(blk * REDUCTION_BLOCK, min(n, (blk + 1) * REDUCTION_BLOCK)):
+            acc += a[c] * b[c]
+        partial[blk] = acc
+    total = 0.0
+    for blk in range(nblock):
+        total += partial[blk]
+    return total

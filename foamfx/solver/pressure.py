@@ -16,8 +16,9 @@ from foamfx.errors import NumericalError
 from foamfx.kernels import pressure as kp
 from foamfx.kernels.particles import count_nonfinite
 from foamfx.kernels import pressure_pcg as pcg
+from foamfx.kernels.multigrid import Hierarchy
 
-PRECONDITIONERS = ("mic0", "jacobi")
+PRECONDITIONERS = ("mg", "mic0", "jacobi")
 #: MIC(0) modification weight and pivot safety (Bridson's values).
 MIC_TUNING = 0.97
 MIC_SAFETY = 0.25
@@ -85,15 +86,16 @@ class _Compact:
 
 
 class PressureSolver:
-    """Ghost-fluid pressure projection with MIC(0)- or Jacobi-preconditioned CG.
+    """Ghost-fluid pressure projection with multigrid-, MIC(0)- or Jacobi-preconditioned CG.
 
     grid : foamfx.grid.MacGrid. tolerance : stop when max|r| <= tolerance * max|b|.
     max_iterations : PCG iteration cap (the result is still applied, converged=False).
-    preconditioner : "mic0" (default, fastest measured) or "jacobi".
+    preconditioner : "mg" (default: a geometric multigrid V-cycle, iterations nearly
+    independent of the grid size, fastest measured from 64^3), "mic0" or "jacobi".
     theta_min : smallest ghost-fluid surface fraction (default 0.01).
     """
 
-    def __init__(self, grid, tolerance=1e-6, max_iterations=500, preconditioner="mic0",
+    def __init__(self, grid, tolerance=1e-6, max_iterations=500, preconditioner="mg",
                  theta_min=THETA_MIN):
         if preconditioner not in PRECONDITIONERS:
             raise ValueError(f"pressure: preconditioner must be one of {PRECONDITIONERS}, "
@@ -111,6 +113,7 @@ class PressureSolver:
         self._work = _Compact()
         self._betas = None
         self._weighted = False
+        self._multigrid = Hierarchy(grid.shape) if preconditioner == "mg" else None
 
     def reset(self):
         """Forget the warm start (next solve starts from p = 0)."""
@@ -178,9 +181,11 @@ class PressureSolver:
         kp.gather_cells(self._pressure, cells, x)
         if self.preconditioner == "mic0" and coef is None:
             pcg.mic0_factor(nbr, diag, MIC_TUNING, MIC_SAFETY, precon)
-        else:
+        else:  # Jacobi, and multigrid's fine-level smoother: 1 / diag
             np.divide(1.0, diag, out=precon, where=diag > 0.0)
             precon[diag <= 0.0] = 0.0
+            if self._multigrid is not None and coef is None:
+                self._multigrid.setup(cell_type)
         t1 = time.perf_counter()
 
         self._system = (n, label, singular, n_singular, cell_type, phi)
@@ -275,7 +280,16 @@ class PressureSolver:
         if rmax <= target:
             return 0, rmax / bmax, True
         mic = self.preconditioner == "mic0" and coef is None
-        if mic:
+        mg = self._multigrid is not None and coef is None
+        if mg:
+            cells = work.view("cells", n)
+
+            def multigrid_dot():  # z = V-cycle(r) (a_s is free here: scratch); returns z . r
+                self._multigrid.apply(nbr, diag, precon, cells, self._offsets, r, z, a_s)
+                return pcg.dot(z, r)
+
+            sigma = multigrid_dot()
+        elif mic:
             sigma = pcg.mic0_apply_dot(nbr, precon, r, z)
         else:
             sigma = pcg.jacobi_apply_dot(precon, r, z)
@@ -288,14 +302,18 @@ class PressureSolver:
             if not s_as > 0.0:  # breakdown (s in the null space, or NaN)
                 return it - 1, rmax / bmax, False
             alpha = sigma / s_as
-            if mic:
+            if mg:
+                rmax = pcg.residual_update(alpha, a_s, r)
+            elif mic:
                 rmax = pcg.mic0_forward_update(nbr, precon, alpha, a_s, r, z)
             else:
                 rmax, sigma_new = pcg.jacobi_update(precon, alpha, a_s, r, z)
             if rmax <= target:
                 pcg.axpy(alpha, s, x)
                 return it, rmax / bmax, True
-            if mic:
+            if mg:
+                sigma_new = multigrid_dot()
+            elif mic:
                 sigma_new = pcg.mic0_backward_dot(nbr, precon, r, z)
             pcg.step_and_update_search(alpha, sigma_new / sigma, z, s, x)
             sigma = sigma_new
