@@ -198,7 +198,7 @@ def _size_rows(args, size, preconditioner):
                 raise RuntimeError(f"benchmark worker failed:\n{out.stderr}")
             runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
         frame = {"N": size, "angular": runs[-1]["angular"], "volume_correction": correction,
-                 "stage": "whole frame", "particles": runs[-1]["particles"], **runs[-1]["frame"],
+                 "preconditioner": runs[-1]["preconditioner"], "stage": "whole frame", "particles": runs[-1]["particles"], **runs[-1]["frame"],
                  "bytes_per_particle": runs[-1]["bytes_per_particle"]}
         for r in runs:
             r.pop("frame", None)

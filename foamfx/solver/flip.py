@@ -364,7 +364,12 @@ class FlipSolver:
         pk.cell_index(p.x, g.origin_array, g.dx, g.nx, g.ny, g.nz, keys)
         order = np.empty(len(p), dtype=np.int64)
         counting_sort(keys, g.nx * g.ny * g.nz, self.cell_start, order)
-        p.reorder(order)
+        # the angular stage's spare velocity rows (free until g2p) take the permuted x, v, L
+        # in turn: those rows are written into pages already mapped, not fresh ones
+        spare = self._spare if (self._spare is not None and self._spare.shape == p.v.shape) else None
+        left = p.reorder(order, spare)
+        if spare is not None:
+            self._spare = left
 
     def _slab_start(self):
         g = self.grid

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from foamfx.kernels.particles import permute
+from foamfx.kernels.particles import gather_rows, permute
 
 
 def _zero_affine(n):
@@ -79,9 +79,32 @@ class Particles:
         if dropped:
             self.drop_affine()
 
-    def reorder(self, order):
-        """Permute every array into ``order`` (int64 indices)."""
-        self._each(lambda name, a: permute(a, order))
+    #: the (n, 3) float64 rows :meth:`reorder` can permute through one spare array
+    ROWS64 = ("x", "v", "L")
+
+    def reorder(self, order, spare=None):
+        """Permute every array into ``order`` (int64 indices).
+
+        spare : optional C-contiguous (n, 3) float64 array not used elsewhere: x, v
+        and L are permuted into it in turn (each old array becomes the next one's
+        target), so those rows need no fresh memory. Returns the array left over
+        (the same shape; None without ``spare``).
+        """
+        dropped = self.affine_dropped
+        for name in self.names():
+            if name == "C" and dropped:
+                continue
+            a = getattr(self, name)
+            if (spare is not None and name in self.ROWS64 and spare.shape == a.shape
+                    and spare.dtype == a.dtype and spare.flags.c_contiguous and a.flags.c_contiguous):
+                gather_rows(a, order, spare)
+                setattr(self, name, spare)
+                spare = a
+            else:
+                setattr(self, name, permute(a, order))
+        if dropped:
+            self.drop_affine()
+        return spare
 
     def append(self, other):
         if len(self) == 0:  # adopt the arrays: no copy of a freshly seeded block
