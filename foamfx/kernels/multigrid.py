@@ -29,8 +29,8 @@ it (a neighbour's value is read without looking at its type).
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
-from foamfx.grid import AIR, FLUID
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
+from foamfx.core.grid import AIR, FLUID
 
 #: Coarsen while the largest coarsened axis has more cells than this.
 COARSEST_CELLS = 4
