@@ -2,7 +2,7 @@
 
 One test per cause of the issue's "Tracebacks", "Exit 0 on bad input" and
 "Messages without file and key" lists, run through the real command line in
-this process (``foamfx.cli.main.main``). The cases that fail before the solver
+this process (``foamfx.cli.main``). The cases that fail before the solver
 starts cost milliseconds; the few that need seeding run a 8-cell scene.
 """
 

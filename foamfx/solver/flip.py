@@ -141,7 +141,7 @@ class FlipSolver:
         self.forces = ForceField(m.solver.gravity, m.forces, self.planar)
         self.colliders = build_colliders(scene, grid)
         self.emitters = EmitterSet(m.emitters, grid, self.colliders, self.fps, m.scene.frames[0],
-                                   self.particle_radius, m.solver.seed_jitter)
+                                   self.particle_radius, m.solver.seed_jitter, scene=scene)
         self.pressure = PressureSolver(grid, tolerance=m.solver.pressure.tolerance,
                                        max_iterations=m.solver.pressure.max_iterations,
                                        preconditioner=m.solver.pressure.preconditioner)
@@ -365,7 +365,12 @@ class FlipSolver:
         pk.cell_index(p.x, g.origin_array, g.dx, g.nx, g.ny, g.nz, keys)
         order = np.empty(len(p), dtype=np.int64)
         counting_sort(keys, g.nx * g.ny * g.nz, self.cell_start, order)
-        p.reorder(order)
+        # the angular stage's spare velocity rows (free until g2p) take the permuted x, v, L
+        # in turn: those rows are written into pages already mapped, not fresh ones
+        spare = self._spare if (self._spare is not None and self._spare.shape == p.v.shape) else None
+        left = p.reorder(order, spare)
+        if spare is not None:
+            self._spare = left
 
     def _slab_start(self):
         g = self.grid
