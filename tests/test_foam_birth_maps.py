@@ -273,3 +273,21 @@ def test_old_caches_step_count_reads_as_the_smoothing_it_gave_on_300_rows():
     assert old.curvature_smoothing == pytest.approx(4.0 / 300.0, rel=1e-12)
     assert FoamSection.model_validate({"birth": {"curvature_iterations": 10}}).birth.curvature_smoothing == \
         pytest.approx(2.0 / 300.0, rel=1e-12)
+
+
+def test_a_tilted_camera_projects_round_trip_and_splats_the_projected_diameter():
+    # a camera looking down at an angle: x and y of the image depend on world z (not so for CAM)
+    cam = Camera("t", (1.2, 1.5, 2.0), (0.1, -0.2, 0.0), (0.0, 1.0, 0.0), 50.0, near=0.05, far=50.0)
+    space = ProjectiveSpace.from_camera(cam, (300, 200), 2.0)
+    assert abs(space.P[0, 2]) > 0.1 and abs(space.P[1, 2]) > 0.1  # x and y both see depth
+    rng = np.random.default_rng(5)
+    world = rng.uniform(-0.5, 0.5, (3000, 3))
+    radius = 0.01
+    proj = projection.project(space, world, radius)
+    inside = proj[:, 3] > 0
+    assert inside.sum() > 2500
+    back = unproject(space.Q, space.width, space.height, proj[inside, 0], proj[inside, 1], proj[inside, 2])
+    np.testing.assert_allclose(back, world[inside], atol=1e-9)
+    # Eq. (3): r_p = r W |P_1,1:3| / w, and |P_1,1:3| is the projection's focal_x for any orientation
+    w = world[inside] @ space.P[3, :3] + space.P[3, 3]
+    np.testing.assert_allclose(proj[inside, 3], radius * space.width * space.focal_x / w, rtol=1e-12)
