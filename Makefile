@@ -15,6 +15,8 @@ $(VENV)/.installed: pyproject.toml
 	# numpy stays at the version Debian's pyopenvdb was built against.
 	$(SYSTEM_PYTHON) -c 'import numpy; print("numpy==" + numpy.__version__)' > $(VENV)/constraints.txt
 	$(PY) -m pip install -q --disable-pip-version-check -c $(VENV)/constraints.txt -e '.[test]'
+	# numba's kernels compiled once now, into __pycache__, not at every command's first use
+	$(PY) -m foamfx.warmup || echo "warning: 'foamfx compile' failed; the first runs compile the kernels"
 	touch $@
 
 venv: $(VENV)/.installed

@@ -9,6 +9,7 @@ status 2 (3 for NaN/Inf); anything else is a bug and keeps its traceback.
 """
 
 import argparse
+import contextlib
 import importlib
 import sys
 
@@ -28,6 +29,7 @@ COMMAND_MODULES = [
     "foamfx.scenes_cli",        # scenes
     "foamfx.validate.cli",      # validate fig5|fig6
     "foamfx.bench_cli",         # bench
+    "foamfx.compile_cli",       # compile
 ]
 
 
@@ -68,13 +70,22 @@ def _refuse_empty(argv):
             raise FoamfxError(f"{name}: empty value (give {NON_EMPTY_OPTIONS[name]})")
 
 
+def _announce_compiling(args):
+    """The first numba compilation of a command says so (foamfx.kernel_cache), unless --quiet."""
+    if getattr(args, "quiet", False) or args.command == "compile":
+        return contextlib.nullcontext()
+    from foamfx import kernel_cache
+
+    return kernel_cache.announce_compiling(f"foamfx {args.command}")
+
+
 def main(argv=None):
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     args = parser.parse_args(argv)
     try:
         _refuse_empty(argv)
-        with interrupt.handled():
+        with interrupt.handled(), _announce_compiling(args):
             status = int(args.func(args) or 0)
             sys.stdout.flush()  # a reader that went away shows here, not at exit
         return status

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Callable
 
 from foamfx import cache as cache_io
+from foamfx import kernel_cache
 from foamfx.atomic import write_text
 from foamfx.errors import FoamfxError
 
@@ -272,7 +273,8 @@ def run(job, names=None, log=None):
     for i, stage in enumerate(stages, 1):
         a, b = stage.frames(job)
         log(f"[{i}/{len(stages)}] {stage.name}: frames {a}-{b}")
-        results[stage.name] = stage.run(job)
+        with kernel_cache.announce_compiling(f"[{i}/{len(stages)}] {stage.name}", log):
+            results[stage.name] = stage.run(job)
     return results
 
 
