@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 	$(SYSTEM_PYTHON) -c 'import numpy; print("numpy==" + numpy.__version__)' > $(VENV)/constraints.txt
 	$(PY) -m pip install -q --disable-pip-version-check -c $(VENV)/constraints.txt -e '.[test]'
 	# numba's kernels compiled once now, into __pycache__, not at every command's first use
-	$(PY) -m foamfx.warmup || echo "warning: 'foamfx compile' failed; the first runs compile the kernels"
+	$(VENV)/bin/foamfx compile || echo "warning: 'foamfx compile' failed; the first runs compile the kernels"
 	touch $@
 
 venv: $(VENV)/.installed

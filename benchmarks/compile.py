@@ -1,10 +1,10 @@
 """Cold numba compilation: seconds per kernel module, with an empty cache.
 
-Runs the warm-up (foamfx.warmup: a tiny dam break through every stage, and
+Runs the warm-up (foamfx.cli.compile: a tiny dam break through every stage, and
 the foam, export and render stages on a prescribed wave) with
 ``NUMBA_CACHE_DIR`` pointed at a new, empty folder, so every kernel compiles
 as on a fresh machine, and records each compilation through numba's
-``numba:compile`` events (foamfx.kernel_cache.CompileLog). A kernel's time
+``numba:compile`` events (foamfx.core.kernel_cache.CompileLog). A kernel's time
 is its own: the kernels it compiles on the way (callees that are not
 inlined) are counted as theirs. ``--jobs 1`` (default) runs the two groups
 one after the other, so the times add up without the two processes slowing
@@ -34,7 +34,7 @@ def _load():
 
 
 def run(args):
-    from foamfx import warmup
+    from foamfx.cli import compile as warmup
 
     load_before = _load()
     with tempfile.TemporaryDirectory(prefix="foamfx_bench_compile_") as tmp:

@@ -14,7 +14,7 @@ PROBE = textwrap.dedent("""
     import json, sys
     sys.path.insert(0, sys.argv[1])
     import numpy as np
-    from foamfx import kernel_cache
+    from foamfx.core import kernel_cache
     import probe_kernels
     kernel = probe_kernels.scaled_sum
     before = kernel_cache.is_cached(kernel)
@@ -28,7 +28,7 @@ PROBE = textwrap.dedent("""
 """)
 
 KERNELS = textwrap.dedent('''
-    from foamfx._jit import njit, njit_inline
+    from foamfx.core.jit import njit, njit_inline
 
 
     @njit_inline
@@ -78,7 +78,7 @@ def test_a_compiled_kernel_is_found_in_the_cache_and_a_changed_source_compiles_a
 
 def test_after_the_warm_up_a_tiny_run_into_a_new_folder_compiles_nothing(tmp_path):
     # the warm-up's own work (its solver group: the tiny dam break through every stage) ...
-    warm = subprocess.run([sys.executable, "-m", "foamfx.warmup", "--group", "solver", "--folder", str(tmp_path)],
+    warm = subprocess.run([sys.executable, "-m", "foamfx.cli.compile", "--group", "solver", "--folder", str(tmp_path)],
                           capture_output=True, text=True, cwd=ROOT, timeout=1200)
     assert warm.returncode == 0, warm.stdout + warm.stderr
     # ... then the README's command in a new process, with progress lines: every stage starts, none compiles
