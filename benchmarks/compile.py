@@ -6,7 +6,9 @@ the foam, export and render stages on a prescribed wave) with
 as on a fresh machine, and records each compilation through numba's
 ``numba:compile`` events (foamfx.core.kernel_cache.CompileLog). A kernel's time
 is its own: the kernels it compiles on the way (callees that are not
-inlined) are counted as theirs. ``--jobs 1`` (default) runs the two groups
+inlined) are counted as theirs. ``cpu_s`` is the compiling thread's CPU time
+(numba compiles in the calling thread), the figure that holds on a busy
+machine; ``wall_s`` grows with the load. ``--jobs 1`` (default) runs the two groups
 one after the other, so the times add up without the two processes slowing
 each other; ``--jobs 2`` is the set-up's wall time. Also the kernels that no
 group compiled (``never`` in the JSON): they compile at first use.
@@ -49,20 +51,24 @@ def run(args):
     rows = {}
     for r in records:
         row = rows.setdefault(key(r), {"module": r["module"], **({"kernel": r["kernel"]} if args.kernels else {}),
-                                       "kernels": set(), "signatures": 0, "parallel": set(), "seconds": 0.0})
+                                       "kernels": set(), "signatures": 0, "parallel": set(), "cpu_s": 0.0,
+                                       "wall_s": 0.0})
         row["kernels"].add(r["kernel"])
         row["signatures"] += 1
         if r["parallel"]:
             row["parallel"].add(r["kernel"])
-        row["seconds"] += r["seconds"]
-    total = sum(r["seconds"] for r in records)
+        row["cpu_s"] += r["cpu_seconds"]
+        row["wall_s"] += r["seconds"]
+    total = sum(r["cpu_seconds"] for r in records)
     table = []
-    for row in sorted(rows.values(), key=lambda r: -r["seconds"]):
+    for row in sorted(rows.values(), key=lambda r: -r["cpu_s"]):
         table.append({**row, "kernels": len(row["kernels"]), "parallel": len(row["parallel"]),
-                      "seconds": round(row["seconds"], 2), "share": round(row["seconds"] / total, 3)})
+                      "cpu_s": round(row["cpu_s"], 2), "wall_s": round(row["wall_s"], 2),
+                      "share": round(row["cpu_s"] / total, 3)})
     table.append({"module": "TOTAL", "kernels": sum(r["kernels"] for r in table),
                   "signatures": len(records), "parallel": sum(r["parallel"] for r in table),
-                  "seconds": round(total, 1), "share": 1.0,
-                  "wall_s": round(wall, 1), "jobs": args.jobs, "load_before": load_before, "load_after": _load(),
+                  "cpu_s": round(total, 1), "wall_s": round(sum(r["seconds"] for r in records), 1), "share": 1.0,
+                  "warmup_wall_s": round(wall, 1), "jobs": args.jobs, "load_before": load_before,
+                  "load_after": _load(),
                   **{f"{name}_wall_s": round(g["wall_seconds"], 1) for name, g in groups.items()}})
     return table

@@ -77,7 +77,8 @@ def _run_group(name, folder):
         else:
             raise SystemExit(f"foamfx compile: unknown group {name!r}")
     record = {"group": name, "statuses": statuses, "wall_seconds": time.perf_counter() - started,
-              "compile_seconds": log.seconds, "records": log.records}
+              "compile_seconds": log.seconds, "compile_cpu_seconds": log.cpu_seconds,
+              "cpu_seconds": time.process_time(), "records": log.records}
     (folder / f"{name}.json").write_text(json.dumps(record, indent=1))
     return 0 if all(s == 0 for s in statuses) else 1
 

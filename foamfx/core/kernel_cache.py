@@ -187,8 +187,10 @@ class CompileLog(_Listener):
     """Records every numba compilation while installed (``with CompileLog() as log:``).
 
     ``records``: one dict per compiled signature: module, kernel, signature,
-    seconds (its own time: the time of kernels it compiled on the way, its
-    callees, is theirs) and total (including those).
+    seconds (its own wall time: the time of kernels it compiled on the way, its
+    callees, is theirs), cpu_seconds (the same in this thread's CPU time: numba
+    compiles in the calling thread, so on a busy machine this is the figure
+    that does not grow with the load) and total (wall, including callees).
     """
 
     def __init__(self):
@@ -197,18 +199,21 @@ class CompileLog(_Listener):
         self._context = None
 
     def on_start(self, event):
-        self._stack.append([event.data["dispatcher"], event.data["args"], time.perf_counter(), 0.0])
+        self._stack.append([event.data["dispatcher"], event.data["args"], time.perf_counter(),
+                            time.thread_time(), 0.0, 0.0])
 
     def on_end(self, event):
+        if not self._stack:
+            return
+        dispatcher, args, start, cpu_start, inner, inner_cpu = self._stack.pop()
+        total, cpu = time.perf_counter() - start, time.thread_time() - cpu_start
         if self._stack:
-            dispatcher, args, start, inner = self._stack.pop()
-            total = time.perf_counter() - start
-            if self._stack:
-                self._stack[-1][3] += total
-            func = dispatcher.py_func
-            self.records.append({"module": func.__module__, "kernel": func.__qualname__,
-                                 "signature": str(args), "seconds": total - inner, "total": total,
-                                 "parallel": bool(dispatcher.targetoptions.get("parallel"))})
+            self._stack[-1][4] += total
+            self._stack[-1][5] += cpu
+        func = dispatcher.py_func
+        self.records.append({"module": func.__module__, "kernel": func.__qualname__, "signature": str(args),
+                             "seconds": total - inner, "cpu_seconds": cpu - inner_cpu, "total": total,
+                             "parallel": bool(dispatcher.targetoptions.get("parallel"))})
 
     def __enter__(self):
         self._context = _listening(self)
@@ -223,6 +228,10 @@ class CompileLog(_Listener):
     @property
     def seconds(self):
         return sum(r["seconds"] for r in self.records)
+
+    @property
+    def cpu_seconds(self):
+        return sum(r["cpu_seconds"] for r in self.records)
 
 
 def env_without_cache_override(env=None):

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from foamfx.core.jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
 
 @dataclass(frozen=True)
 class ProjectiveSpace:
@@ -190,7 +190,7 @@ def depth_buffer(x, P, width, height, radius, spacing, z_maps, near_maps):
                         nearest_out[j, i] = p
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def merge_depth(z_maps, near_maps, z_out, nearest_out):
     """The per-group maps of :func:`depth_buffer` merged: least depth, ties to the smaller index."""
     groups, ny, nx = z_maps.shape
@@ -204,7 +204,7 @@ def merge_depth(z_maps, near_maps, z_out, nearest_out):
             z_out[j, i], nearest_out[j, i] = best, who
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def gather_scalar(values, nearest, background, out):
     """``out[j, i] = values[nearest[j, i]]`` (``background`` where nearest < 0); (ny, nx) float64."""
     ny, nx = nearest.shape

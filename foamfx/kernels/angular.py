@@ -40,7 +40,7 @@ import math
 
 import numpy as np
 
-from foamfx.core.jit import njit_inline, njit_parallel, prange
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
 from foamfx.core.errors import NumericalError
 from foamfx.kernels import hashgrid
 from foamfx.kernels.particles import scratch  # noqa: F401  (re-exported: angular.scratch)
@@ -191,7 +191,7 @@ def integrate(L, tau, dt, damping):
     return bad
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def angular_velocity(L, inertia, omega_out):
     """Eq. (13): omega = L / I (rad/s) with the scalar inertia I (kg m^2) of one particle."""
     inv = 1.0 / inertia

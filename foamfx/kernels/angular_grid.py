@@ -30,7 +30,7 @@ import time
 import numba
 import numpy as np
 
-from foamfx.core.jit import njit_parallel, prange
+from foamfx.core.jit import njit, njit_parallel, prange
 from foamfx.core.errors import NumericalError
 from foamfx.kernels import hashgrid
 from foamfx.kernels.angular import _TINY, scratch
@@ -105,7 +105,7 @@ def lattice_keys(x, origin, inv_s, lo, cdims, keys_out):
         keys_out[p] = (i * cdims[1] + j) * cdims[2] + k
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def occupied_box(cell_start, dims):
     """First and last occupied cell per axis of a cell-sorted lattice.
 

@@ -98,7 +98,7 @@ def p2g(x, v, C, slab_start, colour, affine, origin, dx,
                                affine, ox, oy, oz, dx)
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def normalise_faces(num, den, out):
     """out = num / den where den > 0, else 0. All (face shape) float64."""
     nx, ny, nz = num.shape

@@ -145,7 +145,7 @@ def particle_levelset(x, radius, origin, dx, phi_out):
     particle_levelset_sorted(x[order], cell_start, float(radius), origin, float(dx), phi_out)
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def classify_cells(phi, solid_phi, cell_type_out):
     """Cell types from the liquid and solid level sets.
 

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from foamfx.core.jit import REDUCTION_BLOCK, njit_inline, njit_parallel, prange
+from foamfx.core.jit import REDUCTION_BLOCK, njit, njit_inline, njit_parallel, prange
 
 
 def scratch(work, name, shape, dtype=np.float64, capacity=0):
@@ -26,7 +26,7 @@ def scratch(work, name, shape, dtype=np.float64, capacity=0):
     return store[:size].reshape(shape)
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def cell_index(x, origin, dx, nx, ny, nz, out):
     """Flat cell index ``(i * ny + j) * nz + k`` of each particle (clamped into the grid).
 
@@ -59,7 +59,7 @@ def permute(array, order):
     return out.reshape(array.shape)
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def reflect_into_box(x, vel, lower, upper):
     """Keep particles inside [lower, upper] (m) by mirroring them at the bounds.
 
@@ -83,7 +83,7 @@ def reflect_into_box(x, vel, lower, upper):
                     vel[p, a] = 0.0
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def frame_acceleration(v, v_frame, frame_dt, d_out):
     """The acceleration each particle had over a frame: d = |v - v_frame| / frame_dt (paper §3.1.1).
 
@@ -122,7 +122,7 @@ def count_nonfinite(array):
     return int(partial.sum())
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def _max_norm_blocks(v, partial):
     for b in prange(partial.shape[0]):
         lo = b * REDUCTION_BLOCK

@@ -178,7 +178,7 @@ def remove_singular_mean(label, singular, vec):
             vec[c] -= total[g] / count[g]
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def divergence_rhs(u, v, w, cells, scale, b_out):
     """Right-hand side ``b = -scale * (net outflow of the cell)``, scale = rho dx / dt.
 
@@ -205,7 +205,7 @@ def add_cell_source(grid, cells, scale, b):
         b[c] += scale * flat[cells[c]]
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def gather_cells(grid, cells, out):
     """out[c] = grid.flat[cells[c]] (warm start from the previous pressure)."""
     flat = grid.ravel()
@@ -213,7 +213,7 @@ def gather_cells(grid, cells, out):
         out[c] = flat[cells[c]]
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def scatter_cells(values, cells, grid):
     """grid.flat[cells[c]] = values[c]; other cells are left as they are."""
     flat = grid.ravel()
@@ -221,7 +221,7 @@ def scatter_cells(values, cells, grid):
         flat[cells[c]] = values[c]
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def max_abs(vec):
     """max |vec| (blocked; exact, order does not matter for a max)."""
     n = vec.shape[0]

@@ -149,7 +149,7 @@ def matvec_dot(nbr, diag, s, a_s):
     return total
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def residual(nbr, diag, x, b, r):
     """``r = b - A x``; returns max |r|."""
     n = x.shape[0]

@@ -47,7 +47,7 @@ def _midpoint(md, p, c, x0, x1, v0, v1, duration):
     return x1[p, c] - v1[p, c] * (0.5 * duration), v1[p, c] * duration
 
 
-@njit_parallel
+@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
 def row_blocks(mode, x0, x1, v0, v1, duration, origin, inv_block, bdims, keys_out, half_out):
     """Block key of each merged row's path midpoint, and the path's half-length.
 

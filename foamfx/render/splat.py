@@ -225,7 +225,7 @@ def break_depth_ties(order, words, layer, ids):
     order : (k,) int64 indices into ``words`` sorted by key, permuted in place
     words : (k,) uint64 ``key << 32 | particle``;  layer : (n,) int32, ids : (n,) int64
     Short runs use an insertion sort, long ones (a flat sheet facing the
-    camera) two stable merge sorts, so the cost stays O(k log k).
+    camera) a stable merge sort, so the cost stays O(k log k).
     """
     k = order.shape[0]
     low = np.uint64(0xFFFFFFFF)
@@ -248,13 +248,48 @@ def break_depth_ties(order, words, layer, ids):
                     q -= 1
                 order[q] = o
         else:
-            run = order[a:b].copy()
-            particle = (words[run] & low).astype(np.int64)
-            perm = np.argsort(ids[particle], kind="mergesort")
-            run, particle = run[perm], particle[perm]
-            run = run[np.argsort(layer[particle], kind="mergesort")]
-            order[a:b] = run
+            _merge_sort_by_layer_id(order[a:b], words, layer, ids)
         a = b
+
+
+@njit
+def _merge_sort_by_layer_id(run, words, layer, ids):
+    """Stable sort of ``run`` (indices into ``words``, in place) by (layer, id) ascending.
+
+    A bottom-up merge sort in plain loops: numba's ``np.argsort(kind="mergesort")``
+    did the same in two passes but cost about 10 s of compilation of its own.
+    """
+    n = run.shape[0]
+    low = np.uint64(0xFFFFFFFF)
+    src = run.copy()
+    dst = np.empty_like(src)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i, j, o = lo, mid, lo
+            while i < mid and j < hi:
+                p = np.int64(words[src[j]] & low)
+                q = np.int64(words[src[i]] & low)
+                if layer[p] < layer[q] or (layer[p] == layer[q] and ids[p] < ids[q]):
+                    dst[o] = src[j]  # the right one only when strictly smaller: stable
+                    j += 1
+                else:
+                    dst[o] = src[i]
+                    i += 1
+                o += 1
+            while i < mid:
+                dst[o] = src[i]
+                i += 1
+                o += 1
+            while j < hi:
+                dst[o] = src[j]
+                j += 1
+                o += 1
+        src, dst = dst, src
+        width *= 2
+    run[:] = src
 
 
 @njit_parallel
