@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "houdini_style_scenes" / "dam_break.toml"
 
 #: Commands that start no numba work (so take no --threads) and that print no progress (no --quiet).
-NO_THREADS = {"inspect", "scenes", "bench", "validate-export"}
+NO_THREADS = {"inspect", "scenes", "bench", "validate-export", "compile"}  # compile: numba compiles on one thread
 NO_QUIET = {"inspect", "scenes", "bench"}
 
 

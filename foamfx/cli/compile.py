@@ -26,6 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from foamfx.cli import common as cli_common
+
 #: Wall seconds of the warm-up on the 2-core development machine (docs/performance.md), for the
 #: progress line; the measured time is printed at the end.
 EXPECTED_SECONDS = 90
@@ -133,7 +135,7 @@ def register(sub):
                                    "commands start at once; with everything compiled already it takes "
                                    "seconds. `make venv` runs it.")
     p.add_argument("--jobs", type=int, default=2, choices=(1, 2), help="processes to compile in (default 2)")
-    p.add_argument("--quiet", action="store_true", help="no progress line")
+    cli_common.add_quiet(p)
     p.set_defaults(func=lambda args: warm_up(jobs=args.jobs, quiet=args.quiet)[0])
 
 
