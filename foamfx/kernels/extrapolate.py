@@ -17,7 +17,7 @@ Masks are uint8 arrays of the face array's shape (1 = valid).
 
 import numpy as np
 
-from foamfx.core.jit import njit, njit_parallel, prange
+from foamfx.core.jit import njit_parallel, prange
 from foamfx.core.grid import FLUID
 
 
@@ -135,7 +135,7 @@ def extrapolate_layer(field, valid, marker, kmin, kmax, kmin_out, kmax_out):
     return filled
 
 
-@njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)
+@njit_parallel
 def normalise_mask(valid):
     """valid = 1 wherever it is non-zero."""
     flat = valid.ravel()
