@@ -73,6 +73,11 @@ def _run_group(name, folder):
         if name == "solver":
             statuses.append(main(["run", SCENE, "--preset", "tiny", "--out", folder / "solver", "--quiet"]))
         elif name == "downstream":
+            from foamfx.foam import water_field
+
+            # the branch a large foam count takes (a dilated block mask, foamfx.kernels.water_reach),
+            # which a tiny run never reaches: taken here for every query, so it compiles too
+            water_field.MARK_BOXES_LIMIT = 0
             scene = folder / "wave.toml"
             scene.write_text(wave_scene(SCENE.read_text()))
             statuses.append(main(["run", scene, "--preset", "tiny", "--out", folder / "downstream", "--quiet"]))

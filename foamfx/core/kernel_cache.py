@@ -33,11 +33,6 @@ from pathlib import Path
 #: Packages whose modules may define kernels (through foamfx.core.jit).
 PACKAGES = ("foamfx", "exporters")
 
-#: Seconds one kernel takes to compile on the 2-core development machine, averaged over
-#: every kernel `python -m benchmarks compile` measured (docs/performance.md); the
-#: notice's estimate.
-SECONDS_PER_KERNEL = 0.9
-
 
 _USES_JIT = re.compile(r"^from foamfx\.core\.jit import", re.MULTILINE)
 
@@ -133,20 +128,15 @@ class _Announcer(_Listener):
 
     active = []  # installed announcers, innermost last
 
-    def __init__(self, what, say, estimate):
-        self.what, self.say, self.estimate, self.said = what, say, estimate, False
+    def __init__(self, what, say):
+        self.what, self.say, self.said = what, say, False
 
     def on_start(self, event):
         if self.said or not self.active or self.active[-1] is not self:
             return
         self.said = True
-        try:
-            count = self.estimate()
-        except Exception:  # an estimate is not worth failing a compilation for
-            count = 0
-        about = f", up to {count} kernels, ~{_seconds(count)} s" if count else ""
         self.say(f"{self.what}: compiling numba kernels first (not in the cache for this machine: "
-                 f"new install, changed source or another CPU{about}; one time; "
+                 "new install, changed source, another CPU or a rarely used option; one time; "
                  "`foamfx compile` does it ahead)")
 
     def on_end(self, event):
@@ -162,10 +152,6 @@ def _listening(listener):
     return event.install_listener("numba:compile", listener)
 
 
-def _seconds(count):
-    return max(5, int(round(count * SECONDS_PER_KERNEL / 5.0)) * 5)
-
-
 @contextlib.contextmanager
 def announce_compiling(what, say=None):
     """While the block runs, the first numba compilation prints one line first (``say``, default
@@ -174,7 +160,7 @@ def announce_compiling(what, say=None):
     if say is None:
         def say(line):
             print(f"\n{line}" if sys.stderr.isatty() else line, file=sys.stderr, flush=True)
-    announcer = _Announcer(what, say, lambda: len(uncached()))
+    announcer = _Announcer(what, say)
     _Announcer.active.append(announcer)
     try:
         with _listening(announcer):
