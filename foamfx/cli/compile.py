@@ -28,8 +28,9 @@ from pathlib import Path
 
 from foamfx.cli import common as cli_common
 
-#: Wall seconds of the warm-up on the 2-core development machine (docs/performance.md), for the
-#: progress line; the measured time is printed at the end.
+#: Wall seconds of the warm-up on 2 idle cores, for the progress line (an estimate: about half
+#: the compile CPU seconds of docs/performance.md plus the tiny runs); the measured time is
+#: printed at the end.
 EXPECTED_SECONDS = 90
 
 SCENE = Path(__file__).resolve().parents[2] / "houdini_style_scenes" / "dam_break.toml"
@@ -101,7 +102,7 @@ def warm_up(jobs=2, quiet=False, folder=None, env=None):
     """
     say = (lambda line: None) if quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     started = time.perf_counter()
-    say(f"compiling foamfx kernels, one time, ~{EXPECTED_SECONDS} s on 2 cores "
+    say(f"compiling foamfx kernels, one time, ~{EXPECTED_SECONDS} s on 2 idle cores "
         f"({min(jobs, len(GROUPS))} processes; `foamfx compile` runs it again)")
     with tempfile.TemporaryDirectory(prefix="foamfx_compile_", dir=folder) as tmp:
         children = []
