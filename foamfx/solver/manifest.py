@@ -57,7 +57,10 @@ def build_manifest(scene, solver, failures=None):
     """The water manifest of ``scene`` (a LoadedScene) simulated by ``solver`` (its grid and particle constants)."""
     m = scene.model
     g = solver.grid
-    cameras = [c.model_dump(mode="json") for c in m.cameras] or [default_camera(g.origin_array, g.size, g.is_2d)]
+    from foamfx.world.camera_usd import scene_camera_dicts
+
+    cameras = (scene_camera_dicts(m.cameras, scene.path, m.scene.fps)
+               or [default_camera(g.origin_array, g.size, g.is_2d)])
     return water_manifest(
         scene_name=m.scene.name, scene_path=scene.path.resolve(), preset=scene.preset,
         parameters=m.model_dump(mode="json"), fingerprint=fingerprint(scene), fps=m.scene.fps,
