@@ -24,7 +24,6 @@ answers None (unknown) and no notice is printed.
 """
 
 import contextlib
-import os
 import re
 import sys
 import time
@@ -218,10 +217,3 @@ class CompileLog(_Listener):
     @property
     def cpu_seconds(self):
         return sum(r["cpu_seconds"] for r in self.records)
-
-
-def env_without_cache_override(env=None):
-    """``env`` (default os.environ) without NUMBA_CACHE_DIR: the cache next to the sources."""
-    env = dict(os.environ if env is None else env)
-    env.pop("NUMBA_CACHE_DIR", None)
-    return env
