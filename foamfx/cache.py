@@ -7,11 +7,14 @@ Layout (see docs/cache_format.md)::
     OUT/water/frame_000002.npz     ...
     OUT/foam/...                   the foam cache, same layout
 
-A frame file is an uncompressed ``.npz`` (a zip of ``.npy`` arrays) with one
-array per attribute plus ``__meta__``, a JSON string with the frame number,
-time in seconds and solver statistics. Files are read with
-``allow_pickle=False``: a cache from elsewhere cannot run code. Every file is
-written atomically, so a frame that exists is complete.
+A frame file is a zip holding ``__meta__.npy`` (a JSON string with the frame
+number, time in seconds, solver statistics and how each attribute is encoded)
+and one Blosc2-compressed member per attribute (format 2,
+:mod:`foamfx.cache_codec`: lossless by default, or quantized within stated
+bounds). Frames of format 1 (an uncompressed ``.npz``, one ``.npy`` per
+attribute) still open, also inside a cache resumed across the change. Files
+are read with ``allow_pickle=False``: a cache from elsewhere cannot run code.
+Every file is written atomically, so a frame that exists is complete.
 
 Readers use :func:`open`::
 
@@ -32,11 +35,14 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx import cache_schema
+from foamfx import cache_codec, cache_schema
 from foamfx.atomic import atomic_open, remove_stale_temporaries
 from foamfx.errors import CacheError, NumericalError, OutputError
 
-FORMAT_VERSION = 1
+#: Format 2: Blosc2-compressed frames (foamfx.cache_codec). Readers take format 1 caches
+#: too; a manifest of format 2 may list frames of either layout (a resumed old cache).
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 MANIFEST = "manifest.json"
 FRAME_PATTERN = re.compile(r"^frame_(\d{6})\.npz$")
 META_KEY = "__meta__"
@@ -121,9 +127,13 @@ def _check_finite(name, array, path):
 class CacheWriter:
     """Writes a cache folder: the manifest, then one frame file at a time."""
 
-    def __init__(self, folder, attributes):
+    def __init__(self, folder, attributes, precision=cache_codec.DEFAULT_PRECISION):
+        if precision not in cache_codec.PRECISIONS:
+            raise ValueError(f"cache precision {precision!r}: one of {', '.join(cache_codec.PRECISIONS)}")
         self.folder = Path(folder)
         self.attributes = dict(attributes)
+        self.precision = precision
+        self._context = {}
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
         except OSError as e:  # a file where the cache folder goes, a read-only disk
@@ -133,7 +143,10 @@ class CacheWriter:
     def write_manifest(self, manifest, sync=None):
         """Write manifest.json atomically (``sync``: as for :meth:`write_frame`)."""
         manifest = dict(manifest)
-        manifest.setdefault("format_version", FORMAT_VERSION)
+        manifest["format_version"] = FORMAT_VERSION
+        manifest["compression"] = cache_codec.settings(self.precision)
+        self._context = {"dx": manifest.get("dx"), "origin": (manifest.get("domain") or {}).get("origin"),
+                         "particle_inertia": manifest.get("particle_inertia")}
         manifest["attributes"] = {
             a.name: {"dtype": a.dtype, "components": a.components, "units": a.units,
                      "description": a.description}
@@ -174,12 +187,18 @@ class CacheWriter:
         meta = dict(meta or {})
         meta["frame"] = int(frame)
         meta["count"] = int(n or 0)
-        out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
+        attributes, precision, context = self.attributes, self.precision, dict(self._context)
+
+        def fill(f):  # on the background thread when there is one: the compression overlaps too
+            members, encoding = cache_codec.encode(out, attributes, precision, context)
+            header = np.array(json.dumps({**meta, "encoding": encoding}, sort_keys=True))
+            cache_codec.write_frame_zip(f, members, header)
+
         if sync is None:
             with atomic_open(path) as f:
-                np.savez(f, **out)
+                fill(f)
             return path
-        return sync.write(path, lambda f: np.savez(f, **out))
+        return sync.write(path, fill)
 
 
 class Frame:
@@ -189,6 +208,8 @@ class Frame:
         """``names``: the attribute names, or the manifest's ``{name: Attribute}`` to check the file against."""
         self.path = Path(path)
         self._names = list(names)
+        self._specs = dict(names) if isinstance(names, dict) else {
+            n: WATER_ATTRIBUTES.get(n) or FOAM_ATTRIBUTES.get(n) for n in self._names}
         self._arrays = {}
         try:
             self._npz = np.load(self.path, allow_pickle=False)
@@ -200,12 +221,44 @@ class Frame:
             raise CacheError(f"{self.path}: frame file is missing") from None
         except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
             raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
+        #: {name: encoding record} of a format 2 frame (foamfx.cache_codec), None for format 1
+        self.encoding = None
+        stored = set(self._npz.zip.namelist())
+        if any(m.endswith(cache_codec.SUFFIX) for m in stored):
+            self._tables = self._check_compressed(stored)
+            return
         absent = [n for n in self._names if n not in members]
         if absent:
             raise CacheError(f"{self.path}: attribute {absent[0]!r} missing from frame file")
         if isinstance(names, dict) and META_KEY in members:
             meta = cache_schema.validate_frame_meta(self.meta, self.path)
             cache_schema.check_frame_members(self._npz.zip, names, meta.count, self.path)
+
+    def _check_compressed(self, members):
+        """Chunk tables {name: [...]} of a format 2 frame, checked against the manifest and the count."""
+        count = cache_schema.validate_frame_meta(self.meta, self.path).count
+        self.encoding = cache_codec.validate_encoding(self.meta.get("encoding"), self._specs,
+                                                      f"{self.path}: __meta__.encoding")
+        tables = {}
+        for name in self._names:
+            record = self.encoding[name]
+            if record["stored"] == "derived":
+                continue
+            member = cache_codec.compressed_member(name)
+            if member not in members:
+                raise CacheError(f"{self.path}: attribute {name!r} missing from frame file")
+            spec = self._specs[name]
+            try:
+                table = cache_codec.chunk_table(self._npz.zip, member, self.path)
+            except (zipfile.BadZipFile, OSError, EOFError) as e:
+                raise CacheError(f"{self.path}: attribute {name!r}: unreadable ({_short(e)})") from None
+            expected = count * spec.components * cache_codec.storage_dtype(record, spec.dtype).itemsize
+            inside = sum(t[2] for t in table)
+            if inside != expected:
+                raise CacheError(f"{self.path}: attribute {name!r}: {inside} bytes compressed inside, "
+                                 f"the manifest and __meta__.count say {expected}")
+            tables[name] = table
+        return tables
 
     @property
     def frame(self):
@@ -235,11 +288,53 @@ class Frame:
         if name not in self._names:
             raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
         if name not in self._arrays:
+            self._arrays[name] = self.read(name)
+        return self._arrays[name]
+
+    def read(self, name, out=None):
+        """Attribute ``name`` decoded into ``out`` (its declared dtype and shape; C-contiguous),
+        or into a new array when ``out`` is None. A reader keeping ``out`` from frame to frame
+        (the foam pass) decodes without allocating."""
+        if name not in self._names:
+            raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
+        if self.encoding is None:
             try:
-                self._arrays[name] = self._npz[name]
+                a = self._arrays[name] if name in self._arrays else self._npz[name]
             except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
                 raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
-        return self._arrays[name]
+            if out is None:
+                return a
+            np.copyto(out, a, casting="no")
+            return out
+        spec, record = self._specs[name], self.encoding[name]
+        if out is None:
+            out = np.empty(spec.shape(self.count), dtype=spec.dtype)
+        elif out.dtype != np.dtype(spec.dtype) or out.shape != spec.shape(self.count) or not out.flags.c_contiguous:
+            raise ValueError(f"{name}: out is {out.dtype} {out.shape}, the frame holds {spec.dtype} "
+                             f"{spec.shape(self.count)} (C-contiguous)")
+        if record["stored"] == "derived":
+            return cache_codec.finish(record, None, out, self.__getitem__)
+        member = cache_codec.compressed_member(name)
+        try:
+            data = self._npz.zip.read(member)  # checks the zip's CRC-32: a flipped bit is caught here
+        except (zipfile.BadZipFile, OSError, EOFError) as e:
+            raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
+        dtype = cache_codec.storage_dtype(record, spec.dtype)
+        stored = out if dtype == out.dtype else np.empty(out.shape, dtype=dtype)
+        cache_codec.decode_into(data, self._tables[name], stored, self.path, member)
+        return cache_codec.finish(record, stored, out, self.__getitem__)
+
+    @property
+    def compressed(self):
+        """Whether this frame is of format 2 (Blosc2 members) rather than format 1 (.npy members)."""
+        return self.encoding is not None
+
+    def shape(self, name):
+        """Declared shape of attribute ``name`` in this frame (count rows)."""
+        return self._specs[name].shape(self.count)
+
+    def dtype(self, name):
+        return np.dtype(self._specs[name].dtype)
 
     @property
     def count(self):
@@ -274,8 +369,9 @@ class Cache:
         if not isinstance(self.manifest, dict) or "attributes" not in self.manifest:
             raise CacheError(f"{manifest_path}: attributes: missing from manifest")
         version = self.manifest.get("format_version")
-        if version != FORMAT_VERSION:
-            raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads {FORMAT_VERSION}")
+        if version not in READABLE_VERSIONS:
+            raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads "
+                             f"{' and '.join(map(str, READABLE_VERSIONS))}")
         cache_schema.validate_manifest(self.manifest, manifest_path)
         self.attributes = {
             name: Attribute(name, spec["dtype"], int(spec["components"]), spec.get("units", ""),

@@ -56,3 +56,30 @@ def angular_momentum_about(x, v, mass, center):
 #: Thread-count comparisons mean nothing where numba has a single thread: skip them there.
 needs_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2,
                                    reason="compares thread counts: needs >= 2 numba threads")
+
+
+def write_old_layout(folder):
+    """Rewrite the cache in ``folder`` as foamfx wrote caches before format 2: a manifest of
+    ``format_version`` 1 without ``compression``, and each frame an uncompressed .npz holding one
+    .npy per attribute plus ``__meta__`` (np.savez, as the old CacheWriter did). Returns
+    {frame: {name: array}} of what the frames hold."""
+    import json
+
+    import foamfx.cache
+
+    folder = Path(folder)
+    cache = foamfx.cache.open(folder)
+    held = {}
+    for f in cache.frames:
+        frame = cache[f]
+        arrays = {name: np.array(frame[name]) for name in frame}
+        meta = {k: v for k, v in frame.meta.items() if k != "encoding"}
+        frame.close()
+        with open(cache.path(f), "wb") as out:
+            np.savez(out, **arrays, __meta__=np.array(json.dumps(meta, sort_keys=True)))
+        held[f] = arrays
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["format_version"] = 1
+    manifest.pop("compression", None)
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True))
+    return held

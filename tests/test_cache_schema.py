@@ -10,7 +10,7 @@ import pytest
 import foamfx
 from foamfx.cache import CacheError
 from foamfx.cli import main
-from helpers import assert_one_line
+from helpers import assert_one_line, write_old_layout
 
 
 def run_inspect(capsys, path):
@@ -107,7 +107,9 @@ def lying_header(shape, dtype="<f4", data=b"\0" * 64):
     (lambda n: {"omega.npy": lying_header((n, 3), data=b"\0" * 12)}, "'omega'"),
 ])
 def test_a_damaged_frame_names_the_file_and_attribute(water_cache, capsys, damage, needle):
+    """Frames of format 1 (.npy members; caches written before compression) are checked too."""
     out, written = water_cache
+    write_old_layout(out / "water")
     path = out / "water" / "frame_000002.npz"
     rewrite_frame(path, damage(len(written[2]["id"])))
     assert_one_line(*run_inspect(capsys, out), str(path), needle)

@@ -57,8 +57,12 @@ class WaterFrame:
         arrays = {}
         for name, key in (("x", "position"), ("v", "velocity"), ("omega", "omega"),
                           ("acceleration", "acceleration")):
-            src = frame[key]
-            a = particles.scratch(scratch, f"water_{name}", src.shape, np.float64)
+            shape = frame.shape(key)
+            if frame.compressed:  # decoded into one float32 buffer kept in scratch, then widened
+                src = frame.read(key, particles.scratch(scratch, "water_staging", shape, frame.dtype(key)))
+            else:
+                src = frame[key]
+            a = particles.scratch(scratch, f"water_{name}", shape, np.float64)
             np.copyto(a, src, casting="same_kind")
             if particles.count_nonfinite(a):
                 raise NumericalError(f"{frame.path}: {key}: NaN/Inf in the water cache")
