@@ -329,6 +329,13 @@ class Frame:
         """Whether this frame is of format 2 (Blosc2 members) rather than format 1 (.npy members)."""
         return self.encoding is not None
 
+    @property
+    def storage(self):
+        """(codec, precision) of this frame file: ("blosc2", "lossless" | "quantized") or ("none", "lossless")."""
+        if self.encoding is None:
+            return "none", "lossless"
+        return cache_codec.CODEC_NAME, cache_codec.precision_of(self.encoding)
+
     def shape(self, name):
         """Declared shape of attribute ``name`` in this frame (count rows)."""
         return self._specs[name].shape(self.count)

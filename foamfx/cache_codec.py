@@ -288,6 +288,12 @@ def validate_encoding(encoding, specs, where):
     return encoding
 
 
+def precision_of(encoding):
+    """"quantized" when any record of a frame's encoding rounded, gridded or derived, else "lossless"."""
+    return "quantized" if any(r.get("stored") in ("grid", "derived") or "mantissa_bits" in r
+                              for r in encoding.values()) else "lossless"
+
+
 def storage_dtype(record, dtype):
     """The dtype the member's bytes are in: int32 for ``residual`` and ``grid``, else the attribute's."""
     return np.dtype(np.int32) if record.get("stored") in ("residual", "grid") else np.dtype(dtype)

@@ -126,14 +126,18 @@ def _cache_report(c, wanted=None):
     per_frame = []
     for f in chosen:
         fr = c[f]
+        codec, precision = fr.storage
+        size = c.path(f).stat().st_size
         entry = {"frame": f, "time": _number(fr.time), "count": fr.count,
-                 "counts_by_type": _counts_by_type(c, fr)}
+                 "counts_by_type": _counts_by_type(c, fr), "codec": codec, "precision": precision,
+                 "bytes": size, "bytes_per_particle": size / fr.count if fr.count else None}
         if "failures" in fr.meta:  # a simulated water frame
             entry["failures"] = failures.frame_failures(fr.meta)
         per_frame.append(entry)
     report["per_frame"] = per_frame
     if c.kind == "water":
         report["failures"] = failures.totals(c.manifest.get("failures"))
+    report["storage"] = _storage(c, per_frame)
     counts = [p["count"] for p in per_frame]
     report["count"] = {"min": min(counts), "max": max(counts), "total": int(sum(counts))} if counts else {}
     report["stats_frame"] = chosen[-1] if chosen else None
@@ -146,6 +150,17 @@ def _cache_report(c, wanted=None):
 
         report["foam"] = foam_report(c, chosen, report["stats_frame"])
     return report
+
+
+def _storage(c, per_frame):
+    """How the reported frames are stored: codec(s), precision(s), bytes per particle per frame
+    (all their bytes over all their particles) beside the uncompressed size of one particle."""
+    raw = sum(np.dtype(a.dtype).itemsize * a.components for a in c.attributes.values())
+    particles = sum(p["count"] for p in per_frame)
+    size = sum(p["bytes"] for p in per_frame)
+    return {"codec": sorted({p["codec"] for p in per_frame}), "precision": sorted({p["precision"] for p in per_frame}),
+            "compression": c.manifest.get("compression"), "bytes": size,
+            "bytes_per_particle": size / particles if particles else None, "uncompressed_bytes_per_particle": raw}
 
 
 def inspect_cache(path, frame=None, *, frames=None):

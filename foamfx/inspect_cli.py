@@ -28,6 +28,22 @@ def _stats_lines(stats, indent="    "):
             for r in table]
 
 
+def _storage_line(s):
+    """``codec blosc2 (zstd 1, shuffle + bytedelta), lossless: 43.4 B per particle per frame (72 B uncompressed)``."""
+    codecs = []
+    for codec in s["codec"]:
+        detail = s.get("compression") or {}
+        if codec == "blosc2" and detail.get("blosc2_codec"):
+            codec += f" ({detail['blosc2_codec']} {detail.get('clevel')}, {' + '.join(detail.get('filters', []))})"
+        elif codec == "none":
+            codec = "none (format 1 frames)"
+        codecs.append(codec)
+    bpp = s["bytes_per_particle"]
+    size = "no particles" if bpp is None else f"{bpp:.1f} B per particle per frame"
+    return (f"codec {' and '.join(codecs) or 'none'}, {' and '.join(s['precision']) or 'lossless'}: {size} "
+            f"({s['uncompressed_bytes_per_particle']} B uncompressed), {s['bytes'] / 2**20:.1f} MiB in these frames")
+
+
 def format_report(report):
     """The text ``foamfx inspect`` prints for a report of :func:`inspect_path`."""
     lines = []
@@ -38,6 +54,7 @@ def format_report(report):
                          f"dx {_fmt(c['dx'])} m")
             lines.append(f"  frames {fr['first']}..{fr['last']} ({fr['count']} frames"
                          + (f", missing {fr['missing']})" if fr["missing"] else ")"))
+            lines.append("  " + _storage_line(c["storage"]))
             if "failures" in c:
                 lines.append("  " + failures.summary_line(c["failures"]))
             per = c["per_frame"]
@@ -50,8 +67,9 @@ def format_report(report):
                         lines.append("    ...")
                     continue
                 types = ", ".join(f"{k} {v}" for k, v in p["counts_by_type"].items())
+                bpp = "" if p.get("bytes_per_particle") is None else f"  {p['bytes_per_particle']:5.1f} B/particle"
                 lines.append(f"    frame {p['frame']:>6}  t {_fmt(p['time']):>8} s  {p['count']:>9} particles"
-                             f"  ({types}){failures.frame_note(p)}")
+                             f"  ({types}){bpp}{failures.frame_note(p)}")
             if c["stats"]:
                 lines.append(f"  attributes at frame {c['stats_frame']}:")
                 lines += _stats_lines(c["stats"])

@@ -105,8 +105,9 @@ class PrescribedWave:
                 "acceleration_vector": accel}
 
 
-def simulate_prescribed(scene, out, force=False, quiet=False):
+def simulate_prescribed(scene, out, force=False, quiet=False, cache_precision=None):
     """Write (or complete) ``OUT/water`` of a prescribed scene; returns ``foamfx sim``'s summary dict."""
+    from foamfx.cache_settings import precision_of
     from foamfx.solver.run import _clear, build_manifest, fingerprint
 
     out = Path(out)
@@ -123,7 +124,7 @@ def simulate_prescribed(scene, out, force=False, quiet=False):
             raise SceneError(f"{water_dir}: holds a cache of a different scene or parameters "
                              f"(was {old.manifest.get('scene', {}).get('name')!r}); use --force to start over")
         existing = set(old.frames)
-    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)
+    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES, precision_of(scene.model, cache_precision))
     failures = FailureLog()
     writer.write_manifest(build_manifest(scene, water, failures))
     first, last = scene.model.scene.frames

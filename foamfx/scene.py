@@ -24,6 +24,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from foamfx.errors import SceneError
 from foamfx.foam.params import FoamSection
+from foamfx.cache_settings import CacheSection
 from foamfx.output_settings import ExportSection, RenderSection
 from foamfx.scene_cameras import Camera, CameraKey  # noqa: F401 - part of this module's schema
 from foamfx.scene_shapes import (BoxShape, CylinderShape, MeshShape, Motion, Shape, SphereShape,  # noqa: F401
@@ -245,6 +246,7 @@ class Scene(_Model):
     foam: FoamSection = FoamSection()
     export: ExportSection = ExportSection()  # run settings of `foamfx export` (foamfx/output_settings.py)
     render: RenderSection = RenderSection()  # and of `foamfx render`
+    cache: CacheSection = CacheSection()  # how the caches are stored (foamfx/cache_settings.py)
     prescribed: Optional[PrescribedSection] = None  # None: the FLIP solver moves the water
 
     @field_validator("prescribed")

@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 from foamfx import cli_common
+from foamfx.cache_settings import add_precision_option
 
 
 def register(sub):
@@ -36,6 +37,7 @@ def register(sub):
     cli_common.add_force(p, "an existing foam pass in DIR/foam")
     cli_common.add_threads(p)
     cli_common.add_quiet(p)
+    add_precision_option(p)
     p.set_defaults(func=_run)
 
 
@@ -48,7 +50,7 @@ def _run(args):
     sets = list(args.sets) + ([f"foam.motion.alpha={args.alpha}"] if args.alpha is not None else [])
     summary = run_foam(args.scene, args.water, args.out, preset=args.preset, sets=sets, gamma=args.gamma,
                        beta=args.beta, auto=args.auto, mask=args.mask, camera=args.camera, maps=args.maps,
-                       frames=frames, force=args.force, quiet=args.quiet)
+                       frames=frames, force=args.force, quiet=args.quiet, cache_precision=args.cache_precision)
     if not args.quiet:
         if summary["auto"]:
             a = summary["auto"]

@@ -182,10 +182,13 @@ def _summary_row(diag, born):
 
 @locks_output("out", "foam")
 def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=None, auto=None, mask=None,
-             camera=None, maps=False, frames=None, force=False, quiet=False, stages=None, frame_lines=True):
+             camera=None, maps=False, frames=None, force=False, quiet=False, stages=None, frame_lines=True,
+             cache_precision=None):
     """Run (or resume) a foam pass; returns a summary dict. See the module docstring.
 
     frame_lines : print one line of counts per frame under the progress bar (unless ``quiet``).
+    cache_precision : how the foam frames are stored, "lossless" or "quantized" (``--cache-precision``);
+    None: the scene's ``[cache] precision``. The foam checkpoints keep full precision either way.
     """
     settings = load_settings(scene_path, preset, sets, gamma, beta, auto, mask, camera)
     water = open_water(water_dir)
@@ -211,7 +214,8 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
     mask_hash = None if settings.mask is None else _file_hash(settings.mask)
     digests = {f: frame_digest(water.path(f)) for f in chosen}
     fingerprint = pass_fingerprint(settings, cam, water, chosen[0], mask_hash)
-    writer = cache_io.CacheWriter(foam_dir, cache_io.FOAM_ATTRIBUTES)
+    writer = cache_io.CacheWriter(foam_dir, cache_io.FOAM_ATTRIBUTES,
+                                  cache_precision if cache_precision is not None else settings.cache_precision)
     checkpoint.clean(foam_dir)
     previous = _previous(foam_dir, fingerprint, digests, force)
     birth = Birth(ctx, _water_density(water.manifest), mask=mask_nodes, keep_maps=maps)

@@ -21,13 +21,15 @@ from foamfx.scene import Scene, _describe, deep_merge, load
 @dataclass(frozen=True)
 class FoamSettings:
     """params : FoamSection; cameras : list of camera dicts from the scene (may be empty);
-    scene_path : Path; preset : str or None; mask : absolute Path of the mask PNG or None."""
+    scene_path : Path; preset : str or None; mask : absolute Path of the mask PNG or None;
+    cache_precision : the scene's ``[cache] precision`` (how the foam frames are stored)."""
 
     params: object
     cameras: list
     scene_path: Path
     preset: Optional[str]
     mask: Optional[Path]
+    cache_precision: str = "lossless"
 
 
 def parse_set(text):
@@ -87,4 +89,4 @@ def load_settings(scene_path, preset=None, sets=(), gamma=None, beta=None, auto=
         mask_path = Path(params.birth.mask) if from_cli else scene.resolve(params.birth.mask)
         mask_path = mask_path.resolve()
     cameras = [c.model_dump(mode="json") for c in model.cameras]
-    return FoamSettings(params, cameras, scene.path, preset, mask_path)
+    return FoamSettings(params, cameras, scene.path, preset, mask_path, model.cache.precision)

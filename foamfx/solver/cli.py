@@ -3,6 +3,7 @@
 import sys
 
 from foamfx import cli_common
+from foamfx.cache_settings import add_precision_option
 
 
 def register(sub):
@@ -25,6 +26,7 @@ def register(sub):
     p.add_argument("--checkpoint-seconds", type=float, metavar="S",
                    help="also checkpoint once S seconds of wall time have passed since the last one, "
                         "0 = never by time (default: solver.checkpoint_seconds, 300)")
+    add_precision_option(p)
     p.set_defaults(func=_run)
 
 
@@ -36,7 +38,7 @@ def _run(args):
     frames = parse_frames(args.frames)
     summary = simulate(args.scene, args.out, preset=args.preset, frames=frames, force=args.force,
                        skip_preflight=args.no_preflight, quiet=args.quiet, strict=args.strict, checkpoint_every=args.checkpoint_every,
-                       checkpoint_seconds=args.checkpoint_seconds)
+                       checkpoint_seconds=args.checkpoint_seconds, cache_precision=args.cache_precision)
     if not args.quiet:
         a, b = summary["frames"]
         failed = summary["failures"]

@@ -34,6 +34,7 @@ from foamfx import cache as cache_io
 from foamfx import preflight
 from foamfx.failures import FailureLog
 from foamfx.atomic import BackgroundSync
+from foamfx.cache_settings import precision_of
 from foamfx.lock import locks_output
 from foamfx.errors import CacheError, NumericalError, SceneError
 from foamfx.scene import LoadedScene, Scene, deep_merge, load
@@ -44,7 +45,7 @@ from foamfx.solver.flip import FlipSolver
 #: [solver] keys that shape the run, not the water: left out of the fingerprint.
 RUN_SETTINGS = ("checkpoint_every", "checkpoint_seconds")
 #: Scene sections that only the output stages read: left out of the fingerprint.
-OUTPUT_SECTIONS = ("export", "render")
+OUTPUT_SECTIONS = ("export", "render", "cache")
 
 
 def load_scene(path, preset=None, frames=None):
@@ -227,7 +228,7 @@ def _interval(name, value, default, minimum):
 
 @locks_output("out", "sim")
 def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, strict=False,
-             checkpoint_every=None, checkpoint_seconds=None, skip_preflight=False):
+             checkpoint_every=None, checkpoint_seconds=None, skip_preflight=False, cache_precision=None):
     """Run (or resume) a simulation; returns a summary dict.
 
     scene : scene file path, or a loaded :class:`foamfx.scene.LoadedScene`
@@ -241,13 +242,15 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     the frame resumed from, the particle count, wall seconds, the failure
     totals, each simulated frame's FrameStats (``frame_stats``) and its
     seconds of simulation, cache writing and checkpointing (``timings``).
+    cache_precision : "lossless" or "quantized" frames (``--cache-precision``); None: the
+    scene's ``[cache] precision``. Checkpoints keep the solver's full precision either way.
     """
     if not isinstance(scene, LoadedScene):
         scene = load_scene(scene, preset, frames)
     if scene.model.prescribed is not None:  # water from a formula (Fig. 9's wave), not the solver
         from foamfx.prescribed import simulate_prescribed
 
-        return simulate_prescribed(scene, out, force=force, quiet=quiet)
+        return simulate_prescribed(scene, out, force=force, quiet=quiet, cache_precision=cache_precision)
     params = scene.model.solver
     every = int(_interval("checkpoint_every", checkpoint_every, params.checkpoint_every, 1))
     seconds = float(_interval("checkpoint_seconds", checkpoint_seconds, params.checkpoint_seconds, 0))
@@ -264,7 +267,8 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     if force:
         _clear(water_dir)
     solver = FlipSolver(scene)
-    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)  # cleans its temporaries
+    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES,  # cleans its temporaries
+                                  precision_of(scene.model, cache_precision))
     checkpoint.clean(water_dir)
     resume = _resume_frame(water_dir, scene)
     sync = BackgroundSync()
