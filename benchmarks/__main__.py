@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 NAMES = ["water", "angular", "foam", "foam_motion", "export", "render", "farm", "importer", "preflight",
-         "threading_layer", "scene"]
+         "threading_layer", "scene", "cache"]
 
 
 def machine_info():

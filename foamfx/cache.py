@@ -510,3 +510,21 @@ def exists(path, kind="water"):
     """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
     path = Path(path)
     return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()
+
+
+def recode(source, target, precision=cache_codec.DEFAULT_PRECISION):
+    """Write the cache folder ``source`` again into ``target`` at ``precision`` (format 2).
+
+    The manifest is kept (its format and compression entries updated), every frame is
+    decoded and encoded again, its ``__meta__`` kept. For comparing precisions on one
+    shot (benchmarks/cache.py, tests) and for bringing a format 1 cache to format 2.
+    """
+    src = Cache(source)
+    writer = CacheWriter(target, src.attributes, precision)
+    writer.write_manifest({k: v for k, v in src.manifest.items() if k != "attributes"})
+    for f in src.frames:
+        frame = src[f]
+        meta = {k: v for k, v in frame.meta.items() if k not in ("encoding", "frame", "count")}
+        writer.write_frame(f, {name: frame[name] for name in frame}, meta)
+        frame.close()
+    return Cache(target)

@@ -156,9 +156,10 @@ def encode(arrays, attributes, precision, context):
                 if small.all():
                     record, stored = {"stored": "residual", "of": "omega", "scale": float(inertia)}, residual
         if quantized and record["stored"] == "bits" and a.dtype == np.float32:
-            if name == "position" and context.get("dx"):
-                record, stored = _grid(a, float(context["dx"]), context.get("origin"))
-            if record["stored"] == "bits":
+            if name == "position":  # on the grid, else (no dx, far outside it) every bit kept
+                if context.get("dx"):
+                    record, stored = _grid(a, float(context["dx"]), context.get("origin"))
+            else:
                 record, stored = {"stored": "bits", "mantissa_bits": MANTISSA_BITS}, (
                     omega if name == "omega" else round_checked(a))
         members[compressed_member(name)] = _compress(stored, typesize)

@@ -12,6 +12,7 @@ from PIL import Image
 
 from foamfx.cache import FOAM_TYPES, META_KEY
 from foamfx.cli import main as foamfx_main
+from helpers import write_old_layout
 from foamfx.errors import FoamfxError
 from foamfx.inspect import attribute_stats, histogram, inspect_cache, inspect_path, inspect_usd, inspect_vdb
 
@@ -130,8 +131,10 @@ def test_inspect_one_frame_and_importable_functions(water_cache):
 
 
 def write_nan_cache(src, dst):
-    """Copy a cache and overwrite frame 2 with np.savez directly (CacheWriter refuses NaN)."""
+    """Copy a cache and overwrite frame 2 with np.savez directly (CacheWriter refuses NaN): the
+    copy is in the format 1 layout, which a reader of format 2 still opens."""
     shutil.copytree(src, dst)
+    write_old_layout(dst)
     path = dst / "frame_000002.npz"
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files}
