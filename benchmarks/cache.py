@@ -6,9 +6,9 @@ sim`` and ``foamfx foam`` when not there yet) and writes and reads each
 sampled frame again, in this process, through:
 
 * ``format 1 (before)``: the old code path, an uncompressed ``.npz``
-  (``np.savez`` into an atomic file, fsynced; read by ``foamfx.cache`` as a
+  (``np.savez`` into an atomic file, fsynced; read by ``foamfx.io.cache`` as a
   format 1 frame, every attribute a fresh array);
-* ``format 2 lossless`` and ``format 2 quantized``: ``foamfx.cache.CacheWriter``
+* ``format 2 lossless`` and ``format 2 quantized``: ``foamfx.io.cache.CacheWriter``
   (atomic, fsynced) and ``Frame.read`` into arrays kept from frame to frame,
   as the foam pass reads;
 * with ``--candidates``, the other libraries and settings considered, on the
@@ -83,7 +83,7 @@ class FileCodec:
     """A format's real write and read path over files in ``folder``."""
 
     def __init__(self, name, cache, folder, precision):
-        from foamfx import cache as cache_io
+        from foamfx.io import cache as cache_io
 
         self.name, self.cache_io = name, cache_io
         self.precision = precision  # None: format 1
@@ -101,7 +101,7 @@ class FileCodec:
 
     def write(self, frame, arrays, meta):
         if self.precision is None:  # the code of CacheWriter.write_frame before format 2
-            from foamfx.atomic import atomic_open
+            from foamfx.io.atomic import atomic_open
 
             out = {k: np.ascontiguousarray(a) for k, a in arrays.items()}
             out["__meta__"] = np.array(json.dumps({**meta, "frame": frame, "count": len(arrays["id"])}))
@@ -253,7 +253,7 @@ def _row(shot, kind, particles, codec, bpp, t):
 
 
 def run(args):
-    from foamfx import cache as cache_io
+    from foamfx.io import cache as cache_io
 
     shots = args.shots
     if not shots:

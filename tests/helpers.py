@@ -8,7 +8,7 @@ import numba
 import numpy as np
 import pytest
 
-from foamfx.scene import LoadedScene, Scene, deep_merge, load
+from foamfx.scene.model import LoadedScene, Scene, deep_merge, load
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "houdini_style_scenes"
@@ -65,10 +65,10 @@ def write_old_layout(folder):
     {frame: {name: array}} of what the frames hold."""
     import json
 
-    import foamfx.cache
+    import foamfx.io.cache
 
     folder = Path(folder)
-    cache = foamfx.cache.open(folder)
+    cache = foamfx.io.cache.open(folder)
     held = {}
     for f in cache.frames:
         frame = cache[f]

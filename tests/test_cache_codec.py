@@ -1,4 +1,4 @@
-"""Compressed cache frames (format 2, foamfx.cache_codec): lossless bit for bit, quantized within
+"""Compressed cache frames (format 2, foamfx.io.cache_codec): lossless bit for bit, quantized within
 its bounds, foam over quantized water within its tolerance, old caches still open, damage named."""
 
 import json
@@ -7,13 +7,13 @@ import zipfile
 import numpy as np
 import pytest
 
-from foamfx import cache as cache_io
-from foamfx import cache_codec
-from foamfx.cache import Attribute, CacheError, CacheWriter
-from foamfx.cli import main
-from foamfx.foam.run import run_foam
+from foamfx.io import cache as cache_io
+from foamfx.io import cache_codec
+from foamfx.io.cache import Attribute, CacheError, CacheWriter
+from foamfx.cli.main import main
+from foamfx.foam.foam_pass import run_foam
 from foamfx.foam.water import WaterFrame
-from foamfx.solver.run import simulate
+from foamfx.solver.simulate import simulate
 from helpers import SCENES, assert_one_line, write_old_layout
 
 DAM = SCENES / "dam_break.toml"
