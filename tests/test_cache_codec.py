@@ -77,7 +77,7 @@ def test_lossless_round_trip_is_bit_exact_for_every_attribute_and_dtype(tmp_path
     back = cache_io.open(tmp_path / "w")
     frame = back[5]
     assert frame.encoding["angular_momentum"]["stored"] == "bits"  # not worth a residual: its own bits
-    assert len(cache_codec.chunk_table(frame._npz.zip, "position.b2", frame.path)) > 1
+    assert len(cache_codec.chunk_table(frame._npz.zip.read("position.b2"), frame.path, "position.b2")) > 1
     for name, a in arrays.items():
         got = frame[name]
         assert got.dtype == a.dtype and got.shape == a.shape, name

@@ -230,7 +230,7 @@ class Frame:
         self.encoding = None
         stored = set(self._npz.zip.namelist())
         if any(m.endswith(cache_codec.SUFFIX) for m in stored):
-            self._tables = self._check_compressed(stored)
+            self._check_compressed(stored)
             return
         absent = [n for n in self._names if n not in members]
         if absent:
@@ -240,30 +240,14 @@ class Frame:
             cache_schema.check_frame_members(self._npz.zip, names, meta.count, self.path)
 
     def _check_compressed(self, members):
-        """Chunk tables {name: [...]} of a format 2 frame, checked against the manifest and the count."""
-        count = cache_schema.validate_frame_meta(self.meta, self.path).count
+        """A format 2 frame's ``__meta__`` and encoding records against the manifest, every stored
+        member present (each member's chunk headers are checked when it is read, before decoding)."""
+        cache_schema.validate_frame_meta(self.meta, self.path)
         self.encoding = cache_codec.validate_encoding(self.meta.get("encoding"), self._specs,
                                                       f"{self.path}: __meta__.encoding")
-        tables = {}
         for name in self._names:
-            record = self.encoding[name]
-            if record["stored"] == "derived":
-                continue
-            member = cache_codec.compressed_member(name)
-            if member not in members:
+            if self.encoding[name]["stored"] != "derived" and cache_codec.compressed_member(name) not in members:
                 raise CacheError(f"{self.path}: attribute {name!r} missing from frame file")
-            spec = self._specs[name]
-            try:
-                table = cache_codec.chunk_table(self._npz.zip, member, self.path)
-            except (zipfile.BadZipFile, OSError, EOFError) as e:
-                raise CacheError(f"{self.path}: attribute {name!r}: unreadable ({_short(e)})") from None
-            expected = count * spec.components * cache_codec.storage_dtype(record, spec.dtype).itemsize
-            inside = sum(t[2] for t in table)
-            if inside != expected:
-                raise CacheError(f"{self.path}: attribute {name!r}: {inside} bytes compressed inside, "
-                                 f"the manifest and __meta__.count say {expected}")
-            tables[name] = table
-        return tables
 
     @property
     def frame(self) -> int:
@@ -315,21 +299,28 @@ class Frame:
             np.copyto(out, a, casting="no")
             return out
         spec, record = self._specs[name], self.encoding[name]
-        if out is None:
-            out = np.empty(spec.shape(self.count), dtype=spec.dtype)
-        elif out.dtype != np.dtype(spec.dtype) or out.shape != spec.shape(self.count) or not out.flags.c_contiguous:
+        shape = spec.shape(self.count)
+        if out is not None and (out.dtype != np.dtype(spec.dtype) or out.shape != shape or not out.flags.c_contiguous):
             raise ValueError(f"{name}: out is {out.dtype} {out.shape}, the frame holds {spec.dtype} "
-                             f"{spec.shape(self.count)} (C-contiguous)")
+                             f"{shape} (C-contiguous)")
         if record["stored"] == "derived":
-            return cache_codec.finish(record, None, out, self.__getitem__)
+            return cache_codec.finish(record, None, np.empty(shape, spec.dtype) if out is None else out,
+                                      self.__getitem__)
         member = cache_codec.compressed_member(name)
         try:
             data = self._npz.zip.read(member)  # checks the zip's CRC-32: a flipped bit is caught here
         except (zipfile.BadZipFile, OSError, EOFError) as e:
             raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
         dtype = cache_codec.storage_dtype(record, spec.dtype)
+        table = cache_codec.chunk_table(data, self.path, member)
+        expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        if sum(t[2] for t in table) != expected:  # before anything is allocated for it
+            raise CacheError(f"{self.path}: attribute {name!r}: {sum(t[2] for t in table)} bytes compressed "
+                             f"inside, the manifest and __meta__.count say {expected}")
+        if out is None:
+            out = np.empty(shape, dtype=spec.dtype)
         stored = out if dtype == out.dtype else np.empty(out.shape, dtype=dtype)
-        cache_codec.decode_into(data, self._tables[name], stored, self.path, member)
+        cache_codec.decode_into(data, table, stored, self.path, member)
         return cache_codec.finish(record, stored, out, self.__getitem__)
 
     @property

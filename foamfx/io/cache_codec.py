@@ -200,28 +200,23 @@ def write_frame_zip(f, members, meta_array):
 
 # -- decoding -------------------------------------------------------------------------------------
 
-def chunk_table(zf, member, where):
-    """[(offset, compressed bytes, uncompressed bytes)] of the Blosc2 chunks in ``member``.
-
-    Reads only the chunk headers; CacheError naming ``where`` when they do not tile the member.
-    """
-    info = zf.getinfo(member)
-    table, offset = [], 0
-    with zf.open(member) as f:
-        while offset < info.file_size:
-            f.seek(offset)
-            head = f.read(HEADER_BYTES)
-            if len(head) < HEADER_BYTES:
-                raise CacheError(f"{where}: {member}: truncated Blosc2 chunk header at byte {offset}")
-            try:
-                nbytes, cbytes, _ = blosc2.get_cbuffer_sizes(head)
-            except (ValueError, RuntimeError) as e:
-                raise CacheError(f"{where}: {member}: not a Blosc2 chunk at byte {offset} ({e})") from None
-            if cbytes < HEADER_BYTES or offset + cbytes > info.file_size:
-                raise CacheError(f"{where}: {member}: chunk at byte {offset} claims {cbytes} bytes, "
-                                 f"the member has {info.file_size - offset} left")
-            table.append((offset, int(cbytes), int(nbytes)))
-            offset += cbytes
+def chunk_table(data, where, member):
+    """[(offset, compressed bytes, uncompressed bytes)] of the Blosc2 chunks in the member bytes
+    ``data``, from their headers alone; CacheError naming ``where`` when they do not tile it."""
+    view, table, offset = memoryview(data), [], 0
+    while offset < len(view):
+        head = bytes(view[offset:offset + HEADER_BYTES])
+        if len(head) < HEADER_BYTES:
+            raise CacheError(f"{where}: {member}: truncated Blosc2 chunk header at byte {offset}")
+        try:
+            nbytes, cbytes, _ = blosc2.get_cbuffer_sizes(head)
+        except (ValueError, RuntimeError) as e:
+            raise CacheError(f"{where}: {member}: not a Blosc2 chunk at byte {offset} ({e})") from None
+        if cbytes < HEADER_BYTES or offset + cbytes > len(view):
+            raise CacheError(f"{where}: {member}: chunk at byte {offset} claims {cbytes} bytes, "
+                             f"the member has {len(view) - offset} left")
+        table.append((offset, int(cbytes), int(nbytes)))
+        offset += cbytes
     return table
 
 

@@ -43,7 +43,8 @@ BYTES_PER_PARTICLE = 305
 #: What the warmed-up process holds before the solver allocates (numba, numpy,
 #: the kernels): 173 MiB in those runs.
 BASE_BYTES = 180 << 20
-#: A frame file stores the cache attributes as they are (uncompressed .npz).
+#: A frame file holds at most the cache attributes' own bytes: an upper bound, since frames are
+#: compressed (about 43 B lossless, 20 B quantized of these 72 on the dam break; docs/cache_format.md).
 DISK_BYTES_PER_PARTICLE = sum(a.components * np.dtype(a.dtype).itemsize for a in WATER_ATTRIBUTES.values())
 #: A checkpoint stores every particle array at the solver's precision, and the pressure.
 CHECKPOINT_BYTES_PER_PARTICLE = sum(np.dtype(Particles.DTYPES[name]).itemsize * math.prod(trailing)
