@@ -85,6 +85,19 @@ def test_lossless_round_trip_is_bit_exact_for_every_attribute_and_dtype(tmp_path
         out = np.full(a.shape, 1, dtype=a.dtype)  # decoding into a kept array gives the same bits
         assert frame.read(name, out) is out and np.array_equal(_bits(out), _bits(a)), name
     assert all(back[6][name].shape == attributes[name].shape(0) for name in attributes)
+    # the residual path with a known answer: L within a few ulps of I omega, some rows off by 1-2
+    L = _predicted_L(src, water.manifest["particle_inertia"])
+    L.view(np.int32)[::5] += np.int32(2)
+    L.view(np.int32)[1::5] -= np.int32(1)
+    arrays.update(angular_momentum=L, omega=np.array(src["omega"]))
+    writer.write_frame(7, arrays, {"time": 0.7})
+    frame = back[7]
+    assert frame.encoding["angular_momentum"]["stored"] == "residual"
+    assert np.array_equal(_bits(frame["angular_momentum"]), _bits(L))
+
+
+def _predicted_L(frame, inertia):
+    return (frame["omega"].astype(np.float64) * inertia).astype(np.float32)
 
 
 def test_lossless_is_at_most_48_bytes_per_water_particle(shots):
