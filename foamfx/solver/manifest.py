@@ -8,7 +8,9 @@ Shared by the FLIP solver (:mod:`foamfx.solver.simulate`) and prescribed water
 import hashlib
 import json
 
+from foamfx.core.errors import FoamfxError, SceneError
 from foamfx.io.water_manifest import clear_water, default_camera, water_manifest  # noqa: F401 (clear_water re-used)
+from foamfx.scene.model import usd_shapes
 
 #: [solver] keys that shape the run, not the water: left out of the fingerprint.
 RUN_SETTINGS = ("checkpoint_every", "checkpoint_seconds")
@@ -26,8 +28,29 @@ def fingerprint(scene):
         params.pop(section, None)    # written before these sections existed keep their fingerprint)
     for key in RUN_SETTINGS:  # nor how often the run checkpoints
         params["solver"].pop(key, None)
+    usd = usd_digests(scene)
+    if usd:  # a changed USD file re-simulates (added only then: other caches keep their fingerprint)
+        params["usd_files"] = {key: entry["sha256"] for key, entry in usd.items()}
     text = json.dumps(params, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def usd_digests(scene):
+    """{dotted key: {"path", "prim", "sha256"}} of the scene's USD solids and emitter volumes.
+
+    The digest covers the file and every layer its stage uses (foamfx/io/usd_stage.py).
+    """
+    out = {}
+    for key, shape in usd_shapes(scene.model):
+        from foamfx.io.usd_stage import file_digest  # pxr only for scenes that use USD
+
+        path = scene.resolve(shape.file)
+        try:
+            digest = file_digest(path)
+        except FoamfxError as e:
+            raise SceneError(f"{scene.label}: {key}.file: {e}") from None
+        out[key] = {"path": str(path.resolve()), "prim": shape.prim, "sha256": digest}
+    return out
 
 
 def build_manifest(scene, solver, failures=None):
@@ -43,4 +66,4 @@ def build_manifest(scene, solver, failures=None):
         particle_radius=solver.particle_radius, particle_volume=solver.particle_volume,
         particle_mass=solver.particle_mass,
         particle_inertia=solver.angular.inertia if solver.angular is not None else None,
-        cameras=cameras, seed=m.scene.seed, failures=failures)
+        cameras=cameras, seed=m.scene.seed, failures=failures, usd_files=usd_digests(scene))
