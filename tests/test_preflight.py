@@ -100,8 +100,11 @@ def test_particle_and_disk_estimates_match_a_real_run(tmp_path, capsys, volume, 
     seeded = len(water[1]["id"])
     # a box on cell faces seeds exactly; a sphere to within its staircase
     assert 0.85 * seeded <= need.particles <= 1.15 * seeded, (need.particles, seeded)
-    frame_bytes = water.path(1).stat().st_size
-    assert seeded * preflight.DISK_BYTES_PER_PARTICLE < frame_bytes < 1.05 * seeded * preflight.DISK_BYTES_PER_PARTICLE + 4096
+    # frames are compressed (docs/cache_format.md): the uncompressed size is the estimate's upper bound
+    for f in water.frames:
+        frame_bytes = water.path(f).stat().st_size
+        count = water[f].count
+        assert 0.1 * count * preflight.DISK_BYTES_PER_PARTICLE < frame_bytes <= count * preflight.DISK_BYTES_PER_PARTICLE + 4096
     checkpoints = list((tmp_path / "out" / "water" / "checkpoints").glob("state_*.npz"))
     size = checkpoints[-1].stat().st_size
     assert need.checkpoint * 0.95 < size < need.checkpoint * 1.05 + 8192, (size, need.checkpoint)
