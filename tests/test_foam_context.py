@@ -13,7 +13,7 @@ from foamfx.foam.context import context_from_water
 from foamfx.scene.foam import FoamSection
 from foamfx.foam.water import WaterFrame
 from foamfx.solver.simulate import simulate
-from helpers import SCENES
+from helpers import SCENES, write_old_layout
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +93,7 @@ def test_nan_in_the_water_cache_stops_at_the_stage_boundary(tmp_path):
     from conftest import write_synthetic_cache
 
     write_synthetic_cache(tmp_path / "water", "water", frames=(1,))
+    write_old_layout(tmp_path / "water")  # a frame of .npy members, rewritten by hand below
     path = tmp_path / "water" / "frame_000001.npz"
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files}
