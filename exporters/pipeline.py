@@ -75,6 +75,7 @@ class ExportPlan:
     settings: dict
     grid_settings: object = None
     shot_dir: Path = None  # where the caches are (default: out_dir)
+    attributes: tuple = None  # cache attributes to USD and VDB (layout.select_attributes); None: every one
 
     def caches(self):
         return layout.open_caches(self.shot_dir or self.out_dir)
@@ -84,13 +85,14 @@ class ExportPlan:
 
 
 def plan_export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False, points=False, frames=None,
-                voxel_size=None, half=True):
+                voxel_size=None, half=True, attributes=None):
     """Check the caches and options of an export and fix its frames and settings (see :func:`export`).
 
     Also removes temporaries a killed writer left behind: call it once, in the
     process that plans, before any :func:`export_frame`.
     """
     caches = layout.open_caches(shot_dir)
+    layout.check_attribute_names(attributes, caches)
     out_dir = Path(out) if out is not None else shot_root(shot_dir)
     span = frames if isinstance(frames, tuple) else parse_frames(frames)
     grid_settings = None
@@ -111,7 +113,8 @@ def plan_export(shot_dir, *, out=None, usd=True, vdb=True, ply=False, vtu=False,
     _remove_temporaries(out_dir)
     return ExportPlan(out_dir=out_dir.resolve(), frames=selected, kinds=list(caches), usd=usd, vdb=vdb,
                       point_formats=point_formats, points=points, settings=settings, grid_settings=grid_settings,
-                      shot_dir=Path(shot_dir).resolve())
+                      shot_dir=Path(shot_dir).resolve(),
+                      attributes=None if attributes is None else tuple(attributes))
 
 
 def export_frame(plan, frame, force=False, caches=None):
@@ -128,15 +131,16 @@ def export_frame(plan, frame, force=False, caches=None):
         return [(fmt, False) for fmt, _, _ in done]
     caches = plan.caches() if caches is None else caches
     sets = {kind: layout.load_set(caches[kind], frame) for kind in plan.kinds}
+    chosen = {kind: layout.select_attributes(pset, plan.attributes) for kind, pset in sets.items()}
     for fmt, path, which in todo:
         if fmt == "usd":
             from exporters.usd import write_frame_layer
 
-            write_frame_layer(path, frame, [sets[k] for k in which], plan.settings, points=plan.points)
+            write_frame_layer(path, frame, [chosen[k] for k in which], plan.settings, points=plan.points)
         elif fmt == "vdb":
             from exporters.vdb import write_vdb_frame
 
-            write_vdb_frame(path, frame, [sets[k] for k in which], plan.grid_settings)
+            write_vdb_frame(path, frame, [chosen[k] for k in which], plan.grid_settings)
         else:
             from exporters.ply import write_point_cloud
 
@@ -155,7 +159,7 @@ def finish_export(plan):
 def export(shot_dir: "str | Path", *, out: "str | Path | None" = None, usd: bool = True, vdb: bool = True,
            ply: bool = False, vtu: bool = False, points: bool = False, frames=None,
            voxel_size: "float | None" = None, half: bool = True, force: bool = False, quiet: bool = True,
-           run_tasks=None) -> "ExportReport":
+           run_tasks=None, attributes=None) -> "ExportReport":
     """Export the water and foam caches of the shot ``shot_dir`` (into ``out``, default the shot folder).
 
     Parameters
@@ -172,11 +176,14 @@ def export(shot_dir: "str | Path", *, out: "str | Path | None" = None, usd: bool
     quiet : no progress bar.
     run_tasks : ``run_tasks(stage, fn, arglists, names)`` runs the frames elsewhere and returns
         their results in order (the farm's :func:`foamfx.farm.stage.task_runner`); None: here, in order.
+    attributes : cache attribute names that go to USD and VDB besides position and id (``"all"``:
+        every one, the instancers' angularVelocities included); None: every one. ``foamfx export``
+        and ``foamfx run`` pass the scene's ``[export] attributes`` (layout.DEFAULT_ATTRIBUTES).
 
     Returns an :class:`ExportReport`. Bad input raises FoamfxError.
     """
     plan = plan_export(shot_dir, out=out, usd=usd, vdb=vdb, ply=ply, vtu=vtu, points=points, frames=frames,
-                       voxel_size=voxel_size, half=half)
+                       voxel_size=voxel_size, half=half, attributes=attributes)
     report = ExportReport(frames=plan.frames)
     try:
         if run_tasks is None:

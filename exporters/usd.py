@@ -114,6 +114,11 @@ class VtArrays:
         self.count = pset.count
         self.positions = Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(pset.arrays["position"], dtype=np.float32))
         self.ids = Vt.Int64Array.FromNumpy(np.ascontiguousarray(pset.arrays["id"], dtype=np.int64))
+        # the ids again as the int32 primvar "id", since Blender reads no int64: their low 32 bits,
+        # which are the ids themselves below 2^31 (the solver's and the foam pass's counters) and
+        # stay unique while a shot's ids span less than 2^32
+        ids = np.ascontiguousarray(pset.arrays["id"], dtype=np.int64)
+        self.int_ids = Vt.IntArray.FromNumpy((ids & 0xFFFFFFFF).astype(np.uint32).view(np.int32))
         self.velocities = None
         if "velocity" in pset.arrays:
             self.velocities = Vt.Vec3fArray.FromNumpy(
@@ -129,6 +134,7 @@ class VtArrays:
         from pxr import UsdGeom
 
         api = UsdGeom.PrimvarsAPI(prim)
+        api.CreatePrimvar("id", sdf_type("int"), UsdGeom.Tokens.vertex).Set(self.int_ids, time)
         for pv, key, value in self.primvars:
             api.CreatePrimvar(pv, sdf_type(key), UsdGeom.Tokens.vertex).Set(value, time)
 
@@ -166,16 +172,17 @@ def write_instancer(stage, path, pset, time, vt=None):
     inst.CreatePrototypesRel().SetTargets([sphere.GetPath()])
 
     n = vt.count
-    scales = _scales(pset)
+    scales = _scales(pset) if "radius" in pset.arrays else None
     inst.CreatePositionsAttr().Set(vt.positions, time)
     inst.CreateIdsAttr().Set(vt.ids, time)
-    # constant arrays are filled in C++ (one prototype, identity orientation: Gf.Quath is (real, i, j, k))
+    # filled in C++ (one prototype). No orientations (identity is the schema's fallback) and scales
+    # only where a radius attribute sizes the instances: 20 B per instance saved
     inst.CreateProtoIndicesAttr().Set(Vt.IntArray(n, 0), time)
-    inst.CreateOrientationsAttr().Set(Vt.QuathArray(n, Gf.Quath(1.0, Gf.Vec3h(0.0, 0.0, 0.0))), time)
-    inst.CreateScalesAttr().Set(scales, time)
+    if "radius" in pset.arrays:
+        inst.CreateScalesAttr().Set(scales, time)
     if vt.velocities is not None:
         inst.CreateVelocitiesAttr().Set(vt.velocities, time)
-    if "omega" in pset.arrays:  # rad/s in the cache, degrees/s on instancers (P8)
+    if "omega" in pset.arrays and "angular_velocities" in pset.extras:  # rad/s -> degrees/s (P8)
         inst.CreateAngularVelocitiesAttr().Set(
             Vt.Vec3fArray.FromNumpy(np.multiply(pset.arrays["omega"], np.float32(180.0 / np.pi),
                                                 dtype=np.float32)), time)
@@ -188,6 +195,7 @@ def write_instancer(stage, path, pset, time, vt=None):
     out = np.clip(out, -FLT_MAX, FLT_MAX)  # empty: USD's own empty range (+max, -max)
     inst.CreateExtentAttr().Set(Vt.Vec3fArray.FromNumpy(out.astype(np.float32)), time)
     inst.GetPrim().SetCustomDataByKey("foamfx:cache", pset.kind)
+    inst.GetPrim().SetCustomDataByKey("foamfx:attributes", Vt.StringArray(sorted(pset.attributes)))
     return inst
 
 
@@ -207,6 +215,7 @@ def write_points(stage, path, pset, time, vt=None):
     extent = UsdGeom.Boundable.ComputeExtentFromPlugins(pts, Usd.TimeCode(time))
     pts.CreateExtentAttr().Set(extent, time)
     pts.GetPrim().SetCustomDataByKey("foamfx:cache", pset.kind)
+    pts.GetPrim().SetCustomDataByKey("foamfx:attributes", Vt.StringArray(sorted(pset.attributes)))
     return pts
 
 
