@@ -77,7 +77,8 @@ def frame_records(folder):
     for path in sorted(Path(folder).glob("frame_*.npz")):
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["__meta__"]))
-            out.append((int(path.stem.split("_")[1]), meta, int(z["id"].shape[0])))
+            # format 2 frames hold id.b2, format 1 frames id.npy; __meta__.count is in both
+            out.append((int(path.stem.split("_")[1]), meta, int(meta["count"])))
     return out
 
 

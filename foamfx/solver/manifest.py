@@ -15,7 +15,7 @@ from foamfx.scene.model import usd_shapes
 #: [solver] keys that shape the run, not the water: left out of the fingerprint.
 RUN_SETTINGS = ("checkpoint_every", "checkpoint_seconds")
 #: Scene sections that only the output stages read: left out of the fingerprint.
-OUTPUT_SECTIONS = ("export", "render")
+OUTPUT_SECTIONS = ("export", "render", "cache")
 
 
 def fingerprint(scene):
