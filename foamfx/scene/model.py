@@ -24,6 +24,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from foamfx.core.errors import SceneError
 from foamfx.scene.foam import FoamSection
+from foamfx.scene.storage import CacheSection
 from foamfx.scene.outputs import ExportSection, RenderSection
 from foamfx.scene.cameras import Camera, CameraKey  # noqa: F401 - part of this module's schema
 from foamfx.scene.shapes import (BoxShape, CylinderShape, EmitterShape, MeshShape, Motion, Shape,  # noqa: F401
@@ -246,6 +247,7 @@ class Scene(_Model):
     foam: FoamSection = FoamSection()
     export: ExportSection = ExportSection()  # run settings of `foamfx export` (foamfx/scene/outputs.py)
     render: RenderSection = RenderSection()  # and of `foamfx render`
+    cache: CacheSection = CacheSection()  # how the caches are stored (foamfx/scene/storage.py)
     prescribed: Optional[PrescribedSection] = None  # None: the FLIP solver moves the water
 
     @field_validator("prescribed")
