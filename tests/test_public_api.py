@@ -2,6 +2,7 @@
 manifest accessors, an importable ``exporters``, and an API reference built from the docstrings."""
 
 import builtins
+import os
 import subprocess
 import sys
 
@@ -66,9 +67,11 @@ def test_the_cli_never_hides_a_command():
 
 def test_api_reference_builds_without_warnings(tmp_path):
     pytest.importorskip("pdoc")
+    # PDOC_ALLOW_EXEC: a dependency asks `platform` (which runs `file`) at import; pdoc would refuse it
+    env = dict(os.environ, PDOC_ALLOW_EXEC="1")
     out = subprocess.run([sys.executable, "-W", "error::UserWarning", "-m", "pdoc", "-o", str(tmp_path),
-                          "foamfx.cache", "foamfx.inspect.report", "exporters"],
-                         cwd=ROOT, capture_output=True, text=True)
+                          "foamfx.cache", "foamfx.inspect", "exporters"],
+                         cwd=ROOT, capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "Warn" not in out.stderr, out.stderr[-2000:]
     page = (tmp_path / "foamfx" / "cache.html").read_text()
