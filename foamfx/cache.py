@@ -25,15 +25,17 @@ depend on it, never on :mod:`foamfx.solver`.
 """
 
 import json
+import os
 import re
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from foamfx import cache_schema
-from foamfx.atomic import atomic_open, remove_stale_temporaries
+from foamfx.atomic import atomic_open, check_readable, remove_stale_temporaries
 from foamfx.errors import CacheError, NumericalError, OutputError
 
 FORMAT_VERSION = 1
@@ -106,6 +108,12 @@ FOAM_ATTRIBUTES = {
         Attribute("opacity", "float32", 1, "", "0..1: ramps in after birth and out before death"),
     ]
 }
+
+
+#: What numpy and zipfile raise on a damaged .npz (a flipped byte, a torn or foreign file): every
+#: reader of cache frames, checkpoints and import states maps these to CacheError, the one error
+#: type of a broken cache file.
+BROKEN_FILE_ERRORS = cache_schema.BROKEN_FILE_ERRORS
 
 
 def frame_filename(frame):
@@ -190,6 +198,7 @@ class Frame:
         self.path = Path(path)
         self._names = list(names)
         self._arrays = {}
+        check_readable(self.path, error=CacheError, missing="frame file is missing")
         try:
             self._npz = np.load(self.path, allow_pickle=False)
             if not isinstance(self._npz, np.lib.npyio.NpzFile):
@@ -198,7 +207,7 @@ class Frame:
             self.meta = json.loads(str(self._npz[META_KEY])) if META_KEY in members else {}
         except FileNotFoundError:
             raise CacheError(f"{self.path}: frame file is missing") from None
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
+        except BROKEN_FILE_ERRORS as e:
             raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
         absent = [n for n in self._names if n not in members]
         if absent:
@@ -237,7 +246,7 @@ class Frame:
         if name not in self._arrays:
             try:
                 self._arrays[name] = self._npz[name]
-            except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+            except BROKEN_FILE_ERRORS as e:
                 raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
         return self._arrays[name]
 
@@ -263,6 +272,8 @@ class Cache:
     def __init__(self, folder):
         self.folder = Path(folder)
         manifest_path = self.folder / MANIFEST
+        if os.path.lexists(manifest_path):
+            check_readable(manifest_path, error=CacheError)
         try:
             self.manifest = json.loads(manifest_path.read_text())
         except FileNotFoundError:
@@ -309,12 +320,16 @@ class Cache:
         return self.folder / frame_filename(frame)
 
     def has_frame(self, frame):
-        """Whether frame ``frame`` is in the cache (one file check, no folder listing)."""
-        return self.path(frame).exists()
+        """Whether frame ``frame`` is in the cache (one file check, no folder listing).
+
+        A frame file that is a broken link counts: reading it is then the one-line error,
+        never a frame silently skipped.
+        """
+        return os.path.lexists(self.path(frame))
 
     def __getitem__(self, frame):
         path = self.path(frame)
-        if not path.exists():
+        if not os.path.lexists(path):
             frames = self.frames
             span = f"{frames[0]}..{frames[-1]}" if frames else "none"
             raise CacheError(f"{path}: frame {frame} not in cache (frames: {span})")
@@ -382,7 +397,7 @@ def shot_caches(path):
     path = Path(path)
     caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if (path / kind / MANIFEST).exists()}
     if "foam" in caches and "water" not in caches:
-        water = (caches["foam"].manifest.get("water") or {}).get("path")
+        water = cache_schema.foam_water_path(caches["foam"].manifest, caches["foam"].folder / MANIFEST)
         if water and (Path(water) / MANIFEST).exists():
             caches = {"water": Cache(water), "foam": caches["foam"]}
     return caches

@@ -30,6 +30,7 @@ import numpy as np
 
 from foamfx.cache import WATER_ATTRIBUTES
 from foamfx.errors import FoamfxError, SceneError
+from foamfx.limits import available_memory  # noqa: F401 (re-exported: one estimate of what is free)
 from foamfx.solver.checkpoint import KEEP
 from foamfx.solver.state import Particles
 
@@ -113,22 +114,6 @@ def estimate(scene, frames_left=None):
     particles = min(water / cell_volume * PARTICLES_PER_CELL, capacity)
     frames = last - first + 1 if frames_left is None else frames_left
     return Estimate(cells, particles, frames)
-
-
-def available_memory():
-    """Bytes of memory available to a new allocation now (MemAvailable), and the total."""
-    page = os.sysconf("SC_PAGE_SIZE")
-    total = os.sysconf("SC_PHYS_PAGES") * page
-    available = os.sysconf("SC_AVPHYS_PAGES") * page  # free pages only: a fallback
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    available = int(line.split()[1]) * 1024
-                    break
-    except OSError:
-        pass
-    return available, total
 
 
 def free_disk(path):

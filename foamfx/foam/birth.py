@@ -21,6 +21,7 @@ from typing import Optional
 
 import numpy as np
 
+from foamfx.atomic import check_readable
 from foamfx.errors import FoamfxError
 from foamfx.foam import curvature, emission, projection, regions
 from foamfx.foam.projection import ProjectiveSpace
@@ -62,21 +63,32 @@ class BirthMaps:
         return self.labels == regions.WAVE
 
 
+#: Most pixels a mask image may have (a 8192 x 8192 PNG): resampled to at most 16384^2 nodes anyway.
+MASK_MAX_PIXELS = 8192 * 8192
+
+
 def load_mask(path, nodes, where="mask"):
     """(ny, nx) float64 in 0..1 from a PNG (grey value, white = 1), resampled to the nodes.
 
     Row 0 of the result is the *bottom* of the picture (node rows count up).
+    The file must be a regular file (foamfx.atomic.check_readable: no FIFO,
+    no link loop) of at most :data:`MASK_MAX_PIXELS`, checked from its header
+    before the pixels are decoded.
     """
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
+    check_readable(path, key=where, missing="mask file not found")
     try:
         with Image.open(path) as img:
+            if img.width * img.height > MASK_MAX_PIXELS:
+                raise FoamfxError(f"{where}: {path}: {img.width} x {img.height} pixels, more than a mask may "
+                                  f"have ({MASK_MAX_PIXELS:,})")
             img.load()
             grey = img.convert("L").resize((int(nodes[0]), int(nodes[1])), Image.BILINEAR)
-    except FileNotFoundError:
-        raise FoamfxError(f"{where}: {path}: mask file not found") from None
-    except (UnidentifiedImageError, OSError, ValueError) as e:
+    except Image.DecompressionBombError as e:  # a header claiming more pixels than PIL's own bound
+        raise FoamfxError(f"{where}: {path}: more pixels than a mask may have ({str(e).splitlines()[0]})") from None
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as e:
         raise FoamfxError(f"{where}: {path}: not a readable image ({str(e).splitlines()[0]})") from None
     return np.ascontiguousarray(np.asarray(grey, dtype=np.float64)[::-1] / 255.0)
 

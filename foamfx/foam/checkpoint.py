@@ -10,13 +10,12 @@ not import it.)
 """
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from foamfx import checkpoints
-from foamfx.atomic import atomic_open
+from foamfx import cache_schema, checkpoints
+from foamfx.atomic import atomic_open, check_readable
 from foamfx.errors import CacheError
 from foamfx.foam.state import FoamParticles
 
@@ -43,20 +42,25 @@ def write(foam_dir, frame, foam, rng, next_id, fingerprint):
 def restore(foam_dir, frame, rng, fingerprint):
     """(FoamParticles, next_id) of the checkpoint of ``frame``; sets ``rng``'s state."""
     path = path_for(foam_dir, frame)
+    check_readable(path, error=CacheError, missing="checkpoint missing")
     try:
         with np.load(path, allow_pickle=False) as data:
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise CacheError(f"{path}: not a checkpoint (a bare array); rerun with --force")
             meta = json.loads(str(data["meta"]))
             arrays = {k[len("foam_"):]: data[k] for k in data.files if k.startswith("foam_")}
-            checkpoints.check_arrays(path, arrays, FoamParticles.TRAILING)
-            foam = FoamParticles.from_arrays(arrays)
-    except FileNotFoundError:
-        raise CacheError(f"{path}: checkpoint missing") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+    except cache_schema.BROKEN_FILE_ERRORS as e:
         raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
-    if meta.get("fingerprint") != fingerprint:
+    meta = cache_schema.validate_checkpoint_meta(meta, path)
+    missing = [k for k in FoamParticles.names() if k not in arrays]
+    if missing:
+        raise CacheError(f"{path}: foam_{missing[0]}: array missing from the checkpoint; rerun with --force")
+    odd = [k for k, a in arrays.items() if a.dtype.kind not in "biuf"]
+    if odd:
+        raise CacheError(f"{path}: foam_{odd[0]}: {arrays[odd[0]].dtype} is not a number array; rerun with --force")
+    checkpoints.check_arrays(path, arrays, FoamParticles.TRAILING)
+    foam = FoamParticles.from_arrays(arrays)
+    if meta.fingerprint != fingerprint:
         raise CacheError(f"{path}: fingerprint: the checkpoint is of other settings; rerun with --force")
-    checkpoints.restore_rng(path, rng, meta.get("rng"))
-    try:
-        return foam, int(meta["next_id"])
-    except (TypeError, ValueError, KeyError) as e:
-        raise CacheError(f"{path}: next_id: corrupt checkpoint metadata ({e}); rerun with --force") from None
+    checkpoints.restore_rng(path, rng, meta.rng)
+    return foam, int(meta.next_id)

@@ -13,6 +13,23 @@ from pydantic import Field, model_validator
 
 from foamfx.schema import StrictModel as _Model  # strict types, no unknown keys, finite floats
 
+# Bounds of the numeric keys: what physics allows with room to spare, and what float32 foam
+# attributes and the loops of the pass can hold (issue 25). A value past one is refused by name
+# before the pass starts, instead of overflowing or running for ever later.
+MAX_ACCEL = 1e6  # m/s^2
+MAX_CURVATURE = 1e6  # 1/m
+MAX_FRAMES = 100_000
+MAX_WEBER = 1e9
+MAX_LENGTH = 1e3  # m
+MAX_SPEED = 1e4  # m/s
+MAX_RATE = 1e4  # 1/s (drags, pulls) or s of life per s (decays, gain)
+MAX_LIFESPAN = 3600.0  # s: an hour, far past any shot
+MAX_FRACTION = 100.0  # water-neighbour fractions (phi may exceed 1 where water is dense)
+MAX_INERTIA_FACTOR = 1.0  # m^2: k of I_f = k m, a radius of gyration of a metre
+#: Steps of the curvature flow of Eq. (9): each smooths about one node further; more than the
+#: widest projective space (16384 nodes) cannot change the map.
+MAX_CURVATURE_ITERATIONS = 16384
+
 
 # -- birth (paper §3.1) ---------------------------------------------------------------------------
 
@@ -20,25 +37,25 @@ class BirthSection(_Model):
     """Where and how much foam is born (projection maps, regions, emission; docs/foam.md)."""
 
     # regions (Eqs. 6, 10)
-    gamma: float = Field(4.0, ge=0)  # m/s^2, acceleration threshold of C = {d > gamma}
-    beta: float = 10.0  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
+    gamma: float = Field(4.0, ge=0, le=MAX_ACCEL)  # m/s^2, acceleration threshold of C = {d > gamma}
+    beta: float = Field(10.0, ge=-MAX_CURVATURE, le=MAX_CURVATURE)  # 1/m, mean-curvature threshold of C* = {d > gamma and f > beta}
     auto: bool = False  # choose gamma and beta from the shot's own d and f (a query pass)
     auto_gamma_quantile: float = Field(0.5, gt=0, lt=1)  # gamma = this quantile of d over water nodes
     auto_beta_quantile: float = Field(0.9, gt=0, lt=1)  # beta = this quantile of f over C
-    auto_gamma_min: float = Field(1.0, ge=0)  # m/s^2, auto never picks a lower gamma
-    auto_frames: int = Field(12, ge=1)  # frames the query pass samples, evenly spread
+    auto_gamma_min: float = Field(1.0, ge=0, le=MAX_ACCEL)  # m/s^2, auto never picks a lower gamma
+    auto_frames: int = Field(12, ge=1, le=MAX_FRAMES)  # frames the query pass samples, evenly spread
     # emission (Weber number, methods.md §1.2)
     rate: float = Field(1.0e5, ge=0, le=1.0e9)  # foam particles per m^2 (as seen by the camera) per s at Phi = 1
-    weber_min: float = Field(12.0, ge=0)  # Phi = 0 below (droplet break-up onset)
-    weber_max: float = Field(600.0, gt=0)  # Phi = 1 above
-    weber_length: float = Field(0.01, gt=0)  # m, the length L of We = rho |v|^2 L / sigma
-    surface_tension: float = Field(0.0728, gt=0)  # N/m, sigma (water at 20 C)
+    weber_min: float = Field(12.0, ge=0, le=MAX_WEBER)  # Phi = 0 below (droplet break-up onset)
+    weber_max: float = Field(600.0, gt=0, le=MAX_WEBER)  # Phi = 1 above
+    weber_length: float = Field(0.01, ge=1e-9, le=MAX_LENGTH)  # m, the length L of We = rho |v|^2 L / sigma
+    surface_tension: float = Field(0.0728, ge=1e-9, le=1e3)  # N/m, sigma (water at 20 C)
     mask: Optional[str] = None  # PNG scaling emission per pixel (white 1, black 0), scene-relative
     # maps (Eqs. 3-5, 9)
-    splat_radius: float = Field(1.0, gt=0)  # r of Eq. (3), in water particle radii
-    curvature_iterations: int = Field(40, ge=0)  # steps of the curvature flow, Eq. (9)
+    splat_radius: float = Field(1.0, ge=1e-3, le=1e3)  # r of Eq. (3), in water particle radii
+    curvature_iterations: int = Field(40, ge=0, le=MAX_CURVATURE_ITERATIONS)  # steps of the curvature flow, Eq. (9)
     curvature_step: float = Field(0.4, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
-    depth_jump: float = Field(5.0, gt=0)  # a depth step above this many water radii is an edge
+    depth_jump: float = Field(5.0, ge=1e-3, le=1e6)  # a depth step above this many water radii is an edge
 
     @model_validator(mode="after")
     def _weber_range(self):
@@ -58,21 +75,21 @@ class MotionSection(_Model):
     alpha: float = Field(10.0, ge=0, le=100)  # angular-momentum transfer constant of Eq. (15)
     wave_only: bool = False  # apply Eq. (15) to wave foam only (paper §6)
     tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
-    support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
+    support: float = Field(1.0, ge=0.05, le=4)  # h = support * dx, foam-water kernel radius (cells)
     # k in the paper's I_f = k m (m^2); default None: I_f = the water cache's particle_inertia
-    inertia_factor: Optional[float] = Field(None, gt=0)
+    inertia_factor: Optional[float] = Field(None, ge=1e-30, le=MAX_INERTIA_FACTOR)
     integrator: Literal["heun", "euler"] = "heun"  # heun: 2nd order (orbits keep their radius), 2 passes
-    cfl: float = Field(1.0, gt=0, le=10)  # cells a foam or water particle may cross per substep
+    cfl: float = Field(1.0, ge=0.01, le=10)  # cells a foam or water particle may cross per substep
     min_substeps: int = Field(1, ge=1, le=64)
     max_substeps: int = Field(8, ge=1, le=64)
     # types (re-evaluated every substep) by the water-neighbour fraction phi = sum w / w_full
-    spray_fraction: float = Field(0.18, ge=0)  # phi below: spray (ballistic)
-    bubble_fraction: float = Field(0.6, gt=0)  # phi above: bubble (buoyancy + drag)
-    wave_speed: float = Field(1.0, ge=0)  # m/s; foam at least this fast is wave foam
-    spray_drag: float = Field(0.0, ge=0)  # 1/s, air drag of spray
-    bubble_buoyancy: float = Field(2.0, ge=0)  # k_b: buoyant acceleration = -k_b * gravity
-    bubble_drag: float = Field(80.0, ge=0)  # 1/s, drag of bubbles towards the water velocity
-    surface_hold: float = Field(5.0, ge=0)  # 1/s, pull of surface foam to phi = surface_level
+    spray_fraction: float = Field(0.18, ge=0, le=MAX_FRACTION)  # phi below: spray (ballistic)
+    bubble_fraction: float = Field(0.6, gt=0, le=MAX_FRACTION)  # phi above: bubble (buoyancy + drag)
+    wave_speed: float = Field(1.0, ge=0, le=MAX_SPEED)  # m/s; foam at least this fast is wave foam
+    spray_drag: float = Field(0.0, ge=0, le=MAX_RATE)  # 1/s, air drag of spray
+    bubble_buoyancy: float = Field(2.0, ge=0, le=1e3)  # k_b: buoyant acceleration = -k_b * gravity
+    bubble_drag: float = Field(80.0, ge=0, le=MAX_RATE)  # 1/s, drag of bubbles towards the water velocity
+    surface_hold: float = Field(5.0, ge=0, le=MAX_RATE)  # 1/s, pull of surface foam to phi = surface_level
     surface_level: float = Field(0.4, gt=0, lt=1)  # the neighbour fraction surface foam sits at
 
     @model_validator(mode="after")
@@ -91,18 +108,18 @@ class MotionSection(_Model):
 class DissolutionSection(_Model):
     """How foam dies: lifespan from momentum, screen-density culling, opacity ramps."""
 
-    lifespan_min: float = Field(2.0, gt=0)  # s, lifespan at birth of the weakest foam
-    lifespan_max: float = Field(5.0, gt=0)  # s, at birth of the strongest; cap of the gain
-    threshold: float = Field(0.0, ge=0)  # s, a particle whose lifespan falls below dies
-    momentum_speed: float = Field(1.0, gt=0)  # m/s, speed at which the momentum gain saturates
-    momentum_gain: float = Field(1.5, ge=0)  # s of life gained per s at momentum_speed or faster
-    spray_decay: float = Field(1.0, ge=0)  # s of life lost per s, per type
-    surface_decay: float = Field(1.0, ge=0)
-    wave_decay: float = Field(1.0, ge=0)
-    bubble_decay: float = Field(1.0 / 3.0, ge=0)
-    fade_in: float = Field(0.25, ge=0)  # s, opacity ramp after birth
-    fade_out: float = Field(0.5, ge=0)  # s, opacity ramp before death (fading is irreversible)
-    screen_density: float = Field(0.0, ge=0)  # foam particles per pixel above which foam is culled; 0 = off
+    lifespan_min: float = Field(2.0, gt=0, le=MAX_LIFESPAN)  # s, lifespan at birth of the weakest foam
+    lifespan_max: float = Field(5.0, gt=0, le=MAX_LIFESPAN)  # s, at birth of the strongest; cap of the gain
+    threshold: float = Field(0.0, ge=0, le=MAX_LIFESPAN)  # s, a particle whose lifespan falls below dies
+    momentum_speed: float = Field(1.0, ge=1e-6, le=MAX_SPEED)  # m/s, speed at which the momentum gain saturates
+    momentum_gain: float = Field(1.5, ge=0, le=MAX_RATE)  # s of life gained per s at momentum_speed or faster
+    spray_decay: float = Field(1.0, ge=0, le=MAX_RATE)  # s of life lost per s, per type
+    surface_decay: float = Field(1.0, ge=0, le=MAX_RATE)
+    wave_decay: float = Field(1.0, ge=0, le=MAX_RATE)
+    bubble_decay: float = Field(1.0 / 3.0, ge=0, le=MAX_RATE)
+    fade_in: float = Field(0.25, ge=0, le=MAX_LIFESPAN)  # s, opacity ramp after birth
+    fade_out: float = Field(0.5, ge=0, le=MAX_LIFESPAN)  # s, opacity ramp before death (fading is irreversible)
+    screen_density: float = Field(0.0, ge=0, le=1e6)  # foam particles per pixel above which foam is culled; 0 = off
     screen_cell: int = Field(4, ge=1, le=64)  # pixels, side of the culling cells
 
     @model_validator(mode="after")
@@ -118,9 +135,17 @@ class FoamSection(_Model):
     camera: Optional[str] = None  # a [[cameras]] name; default: the first camera
     # N_x x N_y projective nodes
     nodes: list[Annotated[int, Field(ge=2, le=16384)]] = Field([400, 300], min_length=2, max_length=2)
-    spacing: float = Field(2.0, gt=0, le=1024)  # h, pixels between projective nodes (image = nodes * h)
-    seed: int = Field(0, ge=0)
+    spacing: float = Field(2.0, ge=0.01, le=1024)  # h, pixels between projective nodes (image = nodes * h)
+    seed: int = Field(0, ge=0, lt=2**63)
     particle_radius: Optional[float] = Field(None, gt=0, le=1e5)  # m, foam splat radius; default half the water's
     birth: BirthSection = BirthSection()
     motion: MotionSection = MotionSection()
     dissolution: DissolutionSection = DissolutionSection()
+
+    @model_validator(mode="after")
+    def _image(self):
+        for n, side in zip(self.nodes, ("width", "height")):
+            if round(n * self.spacing) < 2:
+                raise ValueError(f"spacing: nodes x spacing = {n} x {self.spacing:g} gives an image {side} of "
+                                 f"{n * self.spacing:.3g} px; the projective space needs at least 2 px a side")
+        return self

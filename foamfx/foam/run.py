@@ -23,6 +23,7 @@ its checkpoint and writes the same frames an uninterrupted pass would.
 
 import hashlib
 import json
+import os
 import shutil
 import time
 import zipfile
@@ -33,6 +34,8 @@ from tqdm import tqdm
 
 from foamfx import __version__
 from foamfx import cache as cache_io
+from foamfx import cache_schema, limits
+from foamfx.atomic import check_readable
 from foamfx.camera import select_camera
 from foamfx.errors import CacheError, FoamfxError, SceneError
 from foamfx.foam import checkpoint, diagnostics, dissolution, motion
@@ -66,12 +69,11 @@ def frame_digest(path):
     changes when a frame is re-simulated with the same particle count, and stays
     the same when the cache is copied or moved.
     """
+    check_readable(path, error=CacheError, missing="frame file is missing")
     try:
         with zipfile.ZipFile(path) as z:
             entries = sorted((i.filename, i.CRC, i.file_size) for i in z.infolist())
-    except FileNotFoundError:
-        raise CacheError(f"{path}: frame file is missing") from None
-    except (zipfile.BadZipFile, OSError) as e:
+    except cache_schema.BROKEN_FILE_ERRORS as e:
         raise CacheError(f"{path}: corrupt or truncated frame file ({e})") from None
     return hashlib.sha256(json.dumps(entries).encode()).hexdigest()[:16]
 
@@ -125,9 +127,12 @@ def _previous(foam_dir, fingerprint, digests, force):
         _clear(foam_dir)
         return None
     if old.get("fingerprint") != fingerprint:
+        if not isinstance(old.get("fingerprint"), str):
+            cache_schema.validate_foam_resume(old, manifest_path)
         raise SceneError(f"{manifest_path}: fingerprint: {foam_dir} holds a foam pass of other settings "
                          "(or of another water cache); use another --out or --force to start over")
-    for frame, digest in (old.get("water", {}).get("frames") or {}).items():
+    cache_schema.validate_foam_resume(old, manifest_path)  # what a resumed pass reuses, before it does
+    for frame, digest in old["water"]["frames"].items():
         if int(frame) in digests and digests[int(frame)] != digest and (foam_dir / cache_io.frame_filename(
                 int(frame))).exists():
             raise SceneError(f"{manifest_path}: water.frames.{frame}: the water cache changed since this "
@@ -180,6 +185,19 @@ def _summary_row(diag, born):
             "speed_ratio_max": (diag.get("speed_ratio") or {}).get("max")}
 
 
+def _preflight(settings, water, frames):
+    """Refuse a pass whose projective space and water frames cannot fit in memory (foamfx.limits)."""
+    import numba
+
+    per_particle = sum(a.components * np.dtype(a.dtype).itemsize for a in water.attributes.values()) or 1
+    largest = max((os.stat(water.path(f)).st_size for f in frames if water.path(f).is_file()), default=0)
+    nodes = settings.params.nodes
+    limits.check_memory(limits.foam_memory(nodes, largest // per_particle, numba.get_num_threads()),
+                        f"{settings.scene_path}", f"foam.nodes: a projective space of {nodes[0]} x {nodes[1]} nodes "
+                        f"over water frames of up to {largest // per_particle:,} particles",
+                        "lower foam.nodes")
+
+
 @locks_output("out", "foam")
 def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=None, auto=None, mask=None,
              camera=None, maps=False, frames=None, force=False, quiet=False, stages=None, frame_lines=True):
@@ -194,12 +212,17 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
     if out.exists() and not out.is_dir():
         raise FoamfxError(f"{out}: --out exists and is not a directory")
     foam_dir = out / "foam"
+    checkpoints_dir = foam_dir / checkpoint.FOLDER
+    if os.path.lexists(checkpoints_dir) and not checkpoints_dir.is_dir():
+        raise FoamfxError(f"{checkpoints_dir}: --out: checkpoints: a file where the foam pass keeps its checkpoints "
+                          "folder; move it away")
     if water.folder.resolve() in (foam_dir.resolve(), *foam_dir.resolve().parents):
         raise FoamfxError(f"{out}: --out: would write the foam into the water cache {water.folder}")
     chosen = select_frames(water.frames, frames)
     if not chosen:
         raise FoamfxError(f"--frames: no water frames there ({water.folder} has "
                           f"{water.frames[0] if water.frames else 'none'}..{water.frames[-1] if water.frames else ''})")
+    _preflight(settings, water, chosen)
     width, height = params.nodes[0] * params.spacing, params.nodes[1] * params.spacing
     where = settings.scene_path if settings.cameras else water.folder / cache_io.MANIFEST
     cam = select_camera({"cameras": settings.cameras or water.manifest.get("cameras") or [],
@@ -228,7 +251,8 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
     # per-frame diagnostics of the frames already written (a resumed pass keeps them)
     summary = {k: v for k, v in ((previous or {}).get("diagnostics") or {}).items()
                if cache_io.open(foam_dir).has_frame(int(k))} if previous is not None else {}
-    writer.write_manifest({**manifest, "diagnostics": summary})
+    if summary:  # a fresh pass writes its manifest with its first frame: never a manifest without frames
+        writer.write_manifest({**manifest, "diagnostics": summary})
     stages = default_stages() if stages is None else list(stages)
     rng = np.random.default_rng(params.seed)
     resume = _resume_frame(foam_dir, chosen) if previous is not None else None

@@ -7,6 +7,7 @@ written in the file, and a bad one is a one-line error naming it::
     foamfx: error: --set foam.birth.gama=2: foam.birth.gama: unknown key
 """
 
+import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,7 +65,7 @@ def load_settings(scene_path, preset=None, sets=(), gamma=None, beta=None, auto=
         sources.append((["foam"] + path, f"--set {text}"))
     cli = {("birth", "gamma"): ("--gamma", gamma), ("birth", "beta"): ("--beta", beta),
            ("birth", "auto"): ("--auto", auto), ("camera",): ("--camera", camera),
-           ("birth", "mask"): ("--mask", None if mask is None else str(Path(mask).resolve()))}
+           ("birth", "mask"): ("--mask", None if mask is None else os.path.abspath(mask))}
     for path, (option, value) in cli.items():
         if value is not None:
             overrides = deep_merge(overrides, _nest(list(path), value))
@@ -85,6 +86,6 @@ def load_settings(scene_path, preset=None, sets=(), gamma=None, beta=None, auto=
     if params.birth.mask is not None:
         from_cli = mask is not None or any(path[:3] == ["foam", "birth", "mask"] for path, _ in sources)
         mask_path = Path(params.birth.mask) if from_cli else scene.resolve(params.birth.mask)
-        mask_path = mask_path.resolve()
+        mask_path = Path(os.path.abspath(mask_path))  # links kept: a loop is the mask reader's one-line error
     cameras = [c.model_dump(mode="json") for c in model.cameras]
     return FoamSettings(params, cameras, scene.path, preset, mask_path)
