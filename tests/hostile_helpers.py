@@ -1,6 +1,6 @@
 """Hostile-input helpers shared by tests/test_hostile_inputs.py and tests/test_fuzz.py.
 
-``bounded_main`` runs ``foamfx.cli.main`` in this process (numba's compiled
+``bounded_main`` runs ``foamfx.cli.main.main`` in this process (numba's compiled
 kernels stay loaded, so an example costs milliseconds, not a process start)
 with a time limit: a SIGALRM timer raises :class:`Hang` in the Python code
 (a blocking ``open`` of a FIFO included), and a faulthandler watchdog kills
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx import cache
-from foamfx.cli import main
+from foamfx.io import cache
+from foamfx.cli.main import main
 
 #: Seconds one command may take in the hostile tests (a tiny shot runs any command in well under 10 s).
 RUN_LIMIT = 60.0
@@ -46,7 +46,7 @@ def time_limit(seconds=RUN_LIMIT):
 
 
 def bounded_main(capsys, args, seconds=RUN_LIMIT):
-    """(status, stderr lines) of ``foamfx.cli.main(args)`` run under :func:`time_limit`.
+    """(status, stderr lines) of ``foamfx.cli.main.main(args)`` run under :func:`time_limit`.
 
     argparse's usage errors (SystemExit) give their status; any other exception propagates.
     """
@@ -60,7 +60,7 @@ def bounded_main(capsys, args, seconds=RUN_LIMIT):
 
 
 def leftovers(folder):
-    """Temporary files (foamfx.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
+    """Temporary files (foamfx.io.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
     return [p for p in Path(folder).rglob("*") if p.name.startswith(".") and ".tmp" in p.name]
 
 

@@ -1,7 +1,7 @@
 """Issue 25: every hostile input of the second outside round, one test each, through the real command line.
 
 Each case builds its input from one tiny shot (the fuzz scene, simulated and
-foamed once per module), runs ``foamfx.cli.main`` under a time limit
+foamed once per module), runs ``foamfx.cli.main.main`` under a time limit
 (tests/hostile_helpers.py: a hang fails) and checks the answer: exit status 2
 with one line naming the file and the key, or exit 0 where the input is
 valid; no traceback, no temporary file and no manifest without frames left.
@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from foamfx import cache
-from foamfx.cli import main
+from foamfx.io import cache
+from foamfx.cli.main import main
 
 from hostile_helpers import (assert_clean, assert_refused, bounded_main, edit_json, lattice, png_header_claiming,
                              write_ascii_ply, write_binary_ply, write_usd_mesh, write_usd_points)

@@ -1,4 +1,4 @@
-"""Moving foam particles over one substep, by type (Ihmsen et al. 2012; methods.md §2.5).
+"""Moving foam particles over one substep, by type (Ihmsen et al. 2012; docs/methods.md §2.5).
 
 Every type integrates the same linear ODE exactly over the substep, with its
 own constant coefficients::
@@ -22,7 +22,7 @@ velocity 0).
 
 import math
 
-from foamfx._jit import njit_parallel, prange
+from foamfx.core.jit import njit_parallel, prange
 from foamfx.kernels.foam_sample import BUBBLE, SPRAY, SURFACE
 
 

@@ -1,7 +1,7 @@
 """Liquid level set from particles and cell classification (grid side of FLIP).
 
 The liquid surface is the zero crossing of ``phi``, sampled at cell centres
-(see :mod:`foamfx.grid`): for each cell centre ``x_c``
+(see :mod:`foamfx.core.grid`): for each cell centre ``x_c``
 
     phi(x_c) = min over particles p in the 3x3x3 neighbouring cells of |x_c - x_p| - radius
 
@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from foamfx._jit import njit, njit_inline, njit_parallel, prange
-from foamfx.grid import AIR, FLUID, SOLID
+from foamfx.core.jit import njit, njit_inline, njit_parallel, prange
+from foamfx.core.grid import AIR, FLUID, SOLID
 
 #: Cells farther than this (in cells) from every particle get ``phi = PHI_FAR * dx``.
 PHI_FAR = 3.0
@@ -164,23 +164,3 @@ def classify_cells(phi, solid_phi, cell_type_out):
                     cell_type_out[i, j, k] = FLUID
                 else:
                     cell_type_out[i, j, k] = AIR
-
-
-@njit_parallel
-def mark_occupied_cells(cell_start, cell_type):
-    """Turn AIR cells that contain at least one particle into FLUID (optional pass).
-
-    cell_start : (nx*ny*nz + 1,) int64, particle ranges per flat cell.
-    cell_type : (nx, ny, nz) int8, updated in place (SOLID is kept).
-
-    Not needed with the recommended radius (every occupied cell already has
-    phi < 0, see docs/pressure.md); useful with a small radius so that no
-    particle ends up in an AIR cell.
-    """
-    nx, ny, nz = cell_type.shape
-    for i in prange(nx):
-        for j in range(ny):
-            for k in range(nz):
-                c = (i * ny + j) * nz + k
-                if cell_type[i, j, k] == AIR and cell_start[c + 1] > cell_start[c]:
-                    cell_type[i, j, k] = FLUID
