@@ -254,7 +254,7 @@ def check_readable(path, key=None, error=None, missing=None):
     checkpoints and import sources calls this first. ``missing``: the reason
     to give for a plain missing file (e.g. "frame file is missing").
     """
-    from foamfx.errors import FoamfxError
+    from foamfx.core.errors import FoamfxError
 
     problem = file_problem(path)
     if problem is None:
