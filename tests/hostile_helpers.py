@@ -126,6 +126,23 @@ def write_binary_ply(path, points, claimed=None):
     return path
 
 
+def write_usda_strings(path, attr, n=216):
+    """A USD text layer whose points prim authors ``attr`` (points, velocities or ids) as strings at frames 1, 2."""
+    x = lattice()[:n]
+    pts = "[" + ", ".join(f"({a!r}, {b!r}, {c!r})" for a, b, c in x) + "]"
+    strings = "[" + ", ".join('"s"' for _ in range(len(x))) + "]"
+    typed = {"points": "point3f[]", "velocities": "vector3f[]", "ids": "int64[]"}
+    lines = ["#usda 1.0", "(", "    startTimeCode = 1", "    endTimeCode = 2", ")", 'def Points "water"', "{"]
+    for name in ("points", "velocities", "ids"):
+        kind, value = ("string[]", strings) if name == attr else (typed[name], pts if name != "ids" else None)
+        if value is None:
+            continue
+        lines.append(f"    {kind} {name}.timeSamples = {{ 1: {value}, 2: {value} }}")
+    lines.append("}")
+    Path(path).write_text("\n".join(lines) + "\n")
+    return path
+
+
 def write_usd_points(path, frames, meters_per_unit=None, scale=None, as_string=None, ids=None):
     """A USD stage with one UsdGeomPoints whose points are time-sampled at ``frames`` {frame: (n, 3)}.
 

@@ -19,6 +19,7 @@ the solver live in foamfx.kernels.
 import contextlib
 import hashlib
 import json
+import os
 import time
 from pathlib import Path
 
@@ -26,7 +27,9 @@ import numpy as np
 from tqdm import tqdm
 
 from foamfx.io import cache as cache_io
-from foamfx.io.atomic import BackgroundSync
+from foamfx.core import limits
+from foamfx.io import cache_schema
+from foamfx.io.atomic import BackgroundSync, check_readable
 from foamfx.core.errors import CacheError, FoamfxError, SceneError
 from foamfx.io.water_manifest import clear_water, water_manifest
 from foamfx.core.frames import select_frames
@@ -62,11 +65,19 @@ def _load_state(water_dir, fp, frames):
     if old.get("fingerprint") != fp:
         raise SceneError(f"{manifest_path}: fingerprint: {water_dir} holds an import of another source or "
                          "with other options (or a simulation); use --force to start over")
-    try:
-        with np.load(water_dir / STATE, allow_pickle=False) as z:
-            state = {k: z[k] for k in z.files}
-    except (FileNotFoundError, OSError, ValueError):
+    cache_schema.validate_import_resume(old, manifest_path)  # what the resumed frames are derived with
+    path = water_dir / STATE
+    if not os.path.lexists(path):
         return None, old
+    check_readable(path, error=CacheError)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise CacheError(f"{path}: not an import state (a bare array); rerun with --force")
+            state = {k: z[k] for k in z.files}
+    except cache_schema.BROKEN_FILE_ERRORS as e:
+        raise CacheError(f"{path}: corrupt import state ({e}); rerun with --force") from None
+    cache_schema.check_import_state(state, path)
     k = int(state["frame"])
     done = set(cache_io.open(water_dir).frames)
     if k not in frames or not done.issuperset(f for f in frames if f <= k):
@@ -126,9 +137,21 @@ class _Run:
         frames, first = self.frames, self.frames[0]
         if state is None:
             sf = self.source.read(first)
-            self.spacing = derive.estimate_spacing(sf.position) if sf.position.shape[0] >= 8 else None
-            if self.spacing is None:
-                raise FoamfxError(f"{sf.where}: fewer than 8 points: cannot estimate the particle spacing")
+            distinct = np.unique(sf.position, axis=0).shape[0] if sf.position.shape[0] >= 8 else 0
+            if distinct < 8:
+                raise FoamfxError(f"{sf.where}: spacing: {distinct} distinct points (fewer than 8): cannot estimate "
+                                  "the particle spacing")
+            extent = sf.position.max(axis=0) - sf.position.min(axis=0)
+            if not (extent > derive.MIN_SPACING).all():
+                raise FoamfxError(f"{sf.where}: spacing: the points span {extent.min():.3g} m along one axis: "
+                                  "flat or coincident points have no particle spacing")
+            limits.check_memory(limits.import_memory(sf.position.shape[0]), sf.where,
+                                f"importing frames of {sf.position.shape[0]:,} points", "import fewer points")
+            self.spacing = derive.estimate_spacing(sf.position)
+            if not derive.MIN_SPACING <= self.spacing["spacing"] < np.inf or not self.spacing["nearest_median"] > 0:
+                raise FoamfxError(f"{sf.where}: spacing: {self.spacing['spacing']:.3g} m from a nearest-neighbour "
+                                  f"distance of {self.spacing['nearest_median']:.3g} m: the points coincide "
+                                  "(or lost their precision)")
             self.props = self.setup.particle_properties(self.spacing["spacing"])
             self.bounds = [sf.position.min(axis=0), sf.position.max(axis=0)]
             read, track, self.next_id, todo = None, None, 0, frames
@@ -144,7 +167,8 @@ class _Run:
             self.next_id = int(state["next_id"])
             todo = [f for f in frames if f > k]
             self.pending = None
-        self.writer.write_manifest(self.manifest())
+        if state is not None:  # a fresh import writes its manifest behind its first frame (never one alone)
+            self.writer.write_manifest(self.manifest())
         bar = tqdm(total=len(frames), initial=len(frames) - len(todo), unit="frame", disable=self.quiet,
                    desc="import", dynamic_ncols=True)
         written = 0
@@ -154,6 +178,8 @@ class _Run:
                 t0 = time.perf_counter()
                 track = self._emit(frame, cur, track)
                 written += 1
+                if written == 1 and state is None:
+                    self.writer.write_manifest(self.manifest(), sync=sync)
                 if frame == frames[-1] or (frame != first and (frame - first) % self.every == 0):
                     _save_state(self.writer.folder, frame, track, self.next_id, self.bounds, sync)
                     self.writer.write_manifest(self.manifest(), sync=sync)

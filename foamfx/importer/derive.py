@@ -30,6 +30,9 @@ from foamfx.kernels.vorticity import half_curl_lsq
 
 #: Matching rounds: a particle whose best candidate another one took tries again.
 MATCH_ROUNDS = 4
+#: Smallest particle spacing (m) an import accepts: a micrometre; below it the points coincide
+#: or float32 positions far from the origin lost the digits that told them apart.
+MIN_SPACING = 1e-6
 #: Queries used for the spacing estimate (a random subsample of a large frame).
 SPACING_SAMPLES = 100_000
 #: Regularisation of the least-squares gradient's moment matrix (fraction of its trace): B lies in
@@ -70,7 +73,10 @@ def estimate_spacing(x, rng_seed=0):
     grid = hashgrid.build(x, guess)
     nn = np.empty(take.shape[0])
     nearest_distance(x[take], take.astype(np.int64), 8, *grid.kernel_args(), nn)
-    nn_median = float(np.median(nn[np.isfinite(nn)]))
+    nn_median = float(np.median(nn[np.isfinite(nn)])) if np.isfinite(nn).any() else 0.0
+    if not nn_median > 0:  # coincident points: no spacing (the importer refuses it by name)
+        return {"spacing": 0.0, "nearest_median": nn_median, "nearest_p05": 0.0, "nearest_p95": 0.0,
+                "count_radius": 0.0, "count_p90": 0.0, "samples": int(take.shape[0])}
     radius = 2.5 * nn_median
     grid = hashgrid.build(x, radius)
     counts = np.empty(take.shape[0], dtype=np.int64)

@@ -11,6 +11,7 @@ a PLY vector may be split into ``attr_x, attr_y, attr_z``).
 """
 
 import glob
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from foamfx.io.atomic import atomic_open
+from foamfx.io.atomic import atomic_open, check_readable
 from foamfx.core.errors import FoamfxError
 
 #: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
@@ -27,6 +28,12 @@ USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
 MESH_SUFFIXES = (".ply", ".vtu")
 SOURCE_ATTRIBUTES = ("position", "velocity", "id")
 _HASHES = re.compile(r"#+")
+#: Bounds of a source (issue 25): frames a sequence may span, frames per second, the units'
+#: scale, and ids (the importer gives new particles ids above the largest it has seen).
+MAX_FRAMES = 100_000
+MAX_FPS = 1000.0
+METERS_PER_UNIT = (1e-6, 1e6)
+MAX_ID = 2**62
 
 
 @dataclass
@@ -51,10 +58,14 @@ def parse_map(items):
 
 
 def check_frame(sf):
-    """Refuse mismatched lengths and NaN/Inf with one line naming the file and attribute."""
+    """Refuse mismatched lengths, wrong shapes, NaN/Inf and ids out of bounds, in one line naming the file."""
     n = sf.position.shape[0]
     if sf.position.ndim != 2 or sf.position.shape[1] != 3:
         raise FoamfxError(f"{sf.where}: position: shape {sf.position.shape}, expected (n, 3)")
+    if sf.velocity is not None and (sf.velocity.ndim != 2 or sf.velocity.shape[1:] != (3,)):
+        raise FoamfxError(f"{sf.where}: velocity: shape {sf.velocity.shape}, expected (n, 3) vectors")
+    if sf.ids is not None and sf.ids.size and (int(sf.ids.min()) < 0 or int(sf.ids.max()) >= MAX_ID):
+        raise FoamfxError(f"{sf.where}: ids: values {int(sf.ids.min())}..{int(sf.ids.max())} outside 0..2^62")
     for name, a in (("velocity", sf.velocity), ("id", sf.ids)):
         if a is not None and a.shape[0] != n:
             raise FoamfxError(f"{sf.where}: {name}: {a.shape[0]} values for {n} points")
@@ -91,6 +102,9 @@ def sequence_files(src):
     if not frames:
         raise FoamfxError(f"{src}: no files of the sequence found")
     found = sorted(frames)
+    check_frame_span(found, src)
+    for q in frames.values():
+        check_readable(q)
     missing = sorted(set(range(found[0], found[-1] + 1)) - set(found))
     if missing:
         raise FoamfxError(f"{src}: frame {missing[0]} missing from the sequence "
@@ -98,14 +112,29 @@ def sequence_files(src):
     return dict(sorted(frames.items()))
 
 
+def check_frame_span(frames, where):
+    """Refuse frame numbers spanning more than :data:`MAX_FRAMES` (before a range of them is built)."""
+    if frames and frames[-1] - frames[0] + 1 > MAX_FRAMES:
+        raise FoamfxError(f"{where}: frames: {frames[0]}..{frames[-1]} spans {frames[-1] - frames[0] + 1:,} frames, "
+                          f"more than a sequence may ({MAX_FRAMES:,})")
+
+
+def check_fps(fps):
+    """``--fps`` within (0, MAX_FPS]."""
+    if fps is not None and not (isinstance(fps, (int, float)) and 0.0 < fps <= MAX_FPS):
+        raise FoamfxError(f"--fps: {fps!r} is not a frame rate in (0, {MAX_FPS:g}]")
+
+
 def open_source(src, mapping=None, prim=None, fps=None):
     """The reader for ``src``: a :class:`UsdSource` or a :class:`MeshSequence`."""
     mapping = mapping or {}
+    check_fps(fps)
     files = sequence_files(src)
     if files is None:
         path = Path(src)
-        if not path.exists():
+        if not os.path.lexists(path):
             raise FoamfxError(f"{src}: no such file or directory")
+        check_readable(path)
         if path.suffix.lower() in USD_SUFFIXES:
             return UsdSource({None: path}, mapping, prim, fps)
         raise FoamfxError(f"{src}: not a USD file or a PLY/VTU sequence (give a pattern like frame_####.ply)")
@@ -114,6 +143,8 @@ def open_source(src, mapping=None, prim=None, fps=None):
         return UsdSource(files, mapping, prim, fps)
     if any(q.suffix.lower() not in MESH_SUFFIXES for q in files.values()):
         raise FoamfxError(f"{src}: mixes USD and PLY/VTU files")
+    if prim is not None:
+        raise FoamfxError(f"--prim: {prim}: {src} is a PLY/VTU sequence, which has no prims (--prim is for USD)")
     return MeshSequence(files, mapping, fps)
 
 
@@ -176,7 +207,12 @@ def _usd_array(prim, name, time, dtype):
     value = attr.Get(time)
     if value is None:
         return None
-    return np.asarray(value, dtype=dtype)
+    raw = np.asarray(value)
+    if raw.dtype.kind not in ("biuf" if dtype is np.float64 else "biu"):  # strings, tokens, paths
+        raise FoamfxError(f"{prim.GetStage().GetRootLayer().identifier}: {prim.GetPath()}: {name}: holds "
+                          f"{type(value).__name__} values, expected "
+                          f"{'numbers' if dtype is np.float64 else 'integers'}")
+    return raw.astype(dtype)
 
 
 class UsdSource:
@@ -193,9 +229,14 @@ class UsdSource:
         stage = _open_stage(first_path)
         self.prim_path = str(find_points_prim(stage, first_path, prim).GetPath())
         self.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(stage))
+        lo, hi = METERS_PER_UNIT
+        if not lo <= self.meters_per_unit <= hi:
+            raise FoamfxError(f"{first_path}: metersPerUnit: {self.meters_per_unit!r} is outside {lo:g}..{hi:g}")
         self.up_axis = str(UsdGeom.GetStageUpAxis(stage))
         tcps = stage.GetTimeCodesPerSecond()
         self.fps = float(fps) if fps is not None else float(tcps or stage.GetFramesPerSecond() or 24.0)
+        if not 0.0 < self.fps <= MAX_FPS:
+            raise FoamfxError(f"{first_path}: timeCodesPerSecond: {self.fps!r} is not a frame rate in (0, {MAX_FPS:g}]")
         self.path = first_path
         if None in files:  # one stage: the frames are the points' time samples
             p = stage.GetPrimAtPath(self.prim_path)
@@ -207,6 +248,7 @@ class UsdSource:
                 self.frames = [int(round(t)) for t in times]
                 if any(abs(t - round(t)) > 1e-6 for t in times):
                     raise FoamfxError(f"{first_path}: {self.prim_path}: time samples are not whole frames")
+                check_frame_span(self.frames, f"{first_path}: {self.prim_path}")
                 missing = sorted(set(range(self.frames[0], self.frames[-1] + 1)) - set(self.frames))
                 if missing:
                     raise FoamfxError(f"{first_path}: {self.prim_path}: frame {missing[0]} has no sample")
@@ -284,8 +326,16 @@ def collider_mesh_from_usd(stage_path, prim_path, out_obj):
     mesh = UsdGeom.Mesh(prim)
     t = Usd.TimeCode.EarliestTime()
     pts = np.asarray(mesh.GetPointsAttr().Get(t), dtype=np.float64)
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(t), dtype=np.int64)
-    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t), dtype=np.int64)
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get(t) or [], dtype=np.int64)
+    index = np.asarray(mesh.GetFaceVertexIndicesAttr().Get(t) or [], dtype=np.int64)
+    where = f"{stage_path}: --collider {prim_path}"
+    if pts.ndim != 2 or pts.shape[1:] != (3,) or not len(pts) or not np.isfinite(pts).all():
+        raise FoamfxError(f"{where}: points: not a finite array of 3-vectors")
+    if (counts < 3).any() or counts.sum() != len(index):
+        raise FoamfxError(f"{where}: faceVertexCounts: faces of fewer than 3 vertices or counts that do not add up "
+                          f"to the {len(index)} faceVertexIndices")
+    if len(index) and (index.min() < 0 or index.max() >= len(pts)):
+        raise FoamfxError(f"{where}: faceVertexIndices: index {int(index.max())} outside the {len(pts)} points")
     xf = np.array(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(t), dtype=np.float64)
     pts = pts @ xf[:3, :3] + xf[3, :3]
     pts = to_foamfx_axes(pts, UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage) == "Z")
@@ -316,6 +366,18 @@ def _column(data, name, where, required=False):
     return None
 
 
+def ply_vertex_count(path):
+    """The vertex count a PLY header promises (``element vertex N``), or None; reads the header only."""
+    with open(path, "rb") as f:
+        head = f.read(65536)
+    end = head.find(b"end_header")
+    for line in head[:end if end >= 0 else len(head)].splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] == b"element" and parts[1] == b"vertex" and parts[2].isdigit():
+            return int(parts[2])
+    return None
+
+
 class MeshSequence:
     """One PLY or VTU point file per frame, read through meshio."""
 
@@ -326,6 +388,7 @@ class MeshSequence:
         self.mapping = mapping
         self.frames = list(files)
         self.fps = float(fps) if fps is not None else 24.0
+        check_fps(self.fps)
         self.fps_given = fps is not None
         self.meters_per_unit = 1.0
         self.up_axis = "Y"
@@ -336,6 +399,8 @@ class MeshSequence:
 
         path = self.files[frame]
         where = str(path)
+        check_readable(path)
+        promised = ply_vertex_count(path) if path.suffix.lower() == ".ply" else None
         # the format's own reader: meshio.read prints and calls sys.exit(1) on a file it cannot read
         reader = meshio.ply.read if path.suffix.lower() == ".ply" else meshio.vtu.read
         try:
@@ -350,6 +415,9 @@ class MeshSequence:
             x = np.asarray(mesh.points)
         if x.ndim != 2 or x.shape[1] != 3:
             raise FoamfxError(f"{where}: points: shape {x.shape}, expected (n, 3)")
+        if promised is not None and x.shape[0] != promised:
+            raise FoamfxError(f"{where}: element vertex: the header promises {promised} vertices, the file holds "
+                              f"{x.shape[0]} (truncated?)")
         v = _column(data, self.mapping.get("velocity", "velocity"), where, "velocity" in self.mapping)
         if v is None and "velocity" not in self.mapping:
             v = _column(data, "v", where)

@@ -87,6 +87,13 @@ class ImportScene:
             raise FoamfxError(f"--collider {spec}: no such mesh file")
         if not mesh_file:
             raise FoamfxError(f"--collider {spec}: not an OBJ, STL or PLY mesh")
+        from foamfx.core.errors import SceneError
+        from foamfx.world.meshes import read_triangles
+
+        try:  # read now: a mesh the foam pass could not use is refused by the import that records it
+            read_triangles(path)
+        except SceneError as e:
+            raise FoamfxError(f"--collider {spec}: {str(e).replace(f'{path}: ', '', 1)}") from None
         # a mesh file is in the source's units and axes
         rotate = [-90.0, 0.0, 0.0] if source.up_axis.upper() == "Z" else [0.0, 0.0, 0.0]
         return {"name": path.stem, "solid": {"shape": "mesh", "file": str(path.resolve()), "rotate": rotate,

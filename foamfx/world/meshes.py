@@ -34,9 +34,11 @@ def read_triangles(path):
     """
     import meshio
 
+    from foamfx.core.models import MAX_COORD
+    from foamfx.io.atomic import check_readable
+
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"{path}: mesh file not found")
+    check_readable(path, error=SceneError, missing="mesh file not found")
     try:
         mesh = meshio.read(str(path))
     except Exception as exc:  # meshio raises many types for corrupt files
@@ -61,6 +63,9 @@ def read_triangles(path):
     tris = np.concatenate(faces).astype(np.int64)
     if tris.min() < 0 or tris.max() >= points.shape[0] or not np.isfinite(points).all():
         raise SceneError(f"{path}: mesh has invalid vertex indices or coordinates")
+    reach = float(np.abs(points).max())
+    if reach > MAX_COORD:
+        raise SceneError(f"{path}: vertices: coordinates reach {reach:.3g} (limit +-{MAX_COORD:g} m)")
     points, tris = weld_vertices(points, tris)
     a, b, c = (points[tris[:, i]] for i in range(3))
     area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
