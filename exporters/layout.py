@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from foamfx.core.models import MAX_COORD
+
 from foamfx.io import cache as fcache
 from foamfx.core.errors import CacheError, FoamfxError
 
@@ -160,6 +162,9 @@ def load_set(cache, frame):
         arrays[name] = a
     if "position" not in arrays or "id" not in arrays:
         raise CacheError(f"{cache.folder / fcache.MANIFEST}: attributes: a cache needs 'position' and 'id'")
+    reach = float(np.abs(arrays["position"]).max(initial=0.0))
+    if reach > MAX_COORD:  # the bound of scene coordinates: voxel indices and float32 grids hold it
+        raise CacheError(f"{fr.path}: position: coordinates reach {reach:.3g} m (limit +-{MAX_COORD:g} m)")
     return ParticleSet(cache.kind, frame, dict(cache.attributes), arrays, cache.manifest, fr.path)
 
 

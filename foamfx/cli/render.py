@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from foamfx.cli import common as cli_common
+from foamfx.core.errors import FoamfxError
 from foamfx.io.cache import open_shot, shot_root
 from foamfx.farm.client import add_farm_options
 from foamfx.io.lock import locks_output
@@ -73,6 +74,9 @@ def with_scene_defaults(args, section):
     their feature on or off against the section's value, never back.
     """
     given = vars(args)
+    for name in ("size", "background", "color_by", "camera", "range", "labels"):
+        if isinstance(given.get(name), str) and not given[name].strip():
+            raise FoamfxError(f"--{name.replace('_', '-')}: an empty value")
     values = dict(given)
     values["size"] = given["size"] or f"{section.size[0]}x{section.size[1]}"
     values["background"] = given["background"] or ",".join(repr(float(c)) for c in section.background)

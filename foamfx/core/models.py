@@ -76,6 +76,13 @@ def read_toml(path):
     before a byte is read, so a FIFO, a device or a symlink loop given as the
     scene is an error instead of a hang or a traceback.
     """
+    from foamfx.io.atomic import file_problem
+
+    problem = file_problem(path)  # the one path check of every reader: no FIFO, directory or link loop
+    if problem == "a directory, not a file":
+        raise SceneError(f"{path}: is a directory, not a scene file")
+    if problem is not None and problem != "no such file":
+        raise SceneError(f"{path}: {problem}: cannot be a scene file")
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:

@@ -15,6 +15,7 @@ The diagnostics are read from each foam manifest's ``diagnostics`` table.
 """
 
 import csv
+import hashlib
 import io
 import itertools
 import json
@@ -95,6 +96,8 @@ def resolve_key(key, where):
     parts = key.split(".")
     if parts[0] != "foam" or len(parts) < 2:
         raise SceneError(f"{where}: {key}: only foam.* keys can be wedged")
+    if not all(parts):
+        raise SceneError(f"{where}: {key}: an empty part in the key (write foam.SECTION.NAME)")
     model = FoamSection
     for part in parts[1:]:
         info = model.model_fields.get(part)
@@ -150,6 +153,18 @@ def _labels(keys):
     return short
 
 
+#: Longest value (characters) a wedge folder name spells out; a longer one is named by its hash.
+MAX_VALUE_CHARS = 24
+#: Longest wedge folder name (file systems allow 255 bytes).
+MAX_FOLDER = 120
+
+
+def _folder_value(value):
+    """``value`` as written, or ``h`` + 12 hex digits of its hash when longer than MAX_VALUE_CHARS."""
+    value = str(value)
+    return value if len(value) <= MAX_VALUE_CHARS else "h" + hashlib.sha256(value.encode()).hexdigest()[:12]
+
+
 def plan_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=()):
     """The wedges of every combination of ``sets`` (product, first key slowest), each checked.
 
@@ -160,13 +175,22 @@ def plan_wedges(scene, water, out, sets, *, preset=None, frames=None, base_sets=
 
     axes = parse_wedge_sets(sets)
     short = _labels([k for k, _ in axes])
+    if Path(out).exists() and not Path(out).is_dir():
+        raise SceneError(f"--out: {out} exists and is not a folder")
+    load_settings(Path(scene), preset, list(base_sets))  # every --fixed value on its own, also one wedged too
+    for text in base_sets:
+        key = str(text).partition("=")[0].strip()
+        if any(resolve_key(key, f"--fixed {text}") == k for k, _ in axes):
+            raise SceneError(f"--fixed {text}: {key} is wedged by --set as well")
     out = Path(out).resolve()
     wedges = []
     for i, combo in enumerate(itertools.product(*[values for _, values in axes])):
         settings = {key: value for (key, _), value in zip(axes, combo)}
         label = " ".join(f"{short[k]}={v}" for k, v in settings.items())
-        folder = f"{i:02d}_" + "_".join(f"{short[k]}={v}" for k, v in settings.items())
+        folder = f"{i:02d}_" + "_".join(f"{short[k]}={_folder_value(v)}" for k, v in settings.items())
         folder = "".join(c if c.isalnum() or c in "._=-+" else "-" for c in folder)
+        if len(folder) > MAX_FOLDER:  # many keys: the index and one hash of them all
+            folder = f"{i:02d}_" + hashlib.sha256(folder.encode()).hexdigest()[:16]
         wedge = Wedge(i, settings, label, Path(scene).resolve(), Path(water).resolve(), out / folder, preset,
                       frames, list(base_sets))
         load_settings(wedge.scene, preset, wedge.sets())

@@ -71,16 +71,35 @@ class RenderPlan:
         return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+#: Image sides (px) and aspect ratio a render may have; each frame's memory is checked against
+#: what is available before it is allocated (foamfx.core.limits).
+MIN_SIDE = 16
+MAX_SIDE = 16384
+MAX_ASPECT = 16.0
+#: Most pixels of one frame (8192 x 8192): a preview past it takes minutes a frame and gigabytes.
+MAX_PIXELS = 8192 * 8192
+MAX_SHEET = 10_000
+
+
 def parse_size(text):
     """``"WxH"`` (or a (w, h) pair) -> (width, height) in pixels."""
     import re
 
     if isinstance(text, (tuple, list)) and len(text) == 2:
         text = f"{text[0]}x{text[1]}"
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text or "")
-    if not m or not (1 <= int(m.group(1)) <= 16384 and 1 <= int(m.group(2)) <= 16384):
-        raise FoamfxError(f"--size: {text!r} is not WxH in pixels (e.g. 1920x1080)")
-    return int(m.group(1)), int(m.group(2))
+    m = re.fullmatch(r"\s*(\d{1,6})\s*[xX]\s*(\d{1,6})\s*", text or "")
+    if not m:
+        raise FoamfxError(f"--size: {str(text)[:40]!r} is not WxH in pixels (e.g. 1920x1080)")
+    w, h = int(m.group(1)), int(m.group(2))
+    if not (MIN_SIDE <= w <= MAX_SIDE and MIN_SIDE <= h <= MAX_SIDE):
+        raise FoamfxError(f"--size: {w}x{h}: each side must be {MIN_SIDE}..{MAX_SIDE} pixels")
+    if w * h > MAX_PIXELS:
+        raise FoamfxError(f"--size: {w}x{h}: {w * h:,} pixels, more than a preview frame may have "
+                          f"({MAX_PIXELS:,}, e.g. 8192x8192)")
+    if max(w / h, h / w) > MAX_ASPECT:
+        raise FoamfxError(f"--size: {w}x{h}: an aspect ratio beyond {MAX_ASPECT:g}:1 (the contact sheet's "
+                          "thumbnails would be thousands of pixels long)")
+    return w, h
 
 
 def frames_to_render(text, available, where):
@@ -110,13 +129,21 @@ def plan_render(dir, out, *, frames=None, size="1280x720", camera=None, color_by
     """
     from foamfx.render import colormap, render
 
+    from foamfx.core import limits
+    from foamfx.scene.outputs import RenderSection
+
     width, height = parse_size(size)
     if not 0.0 < alpha <= 1.0:
         raise FoamfxError(f"--alpha: {alpha} is not in (0, 1]")
-    if radius is not None and not radius > 0:
-        raise FoamfxError(f"--radius: {radius} is not a positive length in metres")
-    if sheet_max < 1:
-        raise FoamfxError(f"--sheet-max: {sheet_max} must be at least 1")
+    max_radius = RenderSection.model_fields["radius"].metadata[-1].le
+    if radius is not None and not 0 < radius <= max_radius:
+        raise FoamfxError(f"--radius: {radius} is not a length in metres in (0, {max_radius:g}]")
+    if not 1 <= sheet_max <= MAX_SHEET:
+        raise FoamfxError(f"--sheet-max: {sheet_max} must be 1..{MAX_SHEET}")
+    if color_by is not None and not str(color_by).strip():
+        raise FoamfxError("--color-by: an empty attribute name")
+    limits.check_memory(limits.render_memory(width, height, 2 if compare is not None else 1), "--size",
+                        f"a {width}x{height} image", "render a smaller --size")
     overlay = compare is not None and compare_mode == "overlay"
     if overlay and color_by:
         raise FoamfxError("--color-by: cannot be combined with the overlay comparison; "
@@ -141,8 +168,15 @@ def plan_render(dir, out, *, frames=None, size="1280x720", camera=None, color_by
         if len(names) != 2:
             raise FoamfxError(f"--labels: {labels!r} is not two comma-separated labels")
     fps = fps if fps is not None else float(shots[0][0].manifest.get("fps", 24.0))
-    if not fps > 0:
-        raise FoamfxError(f"--fps: {fps} is not a positive frame rate")
+    max_fps = RenderSection.model_fields["fps"].metadata[-1].le
+    if not 0 < fps <= max_fps:
+        raise FoamfxError(f"--fps: {fps} is not a frame rate in (0, {max_fps:g}]")
+    target = Path(out).resolve()
+    for cache in (c for shot in shots for c in shot):
+        folder = cache.folder.resolve()
+        if target == folder or folder in target.parents:
+            raise FoamfxError(f"--out: {out} is inside the {cache.kind} cache {cache.folder}: the images would "
+                              "be mixed into it")
     plain = {k: v for k, v in asdict(options).items() if k not in ("timings", "workspace")}
     plan = RenderPlan(dirs=[d.resolve() for d in dirs], out=Path(out).resolve(), frames=chosen, camera=cam,
                       options=plain, overlay=overlay, labels=names, key=key, srgb=srgb, fps=float(fps),

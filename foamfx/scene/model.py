@@ -58,6 +58,13 @@ class DomainSection(_Model):
     resolution: int = Field(64, gt=0, le=2048)  # cells along the longest side (memory: foamfx/solver/preflight.py)
     dim: Literal[2, 3] = 3
 
+    @field_validator("dim", mode="before")
+    @classmethod
+    def _whole_dim(cls, value):  # strict like resolution: 3.0 is no dimension count
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ValueError(f"must be the integer 2 or 3, got {value!r}")
+        return value
+
     @model_validator(mode="after")
     def _inside(self):
         for axis, (o, s) in enumerate(zip(self.origin, self.size)):

@@ -4,6 +4,7 @@ Part of the scene schema (foamfx/scene/model.py re-exports every name); strict
 pydantic models with finite, bounded floats (foamfx/core/models.py).
 """
 
+import math
 from typing import Annotated, Literal, Optional, Union
 
 from pydantic import Field, model_validator
@@ -12,9 +13,14 @@ from foamfx.core.models import (Angles3, Finite, Length, Point3, Rate3, Size3, S
                            Velocity3)
 
 
+#: Shortest direction vector a scene may give (axes, up vectors): normalising a shorter one
+#: under- or overflows in float64 on the way (a length of 1e-200 squares to 0).
+MIN_DIRECTION = 1e-9
+
+
 def require_nonzero(vector, key):
-    if not any(vector):
-        raise ValueError(f"{key}: must not be the zero vector")
+    if not math.hypot(*vector) >= MIN_DIRECTION:
+        raise ValueError(f"{key}: must be a direction of length >= {MIN_DIRECTION:g}, got {list(vector)}")
 
 
 def require_ordered_frames(frames, key="frames"):
