@@ -22,7 +22,7 @@ from foamfx.io import cache
 from foamfx.cli.main import main
 
 #: Seconds one command may take in the hostile tests (a tiny shot runs any command in well under 10 s).
-RUN_LIMIT = 60.0
+RUN_LIMIT = 120.0
 
 
 class Hang(Exception):

@@ -306,3 +306,306 @@ def test_truncated_caches_exit_cleanly(capsys, tiny_shot, corruption, reader):
 @given(corruption=CONTENT, reader=READERS)
 def test_corrupted_manifests_and_frames_exit_cleanly(capsys, tiny_shot, corruption, reader):
     check_corrupted(capsys, tiny_shot, corruption, reader)
+
+
+# == issue 25: the stages after the simulation ====================================================
+#
+# Four more groups, each through the real command line under a time limit (tests/hostile_helpers.py:
+# a hang fails the example): the foam pass with hostile settings and masks, foam caches and their
+# resume state corrupted, import sources mutated, render and wedge options out of bounds. Every
+# example must exit 0, 2 or 3 with one error line, leave no temporary and no manifest without
+# frames; a mutation that is nonsense by construction must not exit 0. FOAMFX_FUZZ_LOG=FILE appends
+# one line per example (group, status, nonsense) so a long run that is stopped still has its counts.
+
+from hostile_helpers import (assert_clean as assert_clean_stage, bounded_main, edit_json, lattice,  # noqa: E402
+                             png_header_claiming, write_ascii_ply, write_binary_ply, write_usd_points)
+
+#: The later groups cost a foam pass or a render an example: fewer by default (a few seconds a group).
+LATER = settings(FUZZ, max_examples=EXAMPLES or 8)
+
+
+def _log(group, status, nonsense):
+    path = os.environ.get("FOAMFX_FUZZ_LOG")
+    if path:
+        with open(path, "a") as f:
+            f.write(f"{group} {status} {int(bool(nonsense))}\n")
+
+
+def check_stage(capsys, group, args, folder, nonsense):
+    status, lines = bounded_main(capsys, args)
+    _log(group, status, nonsense)
+    assert_clean_stage(status, lines, folder)
+    if nonsense:
+        assert status != 0, (args, lines)
+    return status
+
+
+@pytest.fixture(scope="module")
+def foam_shot(tiny_shot, tmp_path_factory):
+    """The fuzz water cache with a finished foam pass beside it (OUT/water, OUT/foam)."""
+    root = tmp_path_factory.mktemp("fuzz-foam")
+    shutil.copytree(tiny_shot, root / "shot")
+    (root / "scene.toml").write_text(TINY)
+    assert main(["foam", str(root / "scene.toml"), "--water", str(root / "shot"), "--out", str(root / "shot"),
+                 "--quiet"]) == 0
+    return root
+
+
+def _foam_leaves():
+    from foamfx.scene.foam import FoamSection
+
+    def walk(model, prefix):
+        for name, info in model.model_fields.items():
+            sub = info.annotation
+            if isinstance(sub, type) and hasattr(sub, "model_fields"):
+                yield from walk(sub, prefix + [name])
+            else:
+                yield ".".join(prefix + [name])
+
+    return sorted(walk(FoamSection, ["foam"]))
+
+
+FOAM_KEYS = _foam_leaves()
+#: TOML texts of hostile values for a --set (a bare word stays a string).
+HOSTILE_TOML = st.sampled_from([
+    "nan", "inf", "-inf", "1e300", "-1e300", "1e-300", "5e-324", "0", "-1", "0.5", "3", "1000000000",
+    "9223372036854775807", "-9223372036854775808", "true", '""', '"x"', "[]", "[1.0]", "[16384, 16384]",
+    "[2, 2]", "[1, 100000]", "{}", "{ a = 1 }", "x", "'" + "9" * 300 + "'",
+])
+SPECIAL_FILES = st.sampled_from(["fifo", "loop", "dangling", "directory", "bomb", "empty", "garbage"])
+
+
+def _special(path, kind):
+    """``path`` made into a hostile file of ``kind``; returns the path to give."""
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "loop":
+        os.symlink(path.name, path)
+    elif kind == "dangling":
+        os.symlink("nowhere", path)
+    elif kind == "directory":
+        path.mkdir()
+    elif kind == "bomb":
+        png_header_claiming(path, 30000, 30000)
+    elif kind == "empty":
+        path.write_bytes(b"")
+    else:
+        path.write_bytes(b"\x89PNG garbage" * 7)
+    return path
+
+
+@LATER
+@given(key=st.sampled_from(FOAM_KEYS), value=HOSTILE_TOML, mask=st.one_of(st.none(), SPECIAL_FILES),
+       via=st.sampled_from(["--mask", "--set"]))
+def test_fuzz_foam_settings(capsys, tiny_shot, key, value, mask, via):
+    with tempfile.TemporaryDirectory(prefix="foamfx-fuzz-") as tmp:
+        tmp = Path(tmp)
+        (tmp / "scene.toml").write_text(TINY)
+        args = ["foam", tmp / "scene.toml", "--water", tiny_shot, "--out", tmp / "pass", "--quiet"]
+        if mask is None:
+            args += ["--set", f"{key}={value}"]
+        else:
+            path = _special(tmp / "mask.png", mask)
+            args += ["--mask", path] if via == "--mask" else ["--set", f"foam.birth.mask={json.dumps(str(path))}"]
+        status = check_stage(capsys, "foam_settings", args, tmp, nonsense=mask is not None)
+        if status == 0:  # what a finished pass leaves reads back
+            foam = cache.open(tmp / "pass", "foam")
+            assert foam.frames == [1, 2]
+            for f in foam.frames:
+                assert np.isfinite(foam[f]["position"]).all()
+
+
+FOAM_CACHE_CORRUPTIONS = st.one_of(
+    st.tuples(st.just("flip"), st.sampled_from(["water/frame_000002.npz", "foam/frame_000001.npz",
+                                                "foam/frame_000002.npz", "foam/manifest.json"]),
+              st.floats(0.0, 0.999)),
+    st.tuples(st.just("flip_checkpoint"), st.just(None), st.floats(0.0, 0.999)),
+    st.tuples(st.just("manifest"), st.sampled_from(["water", "water.frames", "water.path", "diagnostics",
+                                                    "fingerprint", "auto", "frame_start", "dx", "cameras"]),
+              HOSTILE),
+    st.tuples(st.just("meta"), st.sampled_from(["frame", "next_id", "fingerprint", "rng", "whole"]), HOSTILE),
+    st.tuples(st.just("special"), st.sampled_from(["foam/frame_000002.npz", "water/frame_000001.npz",
+                                                   "foam/checkpoints", "foam/manifest.json"]), SPECIAL_FILES),
+)
+FOAM_READERS = st.sampled_from(["inspect", "export", "render", "resume"])
+
+
+def _corrupt_foam(shot, how, key, value):
+    if how == "flip":
+        path = shot / key
+        data = bytearray(path.read_bytes())
+        data[int(value * len(data))] ^= 0xFF
+        path.write_bytes(bytes(data))
+    elif how == "flip_checkpoint":
+        path = sorted((shot / "foam" / "checkpoints").glob("*.npz"))[-1]
+        data = bytearray(path.read_bytes())
+        data[int(value * len(data))] ^= 0xFF
+        path.write_bytes(bytes(data))
+        (shot / "foam" / "frame_000002.npz").unlink()  # resume reads the checkpoint of frame 1 ... or 2
+    elif how == "manifest":
+        def edit(m):
+            node, parts = m, key.split(".")
+            for p in parts[:-1]:
+                node = node.get(p) if isinstance(node.get(p), dict) else node.setdefault(p, {})
+            node[parts[-1]] = value
+        edit_json(shot / "foam" / "manifest.json", edit)
+    elif how == "meta":
+        folder = shot / "foam" / "checkpoints"
+        for path in folder.glob("*.npz"):
+            with np.load(path) as z:
+                arrays = {k: z[k] for k in z.files}
+            meta = json.loads(str(arrays["meta"]))
+            meta = value if key == "whole" else {**meta, key: value}
+            arrays["meta"] = np.array(json.dumps(meta))
+            with open(path, "wb") as f:
+                np.savez(f, **arrays)
+        (shot / "foam" / "frame_000002.npz").unlink()
+    else:
+        path = shot / key
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+        _special(path, value)
+
+
+@LATER
+@given(corruption=FOAM_CACHE_CORRUPTIONS, reader=FOAM_READERS)
+def test_fuzz_foam_caches(capsys, foam_shot, corruption, reader):
+    with tempfile.TemporaryDirectory(prefix="foamfx-fuzz-") as tmp:
+        tmp = Path(tmp)
+        shot = tmp / "shot"
+        shutil.copytree(foam_shot / "shot", shot, symlinks=True)
+        _corrupt_foam(shot, *corruption)
+        args = {"inspect": ["inspect", shot],
+                "export": ["export", shot, "--ply", "--out", tmp / "exported", "--quiet"],
+                "render": ["render", shot, "--no-video", "--out", tmp / "rendered", "--quiet"],
+                "resume": ["foam", foam_shot / "scene.toml", "--water", shot, "--out", shot, "--quiet"]}[reader]
+        how, key, value = corruption
+        nonsense = how == "special" and value in ("fifo", "loop", "dangling", "directory") and not (
+            key == "foam/checkpoints" and reader != "resume") and not (key.startswith("foam/frame")
+                                                                         and reader == "resume")
+        check_stage(capsys, "foam_caches", args, tmp, nonsense)
+
+
+SOURCE_MUTATIONS = st.sampled_from(["identical", "flat", "offset_1e6", "nan", "huge", "few", "short_binary",
+                                    "flip_binary", "gap", "billion", "fifo_frame", "ids_top", "strings", "none"])
+IMPORT_OPTIONS = st.sampled_from([[], ["--fps", "0"], ["--fps", "nan"], ["--fps", "1e9"], ["--fps", "-1"],
+                                  ["--map", "velocity=id"], ["--map", "velocity=x"], ["--map", "id=x"],
+                                  ["--map", "position=nope"], ["--prim", "/water"], ["--collider", "nope.obj"],
+                                  ["--omega", "vorticity"], ["--frames", "5:9"]])
+#: Mutations after which no valid import exists (an option may add its own refusal).
+NONSENSE_SOURCES = {"identical", "flat", "offset_1e6", "nan", "huge", "few", "short_binary", "billion",
+                    "fifo_frame", "strings"}
+NONSENSE_OPTIONS = {"0", "nan", "1e9", "-1", "velocity=id", "position=nope", "nope.obj", "5:9"}
+
+
+def _source(folder, how, seed):
+    """A 2-frame source (PLY sequence, or USD for ids/strings) with mutation ``how``; returns SRC."""
+    rng = np.random.default_rng(seed)
+    folder.mkdir()
+    x1 = lattice(6, 0.05) + rng.uniform(-0.004, 0.004, (216, 3))
+    frames = {1: x1, 2: x1 + [0.003, 0.0, 0.0]}
+    if how == "strings":
+        from hostile_helpers import write_usda_strings
+
+        return write_usda_strings(folder / "src.usda", rng.choice(["points", "velocities", "ids"]))
+    if how == "ids_top":
+        top = {1: np.iinfo(np.int64).max - np.arange(216)}
+        return write_usd_points(folder / "src.usda", frames, ids=top)
+    if how == "identical":
+        frames = {f: np.zeros((216, 3)) for f in frames}
+    elif how == "flat":
+        frames = {f: x * [1.0, 0.0, 1.0] for f, x in frames.items()}
+    elif how == "offset_1e6":
+        frames = {f: ((x * 0.1) + 1e6).astype(np.float32) for f, x in frames.items()}
+    elif how == "nan":
+        frames[2][5] = np.nan
+    elif how == "huge":
+        frames[2][5] = 1e300
+    elif how == "few":
+        frames = {f: x[:5] for f, x in frames.items()}
+    elif how == "billion":
+        frames = {1: frames[1], 999_999_999: frames[2]}
+    if how in ("short_binary", "flip_binary"):
+        for f, x in frames.items():
+            path = write_binary_ply(folder / f"frame_{f:04d}.ply", x if how == "flip_binary" else x[:108],
+                                    claimed=216)
+            if how == "flip_binary":
+                data = bytearray(path.read_bytes())
+                data[int(rng.integers(0, len(data)))] ^= 0xFF
+                path.write_bytes(bytes(data))
+    else:
+        for f, x in frames.items():
+            write_ascii_ply(folder / f"frame_{f:04d}.ply", x)
+    if how == "gap":
+        (folder / "frame_0002.ply").rename(folder / "frame_0003.ply")
+    if how == "fifo_frame":
+        (folder / "frame_0002.ply").unlink()
+        os.mkfifo(folder / "frame_0002.ply")
+    return str(folder / "frame_####.ply")
+
+
+@LATER
+@given(how=SOURCE_MUTATIONS, options=IMPORT_OPTIONS, seed=st.integers(0, 3))
+def test_fuzz_import_sources(capsys, how, options, seed):
+    with tempfile.TemporaryDirectory(prefix="foamfx-fuzz-") as tmp:
+        tmp = Path(tmp)
+        src = _source(tmp / "src", how, seed)
+        if options[:1] == ["--prim"] and str(src).endswith(".usda"):
+            options = []  # a USD source has that prim: not a refusal
+        nonsense = how in NONSENSE_SOURCES or (options and options[-1] in NONSENSE_OPTIONS) or (
+            options[:1] == ["--prim"] and not str(src).endswith(".usda")) or how == "gap"
+        status = check_stage(capsys, "import_sources", ["import", src, "--out", tmp / "imp", "--quiet", *options],
+                             tmp, nonsense)
+        if status == 0:
+            water = cache.open(tmp / "imp")
+            assert water.frames and all(np.isfinite(water[f]["omega"]).all() for f in water.frames)
+
+
+RENDER_OPTIONS = st.sampled_from([
+    ("--size", ["", "0x0", "1x16384", "16384x16384", "16x16", "64x48", "x", "99999999x2", "-5x5", "32x24 "]),
+    ("--color-by", ["", " ", "nope", "speed", "type", "id", "omega"]),
+    ("--background", ["", "1,1", "nan,0,0", "2,0,0", "0,0,0", "a,b,c"]),
+    ("--radius", ["1e300", "0", "-1", "nan", "inf", "0.01"]),
+    ("--fps", ["1e9", "0", "nan", "-3", "24"]),
+    ("--alpha", ["nan", "0", "2", "1e-300", "0.5"]),
+    ("--sheet-max", ["0", "-1", "99999999", "2"]),
+    ("--range", ["", "1:0", "nan:1", "0:1", "a:b", "0:inf"]),
+    ("--frames", ["", "9:12", "2:1", "1:2", "x"]),
+    ("--out", ["water", "foam", "water/x", "foam/checkpoints", "elsewhere"]),
+    ("--camera", ["", "nope", "main"]),
+    ("--set", ["foam..alpha=1,2", "foam.motion.alpha=0," + "0." + "0" * 297 + "1", "foam.alpha=", "alpha=1,2",
+               "foam.nope=1,2", "foam.motion.alpha=1,1", "foam.motion.alpha=-1,2"]),
+    ("--fixed", ["foam.birth.gamma=-5", "foam.motion.alpha=x", "foam..gamma=1", "foam.birth.gamma=2"]),
+])
+#: Values that name no valid render or wedge: they must be refused.
+VALID_OPTION_VALUES = {"16x16", "64x48", "32x24 ", "speed", "type", "id", "omega", "0,0,0", "0.01", "24", "0.5", "2",
+                       "0:1", "1:2", "elsewhere", "main", "1e-300", "foam.birth.gamma=2",
+                       "foam.motion.alpha=0," + "0." + "0" * 297 + "1"}
+
+
+@LATER
+@given(option=RENDER_OPTIONS, pick=st.integers(0, 100))
+def test_fuzz_render_and_wedge_options(capsys, foam_shot, option, pick):
+    name, values = option
+    value = values[pick % len(values)]
+    with tempfile.TemporaryDirectory(prefix="foamfx-fuzz-") as tmp:
+        tmp = Path(tmp)
+        shot = tmp / "shot"
+        shutil.copytree(foam_shot / "shot", shot, symlinks=True)
+        if name in ("--set", "--fixed"):
+            wedge = ["--set", value] if name == "--set" else ["--set", "foam.motion.alpha=0,1", "--fixed", value]
+            args = ["wedge", foam_shot / "scene.toml", "--water", shot, "--out", tmp / "wedge", *wedge,
+                    "--size", "32x24", "--no-video", "--quiet"]
+            nonsense = value not in VALID_OPTION_VALUES
+        else:
+            out = shot / value if name == "--out" else tmp / "r"
+            given_value = [] if name == "--out" else [name, value]
+            args = ["render", shot, "--out", out, "--no-video", "--size", "32x24", *given_value, "--quiet"]
+            if name == "--size":
+                args = ["render", shot, "--out", out, "--no-video", name, value, "--quiet"]
+            nonsense = value not in VALID_OPTION_VALUES
+        before = sorted(p.name for p in (shot / "water").iterdir())
+        check_stage(capsys, "render_wedge", args, tmp, nonsense)
+        assert sorted(p.name for p in (shot / "water").iterdir()) == before  # the cache is never written
