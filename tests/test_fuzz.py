@@ -552,8 +552,8 @@ def test_fuzz_import_sources(capsys, how, options, seed):
     with tempfile.TemporaryDirectory(prefix="foamfx-fuzz-") as tmp:
         tmp = Path(tmp)
         src = _source(tmp / "src", how, seed)
-        if options[:1] == ["--prim"] and str(src).endswith(".usda"):
-            options = []  # a USD source has that prim: not a refusal
+        if str(src).endswith(".usda") and options[:1] in (["--prim"], ["--map"]):
+            options = []  # a USD source has that prim; a --map may read around the mutated attribute
         nonsense = how in NONSENSE_SOURCES or (options and options[-1] in NONSENSE_OPTIONS) or (
             options[:1] == ["--prim"] and not str(src).endswith(".usda")) or how == "gap"
         status = check_stage(capsys, "import_sources", ["import", src, "--out", tmp / "imp", "--quiet", *options],

@@ -82,7 +82,7 @@ def read_toml(path):
     if problem == "a directory, not a file":
         raise SceneError(f"{path}: is a directory, not a scene file")
     if problem is not None and problem != "no such file":
-        raise SceneError(f"{path}: {problem}: cannot be a scene file")
+        raise SceneError(f"{path}: cannot open the scene file: {problem}")
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:

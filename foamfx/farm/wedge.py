@@ -135,6 +135,8 @@ def parse_wedge_sets(texts):
         values = split_values(values)
         if any(not v for v in values):
             raise SceneError(f"{where}: an empty value")
+        if len(set(values)) != len(values):
+            raise SceneError(f"{where}: a value given twice (two wedges would be the same pass)")
         axes.append((key, values))
     if not axes:
         raise SceneError("--set: give at least one KEY=V1,V2,... to wedge")

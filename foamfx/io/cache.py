@@ -411,11 +411,11 @@ def open(path: "str | Path", kind: str = "water") -> Cache:  # noqa: A001 - mirr
     offending path if there is no readable cache.
     """
     path = Path(path)
-    if (path / MANIFEST).exists():
+    if os.path.lexists(path / MANIFEST):
         return Cache(path)
-    if (path / kind / MANIFEST).exists():
+    if os.path.lexists(path / kind / MANIFEST):
         return Cache(path / kind)
-    others = [k for k in SHOT_KINDS if k != kind and (path / k / MANIFEST).exists()]
+    others = [k for k in SHOT_KINDS if k != kind and os.path.lexists(path / k / MANIFEST)]
     if others:
         raise CacheError(f"{path}: no {kind} cache here (it holds {others[0]}/ only)")
     raise no_cache_error(path)
@@ -428,7 +428,7 @@ SHOT_KINDS = ("water", "foam")
 def shot_root(path):
     """The shot folder of ``path``: ``OUT/water`` and ``OUT/foam`` (cache folders) mean ``OUT``."""
     path = Path(path)
-    if path.name in SHOT_KINDS and (path / MANIFEST).exists():
+    if path.name in SHOT_KINDS and os.path.lexists(path / MANIFEST):
         return path.parent
     return path
 
@@ -450,10 +450,10 @@ def shot_caches(path: "str | Path") -> dict:
     renders and exports with its water like any other shot.
     """
     path = Path(path)
-    caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if (path / kind / MANIFEST).exists()}
+    caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if os.path.lexists(path / kind / MANIFEST)}
     if "foam" in caches and "water" not in caches:
         water = cache_schema.foam_water_path(caches["foam"].manifest, caches["foam"].folder / MANIFEST)
-        if water and (Path(water) / MANIFEST).exists():
+        if water and os.path.lexists(Path(water) / MANIFEST):
             caches = {"water": Cache(water), "foam": caches["foam"]}
     return caches
 
@@ -465,7 +465,7 @@ def open_shot(path: "str | Path") -> list:
     See :func:`shot_caches` for a foam pass in a folder of its own.
     """
     path = Path(path)
-    if (path / MANIFEST).exists():
+    if os.path.lexists(path / MANIFEST):
         return [Cache(path)]
     caches = list(shot_caches(path).values())
     if not caches:
@@ -476,4 +476,4 @@ def open_shot(path: "str | Path") -> list:
 def exists(path: "str | Path", kind: str = "water") -> bool:
     """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
     path = Path(path)
-    return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()
+    return os.path.lexists(path / MANIFEST) or os.path.lexists(path / kind / MANIFEST)

@@ -24,7 +24,7 @@ MAX_LENGTH = 1e3  # m
 MAX_SPEED = 1e4  # m/s
 MAX_RATE = 1e4  # 1/s (drags, pulls) or s of life per s (decays, gain)
 MAX_LIFESPAN = 3600.0  # s: an hour, far past any shot
-MAX_FRACTION = 100.0  # water-neighbour fractions (phi may exceed 1 where water is dense)
+MAX_FRACTION = 1e9  # water-neighbour fractions (phi may exceed 1; 1e9 means "never", fig9_wave.toml)
 MAX_INERTIA_FACTOR = 1.0  # m^2: k of I_f = k m, a radius of gyration of a metre
 #: Steps of the curvature flow of Eq. (9): each smooths about one node further; more than the
 #: widest projective space (16384 nodes) cannot change the map.
