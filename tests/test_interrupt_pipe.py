@@ -1,4 +1,4 @@
-"""A closed pipe and Ctrl-C end a command quietly (foamfx.core.interrupt, foamfx.cli.main.main)."""
+"""A closed pipe and Ctrl-C end a command quietly (foamfx.core.interrupt, foamfx.cli.main)."""
 
 import subprocess
 import sys
