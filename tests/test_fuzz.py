@@ -483,7 +483,7 @@ def test_fuzz_foam_caches(capsys, foam_shot, corruption, reader):
                 "resume": ["foam", foam_shot / "scene.toml", "--water", shot, "--out", shot, "--quiet"]}[reader]
         how, key, value = corruption
         nonsense = how == "special" and value in ("fifo", "loop", "dangling", "directory") and not (
-            key == "foam/checkpoints" and reader != "resume") and not (key.startswith("foam/frame")
+            key == "foam/checkpoints" and (reader != "resume" or value == "directory")) and not (key.startswith("foam/frame")
                                                                          and reader == "resume")
         check_stage(capsys, "foam_caches", args, tmp, nonsense)
 

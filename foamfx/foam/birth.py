@@ -63,6 +63,9 @@ class BirthMaps:
         return self.labels == regions.IN_C_STAR
 
 
+#: Most foam particles one frame may give birth to: each costs ~300 B over the pass and the
+#: per-frame work; a whole production shot holds a few million at once.
+MAX_BIRTHS_PER_FRAME = 5_000_000
 #: Most pixels a mask image may have (a 8192 x 8192 PNG): resampled to at most 16384^2 nodes anyway.
 MASK_MAX_PIXELS = 8192 * 8192
 
@@ -181,6 +184,10 @@ class Birth:
         expected = p.rate * phi * area * ctx.frame_dt
         if self.mask is not None:
             expected *= self.mask.reshape(-1)[tri_node].mean(axis=1)
+        total = float(expected.sum())
+        if not total <= MAX_BIRTHS_PER_FRAME:  # bound before the particles are drawn and allocated
+            raise FoamfxError(f"foam.birth.rate: {p.rate:g} would give birth to {total:.3g} foam particles in one "
+                              f"frame (more than {MAX_BIRTHS_PER_FRAME:,}); lower foam.birth.rate")
         counts = emission.stochastic_round(expected, rng)
         lifespan = (ctx.params.dissolution.lifespan_min, ctx.params.dissolution.lifespan_max)
         return emission.births(vertices, vertex_v, water.omega[particle], phi, counts, kind, rng, next_id,
