@@ -55,6 +55,16 @@ def add_shot_dir(parser, help_text="shot folder: OUT (holding water/ and foam/),
     parser.add_argument("dir", type=Path, metavar="DIR", help=help_text)
 
 
+def add_precision_option(parser):
+    """``--cache-precision`` of the commands that write a cache (the scene's ``[cache] precision``)."""
+    from foamfx.io.cache_codec import PRECISIONS
+
+    parser.add_argument("--cache-precision", choices=PRECISIONS, default=None,
+                        help="how the frames are stored: lossless (default) or quantized (positions to "
+                             "dx/1000, other floats to 0.1 %%, about half the bytes); default: the "
+                             "scene's [cache] precision")
+
+
 def apply_threads(args):
     """Set numba's thread count from ``args.threads`` (FoamfxError when out of range)."""
     threads = getattr(args, "threads", None)

@@ -36,6 +36,7 @@ def register(sub):
     cli_common.add_force(p, "an existing foam pass in DIR/foam")
     cli_common.add_threads(p)
     cli_common.add_quiet(p)
+    cli_common.add_precision_option(p)
     p.set_defaults(func=_run)
 
 
@@ -48,7 +49,7 @@ def _run(args):
     sets = list(args.sets) + ([f"foam.motion.alpha={args.alpha}"] if args.alpha is not None else [])
     summary = run_foam(args.scene, args.water, args.out, preset=args.preset, sets=sets, gamma=args.gamma,
                        beta=args.beta, auto=args.auto, mask=args.mask, camera=args.camera, maps=args.maps,
-                       frames=frames, force=args.force, quiet=args.quiet)
+                       frames=frames, force=args.force, quiet=args.quiet, cache_precision=args.cache_precision)
     if not args.quiet:
         if summary["auto"]:
             a = summary["auto"]

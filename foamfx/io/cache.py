@@ -7,11 +7,14 @@ Layout (see docs/cache_format.md)::
     OUT/water/frame_000002.npz     ...
     OUT/foam/...                   the foam cache, same layout
 
-A frame file is an uncompressed ``.npz`` (a zip of ``.npy`` arrays) with one
-array per attribute plus ``__meta__``, a JSON string with the frame number,
-time in seconds and solver statistics. Files are read with
-``allow_pickle=False``: a cache from elsewhere cannot run code. Every file is
-written atomically, so a frame that exists is complete.
+A frame file is a zip holding ``__meta__.npy`` (a JSON string with the frame
+number, time in seconds, solver statistics and how each attribute is encoded)
+and one Blosc2-compressed member per attribute (format 2,
+:mod:`foamfx.io.cache_codec`: lossless by default, or quantized within stated
+bounds). Frames of format 1 (an uncompressed ``.npz``, one ``.npy`` per
+attribute) still open, also inside a cache resumed across the change. Files
+are read with ``allow_pickle=False``: a cache from elsewhere cannot run code.
+Every file is written atomically, so a frame that exists is complete.
 
 Readers use :func:`open`::
 
@@ -32,11 +35,14 @@ from pathlib import Path
 
 import numpy as np
 
-from foamfx.io import cache_schema
+from foamfx.io import cache_codec, cache_schema
 from foamfx.io.atomic import atomic_open, check_readable, remove_stale_temporaries
 from foamfx.core.errors import CacheError, NumericalError, OutputError
 
-FORMAT_VERSION = 1
+#: Format 2: Blosc2-compressed frames (foamfx.io.cache_codec). Readers take format 1 caches
+#: too; a manifest of format 2 may list frames of either layout (a resumed old cache).
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 MANIFEST = "manifest.json"
 FRAME_PATTERN = re.compile(r"^frame_(\d{6})\.npz$")
 META_KEY = "__meta__"
@@ -127,9 +133,13 @@ def _check_finite(name, array, path):
 class CacheWriter:
     """Writes a cache folder: the manifest, then one frame file at a time."""
 
-    def __init__(self, folder, attributes):
+    def __init__(self, folder, attributes, precision=cache_codec.DEFAULT_PRECISION):
+        if precision not in cache_codec.PRECISIONS:
+            raise ValueError(f"cache precision {precision!r}: one of {', '.join(cache_codec.PRECISIONS)}")
         self.folder = Path(folder)
         self.attributes = dict(attributes)
+        self.precision = precision
+        self._context = {}
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
         except OSError as e:  # a file where the cache folder goes, a read-only disk
@@ -139,7 +149,10 @@ class CacheWriter:
     def write_manifest(self, manifest, sync=None):
         """Write manifest.json atomically (``sync``: as for :meth:`write_frame`)."""
         manifest = dict(manifest)
-        manifest.setdefault("format_version", FORMAT_VERSION)
+        manifest["format_version"] = FORMAT_VERSION
+        manifest["compression"] = cache_codec.settings(self.precision)
+        self._context = {"dx": manifest.get("dx"), "origin": (manifest.get("domain") or {}).get("origin"),
+                         "particle_inertia": manifest.get("particle_inertia")}
         manifest["attributes"] = {
             a.name: {"dtype": a.dtype, "components": a.components, "units": a.units,
                      "description": a.description}
@@ -180,12 +193,18 @@ class CacheWriter:
         meta = dict(meta or {})
         meta["frame"] = int(frame)
         meta["count"] = int(n or 0)
-        out[META_KEY] = np.array(json.dumps(meta, sort_keys=True))
+        attributes, precision, context = self.attributes, self.precision, dict(self._context)
+
+        def fill(f):  # on the background thread when there is one: the compression overlaps too
+            members, encoding = cache_codec.encode(out, attributes, precision, context)
+            header = np.array(json.dumps({**meta, "encoding": encoding}, sort_keys=True))
+            cache_codec.write_frame_zip(f, members, header)
+
         if sync is None:
             with atomic_open(path) as f:
-                np.savez(f, **out)
+                fill(f)
             return path
-        return sync.write(path, lambda f: np.savez(f, **out))
+        return sync.write(path, fill)
 
 
 class Frame:
@@ -200,6 +219,8 @@ class Frame:
         """``names``: the attribute names, or the manifest's ``{name: Attribute}`` to check the file against."""
         self.path = Path(path)
         self._names = list(names)
+        self._specs = dict(names) if isinstance(names, dict) else {
+            n: WATER_ATTRIBUTES.get(n) or FOAM_ATTRIBUTES.get(n) for n in self._names}
         self._arrays = {}
         check_readable(self.path, error=CacheError, missing="frame file is missing")
         try:
@@ -212,12 +233,28 @@ class Frame:
             raise CacheError(f"{self.path}: frame file is missing") from None
         except BROKEN_FILE_ERRORS as e:
             raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
+        #: {name: encoding record} of a format 2 frame (foamfx.io.cache_codec), None for format 1
+        self.encoding = None
+        stored = set(self._npz.zip.namelist())
+        if any(m.endswith(cache_codec.SUFFIX) for m in stored):
+            self._check_compressed(stored)
+            return
         absent = [n for n in self._names if n not in members]
         if absent:
             raise CacheError(f"{self.path}: attribute {absent[0]!r} missing from frame file")
         if isinstance(names, dict) and META_KEY in members:
             meta = cache_schema.validate_frame_meta(self.meta, self.path)
             cache_schema.check_frame_members(self._npz.zip, names, meta.count, self.path)
+
+    def _check_compressed(self, members):
+        """A format 2 frame's ``__meta__`` and encoding records against the manifest, every stored
+        member present (each member's chunk headers are checked when it is read, before decoding)."""
+        cache_schema.validate_frame_meta(self.meta, self.path)
+        self.encoding = cache_codec.validate_encoding(self.meta.get("encoding"), self._specs,
+                                                      f"{self.path}: __meta__.encoding")
+        for name in self._names:
+            if self.encoding[name]["stored"] != "derived" and cache_codec.compressed_member(name) not in members:
+                raise CacheError(f"{self.path}: attribute {name!r} missing from frame file")
 
     @property
     def frame(self) -> int:
@@ -248,13 +285,70 @@ class Frame:
         if name not in self._names:
             raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
         if name not in self._arrays:
+            array = self.read(name)
+            array.flags.writeable = False
+            self._arrays[name] = array
+        return self._arrays[name]
+
+    def read(self, name: str, out: "np.ndarray | None" = None) -> np.ndarray:
+        """Attribute ``name`` decoded into ``out`` (its declared dtype and shape; C-contiguous),
+        or into a new array when ``out`` is None. A reader keeping ``out`` from frame to frame
+        (the foam pass) decodes without allocating."""
+        if name not in self._names:
+            raise KeyError(f"{name!r}: not an attribute of this cache (has {', '.join(self._names)})")
+        if self.encoding is None:
             try:
-                array = self._npz[name]
-                array.flags.writeable = False
-                self._arrays[name] = array
+                a = self._arrays[name] if name in self._arrays else self._npz[name]
             except BROKEN_FILE_ERRORS as e:
                 raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
-        return self._arrays[name]
+            if out is None:
+                return a
+            np.copyto(out, a, casting="no")
+            return out
+        spec, record = self._specs[name], self.encoding[name]
+        shape = spec.shape(self.count)
+        if out is not None and (out.dtype != np.dtype(spec.dtype) or out.shape != shape or not out.flags.c_contiguous):
+            raise ValueError(f"{name}: out is {out.dtype} {out.shape}, the frame holds {spec.dtype} "
+                             f"{shape} (C-contiguous)")
+        if record["stored"] == "derived":
+            return cache_codec.finish(record, None, np.empty(shape, spec.dtype) if out is None else out,
+                                      self.__getitem__)
+        member = cache_codec.compressed_member(name)
+        try:
+            data = self._npz.zip.read(member)  # checks the zip's CRC-32: a flipped bit is caught here
+        except BROKEN_FILE_ERRORS as e:
+            raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
+        dtype = cache_codec.storage_dtype(record, spec.dtype)
+        table = cache_codec.chunk_table(data, self.path, member)
+        expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+        if sum(t[2] for t in table) != expected:  # before anything is allocated for it
+            raise CacheError(f"{self.path}: attribute {name!r}: {sum(t[2] for t in table)} bytes compressed "
+                             f"inside, the manifest and __meta__.count say {expected}")
+        if out is None:
+            out = np.empty(shape, dtype=spec.dtype)
+        stored = out if dtype == out.dtype else np.empty(out.shape, dtype=dtype)
+        cache_codec.decode_into(data, table, stored, self.path, member)
+        return cache_codec.finish(record, stored, out, self.__getitem__)
+
+    @property
+    def compressed(self) -> bool:
+        """Whether this frame is of format 2 (Blosc2 members) rather than format 1 (.npy members)."""
+        return self.encoding is not None
+
+    @property
+    def storage(self) -> tuple:
+        """(codec, precision) of this frame file: ("blosc2", "lossless" | "quantized") or ("none", "lossless")."""
+        if self.encoding is None:
+            return "none", "lossless"
+        return cache_codec.CODEC_NAME, cache_codec.precision_of(self.encoding)
+
+    def shape(self, name: str) -> tuple:
+        """Declared shape of attribute ``name`` in this frame (count rows)."""
+        return self._specs[name].shape(self.count)
+
+    def dtype(self, name: str) -> np.dtype:
+        """Declared dtype of attribute ``name``."""
+        return np.dtype(self._specs[name].dtype)
 
     @property
     def count(self) -> int:
@@ -304,8 +398,9 @@ class Cache:
         if not isinstance(self.manifest, dict) or "attributes" not in self.manifest:
             raise CacheError(f"{manifest_path}: attributes: missing from manifest")
         version = self.manifest.get("format_version")
-        if version != FORMAT_VERSION:
-            raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads {FORMAT_VERSION}")
+        if version not in READABLE_VERSIONS:
+            raise CacheError(f"{manifest_path}: format_version: {version!r}, this foamfx reads "
+                             f"{' and '.join(map(str, READABLE_VERSIONS))}")
         cache_schema.validate_manifest(self.manifest, manifest_path)
         self.attributes = {
             name: Attribute(name, spec["dtype"], int(spec["components"]), spec.get("units", ""),
@@ -477,3 +572,21 @@ def exists(path: "str | Path", kind: str = "water") -> bool:
     """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
     path = Path(path)
     return os.path.lexists(path / MANIFEST) or os.path.lexists(path / kind / MANIFEST)
+
+
+def recode(source, target, precision=cache_codec.DEFAULT_PRECISION):
+    """Write the cache folder ``source`` again into ``target`` at ``precision`` (format 2).
+
+    The manifest is kept (its format and compression entries updated), every frame is
+    decoded and encoded again, its ``__meta__`` kept. For comparing precisions on one
+    shot (benchmarks/cache.py, tests) and for bringing a format 1 cache to format 2.
+    """
+    src = Cache(source)
+    writer = CacheWriter(target, src.attributes, precision)
+    writer.write_manifest({k: v for k, v in src.manifest.items() if k != "attributes"})
+    for f in src.frames:
+        frame = src[f]
+        meta = {k: v for k, v in frame.meta.items() if k not in ("encoding", "frame", "count")}
+        writer.write_frame(f, {name: frame[name] for name in frame}, meta)
+        frame.close()
+    return Cache(target)

@@ -24,6 +24,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 
 from foamfx.core.errors import SceneError
 from foamfx.scene.foam import FoamSection
+from foamfx.scene.storage import CacheSection
 from foamfx.scene.outputs import ExportSection, RenderSection
 from foamfx.scene.cameras import Camera, CameraKey  # noqa: F401 - part of this module's schema
 from foamfx.scene.shapes import (BoxShape, CylinderShape, EmitterShape, MeshShape, Motion, Shape,  # noqa: F401
@@ -78,7 +79,8 @@ class PressureSection(_Model):
     # max|residual| / max|rhs|; below 1e-12 float64 round-off is larger than the target
     tolerance: Finite = Field(1e-6, ge=1e-12, lt=1)
     max_iterations: int = Field(500, gt=0, le=1_000_000)
-    preconditioner: Literal["mic0", "jacobi"] = "mic0"
+    # "mg": multigrid V-cycle, iterations nearly flat in the grid size (docs/pressure.md)
+    preconditioner: Literal["mg", "mic0", "jacobi"] = "mic0"
     # "particles": each face has the density of the particles P2G put on it (rho * weight / 8),
     # so the pressure force neither makes momentum nor angular momentum where the particle
     # density varies (clouds, Fig. 5); Jacobi-preconditioned; docs/pressure.md, "Face density"
@@ -252,6 +254,7 @@ class Scene(_Model):
     foam: FoamSection = FoamSection()
     export: ExportSection = ExportSection()  # run settings of `foamfx export` (foamfx/scene/outputs.py)
     render: RenderSection = RenderSection()  # and of `foamfx render`
+    cache: CacheSection = CacheSection()  # how the caches are stored (foamfx/scene/storage.py)
     prescribed: Optional[PrescribedSection] = None  # None: the FLIP solver moves the water
 
     @field_validator("prescribed")
