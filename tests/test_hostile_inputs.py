@@ -507,11 +507,13 @@ def test_a_mesh_collider_at_1e30_is_refused(capsys, work):
 
 def test_export_of_positions_at_1e30_is_refused(capsys, work):
     frame = work / "shot" / "water" / cache.frame_filename(2)
-    with np.load(frame) as z:
-        arrays = {k: z[k] for k in z.files}
-    arrays["position"] = (arrays["position"] * 1e30).astype(np.float32)
-    with open(frame, "wb") as f:
-        np.savez(f, **arrays)
+    water = cache.open(work / "shot")
+    old = water[2]
+    arrays = {name: np.array(old[name]) for name in water.attributes}
+    arrays["position"] = (arrays["position"] * 1e30).astype(np.float32)  # finite in float32
+    meta = {k: v for k, v in old.meta.items() if k not in ("encoding", "frame", "count")}
+    old.close()
+    cache.CacheWriter(water.folder, water.attributes).write_frame(2, arrays, meta)
     status, lines = run_case(capsys, work, ["export", work / "shot", "--vdb", "--out", work / "e", "--quiet"])
     assert_refused(status, lines, frame.name, "position")
 
