@@ -121,7 +121,7 @@ def _clear(foam_dir):
 def _previous(foam_dir, fingerprint, digests, force):
     """The existing pass's manifest when it may be resumed (None: start fresh); refuses other settings."""
     manifest_path = foam_dir / cache_io.MANIFEST
-    if not manifest_path.exists():
+    if not os.path.lexists(manifest_path):  # a broken link is a manifest to refuse, not none
         return None
     old = cache_io.open(foam_dir).manifest
     if force:

@@ -59,7 +59,7 @@ def _clear(water_dir):
 def _load_state(water_dir, fp, frames):
     """The saved state to resume after, or None (start at the first frame)."""
     manifest_path = water_dir / cache_io.MANIFEST
-    if not manifest_path.exists():
+    if not os.path.lexists(manifest_path):  # a broken link is refused by the open below
         return None, None
     old = cache_io.open(water_dir).manifest
     if old.get("fingerprint") != fp:
