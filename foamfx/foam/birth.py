@@ -24,6 +24,7 @@ import numpy as np
 from foamfx.core.errors import FoamfxError
 from foamfx.io.atomic import check_readable
 from foamfx.foam import curvature, emission, projection, regions
+from foamfx.scene.foam import REFERENCE_ROWS
 from foamfx.foam.projection import ProjectiveSpace
 from foamfx.foam.state import FoamParticles
 
@@ -68,6 +69,14 @@ class BirthMaps:
 MAX_BIRTHS_PER_FRAME = 5_000_000
 #: Most pixels a mask image may have (a 8192 x 8192 PNG): resampled to at most 16384^2 nodes anyway.
 MASK_MAX_PIXELS = 8192 * 8192
+def depth_jump(birth, particle_radius, rows):
+    """m: the depth step between neighbouring nodes that is an edge, for ``rows`` node rows.
+
+    ``depth_jump`` water radii per 1/300 of the picture height: a slope in
+    picture units, so the same surfaces count as edges at any node count (a
+    fixed step per node would cut four times the slopes at half the node count).
+    """
+    return float(birth.depth_jump) * float(particle_radius) * REFERENCE_ROWS / float(rows)
 
 
 def load_mask(path, nodes, where="mask"):
@@ -131,9 +140,10 @@ class Birth:
         depth = projection.depth_maps(space, water.x, water.acceleration, radius, seconds)
         t1 = time.perf_counter()
         distance = space.distance(depth.Z)
-        jump = self.params.depth_jump * ctx.particle_radius
-        smoothed, F = curvature.curvature_flow(distance, space, self.params.curvature_iterations,
-                                               self.params.curvature_step, jump)
+        jump = depth_jump(self.params, ctx.particle_radius, space.ny)
+        iterations, tau = curvature.flow_schedule(self.params.curvature_smoothing * space.ny,
+                                                  self.params.curvature_step)
+        smoothed, F = curvature.curvature_flow(distance, space, iterations, tau, jump)
         t2 = time.perf_counter()
         labels = regions.region_labels(depth.D, F, self.gamma, self.beta)
         seconds["curvature"] = seconds.get("curvature", 0.0) + t2 - t1
@@ -148,7 +158,7 @@ class Birth:
         joins = regions.saddle_centres(maps.labels, maps.D, maps.F, self.gamma, self.beta)
         parts, stats = [], {"water_nodes": int(maps.water.sum()), "C_nodes": int(maps.C.sum()),
                             "C_star_nodes": int(maps.C_star.sum()), "gamma": self.gamma, "beta": self.beta}
-        for label, kind in ((regions.IN_C_STAR, "wave"), (regions.IN_C, "surface")):
+        for label, kind in ((regions.IN_C_STAR, "wave"), (regions.IN_C, "surface")):  # C*, C minus C*
             t1 = time.perf_counter()
             tri_xy, tri_node = regions.triangulate(maps.labels == label, joins[label])
             seconds["triangulate"] = seconds.get("triangulate", 0.0) + time.perf_counter() - t1
@@ -179,7 +189,7 @@ class Birth:
         speed2 = np.einsum("tvk,tvk->t", vertex_v, vertex_v) / 3.0
         phi = emission.clamp_potential(emission.weber_number(speed2, self.density, p.weber_length,
                                                              p.surface_tension), p.weber_min, p.weber_max)
-        footprint = space.node_scale * maps.distance.reshape(-1)[tri_node].mean(axis=1)
+        footprint = space.node_scale * maps.distance.reshape(-1)[tri_node].mean(axis=1)  # m per node
         area = regions.triangle_areas(tri_xy) * footprint ** 2
         expected = p.rate * phi * area * ctx.frame_dt
         if self.mask is not None:
@@ -188,7 +198,13 @@ class Birth:
         if not total <= MAX_BIRTHS_PER_FRAME:  # bound before the particles are drawn and allocated
             raise FoamfxError(f"foam.birth.rate: {p.rate:g} would give birth to {total:.3g} foam particles in one "
                               f"frame (more than {MAX_BIRTHS_PER_FRAME:,}); lower foam.birth.rate")
+        # a triangle across a depth jump (a silhouette over water behind it) would put foam in the air
+        # between the two surfaces: its vertices' depths may differ by no more than an edge of the flow
+        distance = maps.distance.reshape(-1)[tri_node]
+        across = distance.max(axis=1) - distance.min(axis=1) > depth_jump(p, ctx.particle_radius, space.ny)
+        expected[across] = 0.0
         counts = emission.stochastic_round(expected, rng)
         lifespan = (ctx.params.dissolution.lifespan_min, ctx.params.dissolution.lifespan_max)
-        return emission.births(vertices, vertex_v, water.omega[particle], phi, counts, kind, rng, next_id,
-                               frame, lifespan)
+        criterion = "wave" if kind == "wave" else "acceleration"
+        return emission.births(vertices, vertex_v, water.omega[particle], phi, counts, criterion, rng, next_id,
+                               frame, lifespan, ctx.params.motion.fast_speed)
