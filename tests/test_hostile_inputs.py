@@ -64,7 +64,7 @@ FOAM_SETTINGS = [
     ("foam.nodes=[16384, 16384]", "foam.nodes"),
     ("foam.motion.inertia_factor=1e300", "foam.motion.inertia_factor"),
     ("foam.dissolution.lifespan_max=1e300", "foam.dissolution.lifespan_max"),
-    ("foam.birth.curvature_iterations=1000000000", "foam.birth.curvature_iterations"),
+    ("foam.birth.curvature_iterations=1000000000", "foam.birth.curvature"),  # now curvature_smoothing
 ]
 
 
