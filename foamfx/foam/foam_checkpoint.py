@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 
-from foamfx.io import checkpoints
+from foamfx.io import cache_schema, checkpoints
 from foamfx.io.atomic import atomic_open
 from foamfx.core.errors import CacheError
 from foamfx.foam.state import FoamParticles
@@ -42,11 +42,12 @@ def restore(foam_dir, frame, rng, fingerprint):
     """(FoamParticles, next_id) of the checkpoint of ``frame``; sets ``rng``'s state."""
     path = path_for(foam_dir, frame)
     meta, arrays, _ = checkpoints.load(path, "foam_", FoamParticles.TRAILING)
+    meta = cache_schema.validate_checkpoint_meta(meta, path)
+    missing = [k for k in FoamParticles.names() if k not in arrays]
+    if missing:
+        raise CacheError(f"{path}: foam_{missing[0]}: array missing from the checkpoint; rerun with --force")
     foam = FoamParticles.from_arrays(arrays)
-    if meta.get("fingerprint") != fingerprint:
+    if meta.fingerprint != fingerprint:
         raise CacheError(f"{path}: fingerprint: the checkpoint is of other settings; rerun with --force")
-    checkpoints.restore_rng(path, rng, meta.get("rng"))
-    try:
-        return foam, int(meta["next_id"])
-    except (TypeError, ValueError, KeyError) as e:
-        raise CacheError(f"{path}: next_id: corrupt checkpoint metadata ({e}); rerun with --force") from None
+    checkpoints.restore_rng(path, rng, meta.rng)
+    return foam, int(meta.next_id)

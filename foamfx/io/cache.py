@@ -28,15 +28,15 @@ depend on it, never on :mod:`foamfx.solver`.
 """
 
 import json
+import os
 import re
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from foamfx.io import cache_codec, cache_schema
-from foamfx.io.atomic import atomic_open, remove_stale_temporaries
+from foamfx.io.atomic import atomic_open, check_readable, remove_stale_temporaries
 from foamfx.core.errors import CacheError, NumericalError, OutputError
 
 #: Format 2: Blosc2-compressed frames (foamfx.io.cache_codec). Readers take format 1 caches
@@ -115,6 +115,12 @@ FOAM_ATTRIBUTES = {
         Attribute("opacity", "float32", 1, "", "0..1: ramps in after birth and out before death"),
     ]
 }
+
+
+#: What numpy and zipfile raise on a damaged .npz (a flipped byte, a torn or foreign file): every
+#: reader of cache frames, checkpoints and import states maps these to CacheError, the one error
+#: type of a broken cache file.
+BROKEN_FILE_ERRORS = cache_schema.BROKEN_FILE_ERRORS
 
 
 def frame_filename(frame):
@@ -219,6 +225,7 @@ class Frame:
         self._specs = dict(names) if isinstance(names, dict) else {
             n: WATER_ATTRIBUTES.get(n) or FOAM_ATTRIBUTES.get(n) for n in self._names}
         self._arrays = {}
+        check_readable(self.path, error=CacheError, missing="frame file is missing")
         try:
             self._npz = np.load(self.path, allow_pickle=False)
             if not isinstance(self._npz, np.lib.npyio.NpzFile):
@@ -227,7 +234,7 @@ class Frame:
             self.meta = json.loads(str(self._npz[META_KEY])) if META_KEY in members else {}
         except FileNotFoundError:
             raise CacheError(f"{self.path}: frame file is missing") from None
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
+        except BROKEN_FILE_ERRORS as e:
             raise CacheError(f"{self.path}: corrupt or truncated frame file ({_short(e)})") from None
         #: {name: encoding record} of a format 2 frame (foamfx.io.cache_codec), None for format 1
         self.encoding = None
@@ -295,7 +302,7 @@ class Frame:
         if self.encoding is None:
             try:
                 a = self._arrays[name] if name in self._arrays else self._npz[name]
-            except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+            except BROKEN_FILE_ERRORS as e:
                 raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
             if out is None:
                 return a
@@ -312,7 +319,7 @@ class Frame:
         member = cache_codec.compressed_member(name)
         try:
             data = self._npz.zip.read(member)  # checks the zip's CRC-32: a flipped bit is caught here
-        except (zipfile.BadZipFile, OSError, EOFError) as e:
+        except BROKEN_FILE_ERRORS as e:
             raise CacheError(f"{self.path}: attribute {name!r} is corrupt ({_short(e)})") from None
         dtype = cache_codec.storage_dtype(record, spec.dtype)
         table = cache_codec.chunk_table(data, self.path, member)
@@ -381,6 +388,8 @@ class Cache:
     def __init__(self, folder: "str | Path") -> None:
         self.folder = Path(folder)
         manifest_path = self.folder / MANIFEST
+        if os.path.lexists(manifest_path):
+            check_readable(manifest_path, error=CacheError)
         try:
             self.manifest = json.loads(manifest_path.read_text())
         except FileNotFoundError:
@@ -458,12 +467,16 @@ class Cache:
         return self.folder / frame_filename(frame)
 
     def has_frame(self, frame: int) -> bool:
-        """Whether frame ``frame`` is in the cache (one file check, no folder listing)."""
-        return self.path(frame).exists()
+        """Whether frame ``frame`` is in the cache (one file check, no folder listing).
+
+        A frame file that is a broken link counts: reading it is then the one-line error,
+        never a frame silently skipped.
+        """
+        return os.path.lexists(self.path(frame))
 
     def __getitem__(self, frame: int) -> Frame:
         path = self.path(frame)
-        if not path.exists():
+        if not os.path.lexists(path):
             frames = self.frames
             span = f"{frames[0]}..{frames[-1]}" if frames else "none"
             raise CacheError(f"{path}: frame {frame} not in cache (frames: {span})")
@@ -496,11 +509,11 @@ def open(path: "str | Path", kind: str = "water") -> Cache:  # noqa: A001 - mirr
     offending path if there is no readable cache.
     """
     path = Path(path)
-    if (path / MANIFEST).exists():
+    if os.path.lexists(path / MANIFEST):
         return Cache(path)
-    if (path / kind / MANIFEST).exists():
+    if os.path.lexists(path / kind / MANIFEST):
         return Cache(path / kind)
-    others = [k for k in SHOT_KINDS if k != kind and (path / k / MANIFEST).exists()]
+    others = [k for k in SHOT_KINDS if k != kind and os.path.lexists(path / k / MANIFEST)]
     if others:
         raise CacheError(f"{path}: no {kind} cache here (it holds {others[0]}/ only)")
     raise no_cache_error(path)
@@ -513,7 +526,7 @@ SHOT_KINDS = ("water", "foam")
 def shot_root(path):
     """The shot folder of ``path``: ``OUT/water`` and ``OUT/foam`` (cache folders) mean ``OUT``."""
     path = Path(path)
-    if path.name in SHOT_KINDS and (path / MANIFEST).exists():
+    if path.name in SHOT_KINDS and os.path.lexists(path / MANIFEST):
         return path.parent
     return path
 
@@ -535,10 +548,10 @@ def shot_caches(path: "str | Path") -> dict:
     renders and exports with its water like any other shot.
     """
     path = Path(path)
-    caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if (path / kind / MANIFEST).exists()}
+    caches = {kind: Cache(path / kind) for kind in SHOT_KINDS if os.path.lexists(path / kind / MANIFEST)}
     if "foam" in caches and "water" not in caches:
-        water = (caches["foam"].manifest.get("water") or {}).get("path")
-        if water and (Path(water) / MANIFEST).exists():
+        water = cache_schema.foam_water_path(caches["foam"].manifest, caches["foam"].folder / MANIFEST)
+        if water and os.path.lexists(Path(water) / MANIFEST):
             caches = {"water": Cache(water), "foam": caches["foam"]}
     return caches
 
@@ -550,7 +563,7 @@ def open_shot(path: "str | Path") -> list:
     See :func:`shot_caches` for a foam pass in a folder of its own.
     """
     path = Path(path)
-    if (path / MANIFEST).exists():
+    if os.path.lexists(path / MANIFEST):
         return [Cache(path)]
     caches = list(shot_caches(path).values())
     if not caches:
@@ -561,7 +574,7 @@ def open_shot(path: "str | Path") -> list:
 def exists(path: "str | Path", kind: str = "water") -> bool:
     """True if ``path`` holds a cache of ``kind`` (the folder or its parent)."""
     path = Path(path)
-    return (path / MANIFEST).exists() or (path / kind / MANIFEST).exists()
+    return os.path.lexists(path / MANIFEST) or os.path.lexists(path / kind / MANIFEST)
 
 
 def recode(source, target, precision=cache_codec.DEFAULT_PRECISION):

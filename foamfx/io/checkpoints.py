@@ -64,21 +64,27 @@ def load(path, prefix, trailing, extra=()):
     A missing or broken file is a CacheError naming it.
     """
     import json
-    import zipfile
 
     from foamfx.core.errors import CacheError
+    from foamfx.io.atomic import check_readable
+    from foamfx.io.cache_schema import BROKEN_FILE_ERRORS
 
+    check_readable(path, error=CacheError, missing="checkpoint missing")
     try:
         with np.load(path, allow_pickle=False) as data:
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise CacheError(f"{path}: not a checkpoint (a bare array); rerun with --force")
             meta = json.loads(str(data["meta"]))
             arrays = {k[len(prefix):]: data[k] for k in data.files if k.startswith(prefix)}
             others = {k: data[k] for k in extra}
-    except FileNotFoundError:
-        raise CacheError(f"{path}: checkpoint missing") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RecursionError) as e:
+    except BROKEN_FILE_ERRORS as e:
         raise CacheError(f"{path}: corrupt checkpoint ({e}); rerun with --force") from None
     if not isinstance(meta, dict):
         raise CacheError(f"{path}: meta: not a JSON object; rerun with --force")
+    odd = [k for k, a in arrays.items() if a.dtype.kind not in "biuf"]
+    if odd:
+        raise CacheError(f"{path}: {prefix}{odd[0]}: {arrays[odd[0]].dtype} is not a number array; "
+                         "rerun with --force")
     check_arrays(path, arrays, trailing)
     return meta, arrays, others
 

@@ -34,9 +34,11 @@ def read_triangles(path):
     """
     import meshio
 
+    from foamfx.core.models import MAX_COORD
+    from foamfx.io.atomic import check_readable
+
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"{path}: mesh file not found")
+    check_readable(path, error=SceneError, missing="mesh file not found")
     try:
         mesh = meshio.read(str(path))
     except Exception as exc:  # meshio raises many types for corrupt files
@@ -67,8 +69,14 @@ def read_triangles(path):
 def clean_triangles(points, tris, name):
     """Weld duplicate vertices and drop zero-area triangles: (points (v, 3), tris (t, 3) int64).
 
-    SceneError naming ``name`` when no triangle with area is left.
+    SceneError naming ``name`` when no triangle with area is left, or when a vertex lies
+    beyond the scene's coordinate bound (+-MAX_COORD m: the SDF grid could not hold it).
     """
+    from foamfx.core.models import MAX_COORD
+
+    reach = float(np.abs(points).max(initial=0.0))
+    if not reach <= MAX_COORD:
+        raise SceneError(f"{name}: vertices: coordinates reach {reach:.3g} (limit +-{MAX_COORD:g} m)")
     points, tris = weld_vertices(points, tris)
     tris = tris[nonzero_area(points, tris)]
     if tris.shape[0] == 0:
