@@ -283,6 +283,56 @@ class WaterBetween:
         rows = np.flatnonzero(marked[keys])
         return rows, _Reach(lattice, marked, radius, occupied)
 
+    def substep_levels(self, x, foam_speed, dx, params):
+        """Substeps of the frame for each point of ``x`` (n, 3) m: int64 (n,).
+
+        Point i gets the least n >= max(min_substeps, its own level) with every
+        water row that it can meet during the frame, moving n cfl dx at most,
+        at level <= n; a row's level is :func:`substep_count`'s rule for its own
+        |v| + h |omega| (the larger of its two frames), a point's own level the
+        rule for ``foam_speed`` (n,) m/s. "Can meet": the row's path comes
+        within 2 cells of the point's reach (as :meth:`field` picks rows), so
+        the n taken holds for the whole frame. Never more than the frame-wide
+        count, :func:`substep_count` of the largest speed (docs/foam_motion.md,
+        "Substeps per particle").
+        """
+        n = x.shape[0]
+        cap = int(params.max_substeps)
+        if n == 0 or self.duration <= 0.0 or len(self) == 0:
+            return np.full(n, substep_count(float(foam_speed.max()) if n else 0.0, self.duration, dx, params),
+                           dtype=np.int64)
+        lattice, block, keys, longest, nblocks, _ = self._file_rows()
+        origin, inv_block, bdims = lattice
+        scale = self.duration / (float(params.cfl) * float(dx))
+        levels = np.zeros(nblocks + 1, dtype=np.int32)
+        water_reach.block_levels(self.mode, keys, self.v0, self.o0, self.v1, self.o1, self.h, scale, cap + 1,
+                                 levels)
+        long_rows = np.flatnonzero(keys == nblocks)
+        if long_rows.size:
+            water_reach.path_levels(long_rows, self.mode, self.x0, self.x1, self.v0, self.o0, self.v1, self.o1,
+                                    self.duration, self.h, scale, cap + 1, origin, inv_block, bdims, levels)
+        cube = levels[:-1].reshape(tuple(int(d) for d in bdims))
+        other = np.empty_like(cube)
+        point_keys = np.empty(n, dtype=np.int64)
+        water_reach.point_blocks(np.ascontiguousarray(x, dtype=np.float64), origin, inv_block, bdims, point_keys)
+        own = np.ceil(np.asarray(foam_speed, dtype=np.float64) * scale - 1e-9)
+        chosen = np.zeros(n, dtype=np.int64)
+        cell = self.h * (1.0 + hashgrid.CELL_MARGIN)
+        reach0 = 2.0 * cell + longest
+        rings_done = 0
+        lo = int(params.min_substeps)
+        for m in range(lo, cap + 1):
+            rings = int(math.ceil((reach0 + m * float(params.cfl) * float(dx)) * inv_block))
+            if rings > rings_done:
+                for axis in range(3):
+                    water_reach.dilate_max(cube, rings - rings_done, axis, other)
+                    cube, other = other, cube
+                rings_done = rings
+            fits = (chosen == 0) & (own <= m) & (cube.reshape(-1)[point_keys] <= m)
+            chosen[fits] = m
+        chosen[chosen == 0] = cap
+        return chosen
+
     def field(self, s, timings=None, near=None, scratch=False):
         """The :class:`WaterField` at frame fraction ``s`` in [0, 1] (time time0 + s duration).
 

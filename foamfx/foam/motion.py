@@ -112,6 +112,16 @@ def sample_over(between, field, x, v, params, w_full, visit, attributes, out, ti
         _add(timings, sample=time.perf_counter() - t0)
 
 
+def _rows(obj, a, b):
+    """A FoamParticles or transfer.Sample of the rows a..b of ``obj`` (views: writes go through)."""
+    return type(obj)(**{name: getattr(obj, name)[a:b] for name in obj.__dataclass_fields__})
+
+
+def _copy_rows(dst, src):
+    for name in dst.__dataclass_fields__:
+        np.copyto(getattr(dst, name), getattr(src, name))
+
+
 def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     """Move ``foam`` (FoamParticles, in place) from ``water_prev.time`` to ``water_next.time``.
 
@@ -122,12 +132,20 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     where foam covers part of the water; False: all of it).
     The rows keep their order, but ``foam``'s arrays may be replaced by new
     ones (the frame works on them in grid-cell order): re-read them afterwards.
-    Updates x, v, foam_type, omega, L, omega_pf and age. Returns stats: counts
-    by type, substeps, max_speed_ratio (largest |v_f| / U_loc of surface and
-    wave foam over the substeps, U_loc = max over the water neighbours of
-    |v_p| + h |omega_p|; bounded by 1 + sqrt(alpha)), water ids matched /
-    removed / born, water_sampled (rows in the frame's last water field) and
-    seconds per sub-stage (``fields``: how many were built).
+    Updates x, v, foam_type, omega, L, omega_pf and age.
+
+    With ``motion.substeps = "per_particle"`` (default) each particle takes the
+    substeps the water it can meet needs (WaterBetween.substep_levels), and the
+    particles of one count move together as a group; ``"frame"``: every particle
+    the frame-wide count. A particle of n substeps gets the same bits either way
+    when the frame-wide count is n.
+
+    Returns stats: counts by type, substeps (the most any particle took),
+    substep_groups ({n: particles}), mean_substeps, max_speed_ratio (largest
+    |v_f| / U_loc of surface and wave foam over the substeps, U_loc = max over
+    the water neighbours of |v_p| + h |omega_p|; bounded by 1 + sqrt(alpha)),
+    water ids matched / removed / born, water_sampled (rows in the frame's last
+    water field) and seconds per sub-stage (``fields``: how many were built).
     """
     p = ctx.params.motion
     h = kernel_support(ctx)
@@ -135,22 +153,90 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     timings = {}
     n = len(foam)
     _check_finite(foam, "before motion")
-    foam_speed = float(np.sqrt((foam.v ** 2).sum(axis=1)).max()) if n else 0.0
+    speeds = np.sqrt((foam.v ** 2).sum(axis=1)) if n else np.zeros(0)
+    foam_speed = float(speeds.max()) if n else 0.0
     ctx.scratch.pop(LAST_FIELD, None)  # its buffers are about to be written
     between = WaterBetween(water_prev, water_next, h, scratch=ctx.scratch)
     timings["match"] = between.match_seconds
     duration = between.duration
     substeps = substep_count(max(between.max_speed(), foam_speed), duration, ctx.dx, p)
-    dt = duration / substeps if duration > 0.0 else 0.0
+    moving = duration > 0.0
 
     def water_at(s, x):
         """The water at frame fraction s for the points x (reused buffers: the last field is gone)."""
         return between.field(s, timings, near=x if restrict else None, scratch=True)
 
-    def sample(x, v, field, visit, attributes, out, built_for=False):
-        sample_over(between, field, x, v, p, w_full, visit, attributes, out, timings, built_for)
-
+    field = water_at(0.0 if moving else 1.0, foam.x)
+    t0 = time.perf_counter()
+    # rows in half-cell order for the frame (near-sequential memory access in every pass), by
+    # substep group first; the caller's order is restored at the end. Each later sample visits
+    # the rows in the half-cell order of the points it samples at: foam that moved into another
+    # half-cell would otherwise split its neighbours' runs (2.2x the sample's cost over a frame)
+    order = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
+    if moving and p.substeps == "per_particle" and n:
+        t1 = time.perf_counter()
+        levels = between.substep_levels(foam.x, speeds, ctx.dx, p)
+        _add(timings, levels=time.perf_counter() - t1)
+        order = order[np.argsort(levels[order], kind="stable")]
+        levels = levels[order]
+    else:
+        levels = np.full(n, substeps if moving else 0, dtype=np.int64)
+    reordered = n > 1 and bool((order[1:] < order[:-1]).any())
+    if reordered:
+        permute_rows(foam, order)
+    _add(timings, order=time.perf_counter() - t0)
     out = transfer.Sample.empty(n)
+    sample_over(between, field, foam.x, foam.v, p, w_full, field.visit_order(foam.x), not moving, out, timings,
+                built_for=True)
+    max_ratio = 0.0
+    groups = {}
+    if moving and n:
+        # one group per substep count: contiguous rows (the order above); the largest group last, so
+        # the frame ends on the field near most of the foam (the diagnostics sample over it)
+        counts, starts = np.unique(levels, return_index=True)
+        ends = np.append(starts[1:], n)
+        sizes = ends - starts
+        for g in np.argsort(sizes, kind="stable"):
+            a, b, steps = int(starts[g]), int(ends[g]), int(counts[g])
+            groups[steps] = b - a
+            sub, sub_out = _rows(foam, a, b), _rows(out, a, b)
+            field, final, ratio = _substeps(sub, sub_out, steps, between, ctx, p, h, w_full, water_at, timings)
+            if final is not sub_out:
+                _copy_rows(sub_out, final)
+            max_ratio = max(max_ratio, ratio)
+    types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
+    foam.omega[...] = out.omega
+    foam.omega_pf[...] = out.omega_pf
+    if reordered:
+        t0 = time.perf_counter()
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(n, dtype=np.int64)
+        permute_rows(foam, inverse)
+        _add(timings, order=time.perf_counter() - t0)
+    foam.L[...] = foam_inertia(ctx) * foam.omega
+    _check_finite(foam, "after motion")
+    ctx.scratch[LAST_FIELD] = (water_next, between, field)
+    most = max(groups) if groups else 0
+    mean = float(sum(k * v for k, v in groups.items()) / n) if groups else 0.0
+    return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": most,
+            "frame_substeps": substeps if moving else 0, "substep_groups": {str(k): v for k, v in groups.items()},
+            "mean_substeps": mean, "dt": duration / most if most else 0.0, "max_speed_ratio": max_ratio,
+            "speed_ratio_bound": transfer.speed_ratio_bound(p.alpha),
+            "water": dict(between.counts), "water_sampled": len(field), "seconds": timings}
+
+
+def _substeps(foam, out, substeps, between, ctx, p, h, w_full, water_at, timings):
+    """Move the rows ``foam`` (FoamParticles views) over the frame in ``substeps`` equal substeps.
+
+    out : their transfer.Sample at the frame's start (views). Returns (the last field, the Sample
+    at the frame's end with attributes (``out`` or a buffer of the same shape), max speed ratio).
+    """
+    n = len(foam)
+    dt = between.duration / substeps
+
+    def sample(x, v, field, visit, attributes, into, built_for=False):
+        sample_over(between, field, x, v, p, w_full, visit, attributes, into, timings, built_for)
+
     heun = p.integrator == "heun"
     if heun:
         ahead = transfer.Sample.empty(n)
@@ -158,22 +244,10 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         v_pred = np.empty_like(foam.v)
         type_pred = np.empty_like(foam.foam_type)
     max_ratio = 0.0
-    steps = substeps if dt > 0.0 else 0
-    field = water_at(0.0 if steps else 1.0, foam.x)
-    t0 = time.perf_counter()
-    # rows in half-cell order for the frame (near-sequential memory access in every pass);
-    # the caller's order is restored at the end. Each later sample visits the rows in the
-    # half-cell order of the points it samples at: foam that moved into another half-cell
-    # would otherwise split its neighbours' runs (2.2x the sample's cost over a frame)
-    order = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
-    reordered = n > 1 and bool((order[1:] < order[:-1]).any())
-    if reordered:
-        permute_rows(foam, order)
-    _add(timings, order=time.perf_counter() - t0)
-    sample(foam.x, foam.v, field, np.arange(n, dtype=np.int64), steps == 0, out, built_for=True)
-    for k in range(steps):
+    field = None
+    for k in range(substeps):
         s_end = (k + 1) / substeps  # the end of this substep
-        final = k == steps - 1
+        final = k == substeps - 1
         if heun:
             # predictor: an Euler step; corrector: the mean of the carrier velocities at both ends
             t0 = time.perf_counter()
@@ -208,19 +282,4 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
             if not heun:
                 field = water_at(s_end, foam.x)
             sample(foam.x, foam.v, field, field.visit_order(foam.x), final, out, built_for=not heun)
-    types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
-    foam.omega[...] = out.omega
-    foam.omega_pf[...] = out.omega_pf
-    if reordered:
-        t0 = time.perf_counter()
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(n, dtype=np.int64)
-        permute_rows(foam, inverse)
-        _add(timings, order=time.perf_counter() - t0)
-    foam.L[...] = foam_inertia(ctx) * foam.omega
-    _check_finite(foam, "after motion")
-    ctx.scratch[LAST_FIELD] = (water_next, between, field)
-    return {"count": n, "types": types.counts_by_type(foam.foam_type), "substeps": substeps,
-            "dt": dt, "max_speed_ratio": max_ratio, "speed_ratio_bound": transfer.speed_ratio_bound(p.alpha),
-            "water": dict(between.counts), "water_sampled": len(field),
-            "seconds": timings}
+    return field, out, max_ratio

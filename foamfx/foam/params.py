@@ -65,6 +65,9 @@ class MotionSection(_Model):
     cfl: float = Field(1.0, gt=0, le=10)  # cells a foam or water particle may cross per substep
     min_substeps: int = Field(1, ge=1, le=64)
     max_substeps: int = Field(8, ge=1, le=64)
+    # per_particle: each foam particle the substeps the water it can meet in the frame needs
+    # (docs/foam_motion.md, "Substeps per particle"); frame: all of them the frame's fastest count
+    substeps: Literal["per_particle", "frame"] = "per_particle"
     # types (re-evaluated every substep) by the water-neighbour fraction phi = sum w / w_full
     spray_fraction: float = Field(0.18, ge=0)  # phi below: spray (ballistic)
     bubble_fraction: float = Field(0.6, gt=0)  # phi above: bubble (buoyancy + drag)

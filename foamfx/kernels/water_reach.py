@@ -180,3 +180,128 @@ def covered(q, reach, origin, inv_block, bdims, marked, occupied, out):
                 for k in range(k0, k1 + 1):
                     ok = ok and marked[(i * ny + j) * nz + k]
         out[p] = ok
+
+
+# -- per-particle substeps: how fast the water is that a point can meet during the frame ------
+
+
+@njit_inline
+def _row_speed(md, p, v0, o0, v1, o1, h):
+    """max of |v| + h |omega| over the frames merged row p is in (m/s)."""
+    top = 0.0
+    if md != 2:
+        top = math.sqrt(v0[p, 0] ** 2 + v0[p, 1] ** 2 + v0[p, 2] ** 2) \
+            + h * math.sqrt(o0[p, 0] ** 2 + o0[p, 1] ** 2 + o0[p, 2] ** 2)
+    if md != 1:
+        top = max(top, math.sqrt(v1[p, 0] ** 2 + v1[p, 1] ** 2 + v1[p, 2] ** 2)
+                  + h * math.sqrt(o1[p, 0] ** 2 + o1[p, 1] ** 2 + o1[p, 2] ** 2))
+    return top
+
+
+@njit_inline
+def _level(speed, scale, cap):
+    """ceil(speed * scale) (the frame's substep rule, foamfx.foam.advection.substep_count), at most cap."""
+    n = math.ceil(speed * scale - 1e-9)
+    if n > cap:
+        return cap
+    if n < 0:
+        return 0
+    return int(n)
+
+
+@njit
+def block_levels(mode, keys, v0, o0, v1, o1, h, scale, cap, levels):
+    """The largest substep level of the rows filed under each block.
+
+    mode, keys : (m,) as from :func:`row_blocks`; v0, o0 / v1, o1 : (m, 3)
+    float64, the two frames' velocities (m/s) and omega (rad/s) in merged
+    order; h : m; scale : s/m, the frame's duration / (cfl dx): a row's level
+    is ceil((|v| + h |omega|) scale), the larger of its two frames, at most
+    ``cap``. levels : (nblocks + 1,) int32, updated with the maximum (the last
+    entry collects the always-marked rows, whose paths :func:`path_levels` files).
+    """
+    for p in range(mode.shape[0]):
+        lv = _level(_row_speed(mode[p], p, v0, o0, v1, o1, h), scale, cap)
+        if lv > levels[keys[p]]:
+            levels[keys[p]] = lv
+
+
+@njit
+def path_levels(rows, mode, x0, x1, v0, o0, v1, o1, duration, h, scale, cap, origin, inv_block, bdims, levels):
+    """File the level of each of ``rows`` (merged rows with long paths) under every block along its
+    straight path over the frame (points at most half a block apart), taking the maximum.
+
+    rows : (k,) int64; the other arrays as for :func:`block_levels` and :func:`row_blocks`;
+    levels : (nblocks + 1,) int32, updated.
+    """
+    ny, nz = bdims[1], bdims[2]
+    a = np.empty(3)
+    b = np.empty(3)
+    for r in range(rows.shape[0]):
+        p = rows[r]
+        md = mode[p]
+        lv = _level(_row_speed(md, p, v0, o0, v1, o1, h), scale, cap)
+        for c in range(3):
+            if md == 0:
+                a[c] = x0[p, c]
+                b[c] = x1[p, c]
+            elif md == 1:
+                a[c] = x0[p, c]
+                b[c] = x0[p, c] + v0[p, c] * duration
+            else:
+                a[c] = x1[p, c] - v1[p, c] * duration
+                b[c] = x1[p, c]
+        length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2)
+        steps = int(math.ceil(2.0 * length * inv_block)) + 1
+        for s in range(steps + 1):
+            t = s / steps
+            i = _block(a[0] + t * (b[0] - a[0]), origin[0], inv_block, bdims[0])
+            j = _block(a[1] + t * (b[1] - a[1]), origin[1], inv_block, bdims[1])
+            k = _block(a[2] + t * (b[2] - a[2]), origin[2], inv_block, bdims[2])
+            key = (i * ny + j) * nz + k
+            if lv > levels[key]:
+                levels[key] = lv
+
+
+@njit_parallel
+def dilate_max(src, rings, axis, out):
+    """out = the maximum of ``src`` over the window of +-rings blocks along ``axis`` (0, 1 or 2).
+
+    src, out : (n0, n1, n2) int32 block arrays (distinct); rings >= 0.
+    """
+    n0, n1, n2 = src.shape
+    if axis == 0:
+        for j in prange(n1):
+            for k in range(n2):
+                for i in range(n0):
+                    top = src[i, j, k]
+                    for d in range(max(0, i - rings), min(n0, i + rings + 1)):
+                        top = max(top, src[d, j, k])
+                    out[i, j, k] = top
+    elif axis == 1:
+        for i in prange(n0):
+            for k in range(n2):
+                for j in range(n1):
+                    top = src[i, j, k]
+                    for d in range(max(0, j - rings), min(n1, j + rings + 1)):
+                        top = max(top, src[i, d, k])
+                    out[i, j, k] = top
+    else:
+        for i in prange(n0):
+            for j in range(n1):
+                for k in range(n2):
+                    top = src[i, j, k]
+                    for d in range(max(0, k - rings), min(n2, k + rings + 1)):
+                        top = max(top, src[i, j, d])
+                    out[i, j, k] = top
+
+
+@njit_parallel
+def point_blocks(q, origin, inv_block, bdims, out):
+    """out[p] = the linear key of the block holding q_p (clamped to the lattice), int64 (n,)."""
+    ny, nz = bdims[1], bdims[2]
+    for p in prange(q.shape[0]):
+        i = _block(q[p, 0], origin[0], inv_block, bdims[0])
+        j = _block(q[p, 1], origin[1], inv_block, bdims[1])
+        k = _block(q[p, 2], origin[2], inv_block, bdims[2])
+        out[p] = (i * ny + j) * nz + k
