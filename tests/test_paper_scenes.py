@@ -81,11 +81,12 @@ def test_the_paper_scenes_cover_its_figures_at_table_2_sizes():
         paper = load(figures[figure], "paper").model
         assert paper.domain.resolution == 150 and paper.domain.dim == 3, figures[figure].name
         assert paper.foam.nodes == [400, 300] and paper.foam.spacing == 2.0, figures[figure].name
-    # the tornado's pool holds Table 2's 1.7-2.5 M water particles at 150 cells (8 per cell)
+    # the tornado's pool holds Table 2's 1.7 M water particles (Fig. 13) within x1.3, at 150 cells
+    # (8 per cell)
     tornado = load(figures[13], "paper").model
     dx = max(tornado.domain.size) / tornado.domain.resolution
     seeded = sum(math.prod(f.volume.size) for f in tornado.fluids) / dx ** 3 * 8
-    assert 1.7e6 <= seeded <= 2.5e6
+    assert 1.7e6 / 1.3 <= seeded <= 1.7e6 * 1.3
 
 
 def _cli(capsys, *args):
