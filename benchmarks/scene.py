@@ -4,11 +4,13 @@ Default: the tornado scene's ``paper`` preset (paper Table 2: 150 x 75 x 150
 cells, ~2.4 M water particles, 400 x 300 projective nodes at h = 2). Each
 stage is its own ``foamfx`` process (``sim``, ``foam``, ``export``,
 ``render``), as an artist runs them, so its wall time includes start-up and
-numba's cache loading; the per-frame figures of ``sim`` and ``foam`` are the
-medians (and the slowest) of the seconds each frame file records
-(``__meta__["seconds"]``: the step itself, without start-up, initial seeding
-or writing), those of ``export`` and ``render`` the command's wall time over
-its frames.
+numba's cache loading; the per-frame figures of ``sim`` are the medians (and the
+slowest) of the seconds each frame file records (``__meta__["seconds"]``:
+the step itself, without start-up, initial seeding or writing), those of
+``foam`` the seconds the pass spent on each frame with its writes (reading
+the water, every stage, the frame file and its checkpoint: the foam
+manifest's ``wall_seconds``), those of ``export`` and ``render`` the
+command's wall time over its frames.
 
 Frames: ``--frames N`` simulates the first N frames after the initial one
 and runs every stage over them; ``--frames A:B`` is a window (around the
@@ -172,9 +174,19 @@ def _sim_rows(rec, wall, cpu, rss, source):
                 extra={"water_peak": max(counts), "bytes_per_particle": bytes_per_particle(rec)})
 
 
-def _foam_rows(rec, window, wall, cpu, rss):
+def foam_frame_seconds(folder, rec):
+    """{frame: seconds} the foam pass spent on each frame with its writes (the manifest's
+    ``wall_seconds``), else the frame's own ``seconds`` (passes before that was recorded)."""
+    try:
+        diag = json.loads((Path(folder) / "manifest.json").read_text()).get("diagnostics") or {}
+    except (OSError, ValueError):
+        diag = {}
+    return {f: float((diag.get(str(f)) or {}).get("wall_seconds", m["seconds"])) for f, m, _, _ in rec}
+
+
+def _foam_rows(rec, window, wall, cpu, rss, seconds):
     rows = []
-    steps = [m["seconds"] for f, m, _, _ in rec[1:]]
+    steps = [seconds[f] for f, m, _, _ in rec[1:]]
     born = sum(m.get("born", 0) for _, m, _, _ in rec)
     counts = [c for _, _, c, _ in rec]
     peak_at = rec[int(np.argmax(counts))][0]
@@ -187,12 +199,12 @@ def _foam_rows(rec, window, wall, cpu, rss):
     # the frames that move foam (the previous frame had some): the motion's cost is in these
     moving = [(f, m) for (f, m, _, _), (_, _, before, _) in zip(rec[1:], rec[:-1]) if before > 0]
     if moving:
-        sec = [m["seconds"] for _, m in moving]
+        sec = [seconds[f] for f, _ in moving]
         rows.append(_row("foam (moving)", len(sec), statistics.median(sec), wall, cpu, rss, alive,
                          "frames with foam to move", slowest=max(sec)))
     if window[0] > rec[0][0]:
         inside = [(f, m, c) for f, m, c, _ in rec if window[0] <= f <= window[1]]
-        sec = [m["seconds"] for _, m, _ in inside]
+        sec = [seconds[f] for f, _, _ in inside]
         sub = [(m.get("stages", {}).get("motion") or {}).get("mean_substeps", 0.0) for _, m, _ in inside]
         wrec = [r for r in rec if window[0] <= r[0] <= window[1]]
         rows.append(_row("foam (window)", len(sec), statistics.median(sec), wall, cpu, rss, alive,
@@ -248,7 +260,8 @@ def run(args):
             wall, cpu, rss = run_stage(fx + ["foam", str(args.scene), "--preset", args.preset, "--water",
                                              str(out / "water"), "--out", str(out), "--frames", f"{first}:{last}",
                                              "--quiet", "--force"], env)
-            rows += _foam_rows(frame_records(out / "foam"), window, wall, cpu, rss)
+            rec = frame_records(out / "foam")
+            rows += _foam_rows(rec, window, wall, cpu, rss, foam_frame_seconds(out / "foam", rec))
         n_frames = window[1] - window[0] + 1
         points = sum(c for _, _, c, _ in frame_records(out / "water", window))
         if (out / "foam").is_dir():

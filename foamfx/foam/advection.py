@@ -305,8 +305,9 @@ class WaterBetween:
         origin, inv_block, bdims = lattice
         scale = self.duration / (float(params.cfl) * float(dx))
         levels = np.zeros(nblocks + 1, dtype=np.int32)
-        water_reach.block_levels(self.mode, keys, self.v0, self.o0, self.v1, self.o1, self.h, scale, cap + 1,
-                                 levels)
+        row_level = np.empty(len(self), dtype=np.int32)
+        water_reach.row_levels(self.mode, self.v0, self.o0, self.v1, self.o1, self.h, scale, cap + 1, row_level)
+        water_reach.block_levels(keys, row_level, levels)
         long_rows = np.flatnonzero(keys == nblocks)
         if long_rows.size:
             water_reach.path_levels(long_rows, self.mode, self.x0, self.x1, self.v0, self.o0, self.v1, self.o1,

@@ -172,9 +172,10 @@ def _fmt(value):
     return "-" if value is None or not np.isfinite(value) else f"{value:.2f}"
 
 
-def _summary_row(diag, born):
-    """One frame's line of the manifest's ``diagnostics`` table."""
-    return {"count": diag["count"], "born": born, "types": diag["types"],
+def _summary_row(diag, born, seconds):
+    """One frame's line of the manifest's ``diagnostics`` table (``wall_seconds``, the frame with its
+    writes, is added once its checkpoint is written)."""
+    return {"count": diag["count"], "born": born, "seconds": seconds, "types": diag["types"],
             "clumping_screen": diag["clumping_screen"], "clumping_3d": diag["clumping_3d"],
             "rotational_energy_J": diag["rotational_energy_J"],
             "speed_ratio_max": (diag.get("speed_ratio") or {}).get("max")}
@@ -262,13 +263,16 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
         writer.write_frame(f, foam.frame_arrays(), {"time": water_now.time, "seconds": seconds,
                                                     "counts": counts, "born": len(born), "stages": stats,
                                                     "diagnostics": diag})
-        summary[str(f)] = _summary_row(diag, len(born))
+        summary[str(f)] = _summary_row(diag, len(born), seconds)
         writer.write_manifest({**manifest, "diagnostics": summary})
         if maps:
             from foamfx.foam.maps import write_maps
 
             write_maps(foam_dir, f, birth.last_maps)
         checkpoint.write(foam_dir, f, foam, rng, next_id, fingerprint)
+        # the frame as `foamfx foam` waits for it: reading the water, the stages, the writes
+        summary[str(f)]["wall_seconds"] = time.perf_counter() - t0
+        writer.write_manifest({**manifest, "diagnostics": summary})
         water_prev = water_now
         bar.set_postfix_str(f"frame {f} | {counts['foam']:,} foam | +{len(born):,} born | "
                             f"clumping {_fmt(diag['clumping_screen'])} | {seconds:.2f} s/frame")

@@ -209,21 +209,30 @@ def _level(speed, scale, cap):
     return int(n)
 
 
-@njit
-def block_levels(mode, keys, v0, o0, v1, o1, h, scale, cap, levels):
-    """The largest substep level of the rows filed under each block.
+@njit_parallel
+def row_levels(mode, v0, o0, v1, o1, h, scale, cap, out):
+    """Each merged row's substep level: ceil((|v| + h |omega|) scale) of the faster of the frames it is
+    in, at most ``cap`` (int32 (m,), written).
 
-    mode, keys : (m,) as from :func:`row_blocks`; v0, o0 / v1, o1 : (m, 3)
-    float64, the two frames' velocities (m/s) and omega (rad/s) in merged
-    order; h : m; scale : s/m, the frame's duration / (cfl dx): a row's level
-    is ceil((|v| + h |omega|) scale), the larger of its two frames, at most
-    ``cap``. levels : (nblocks + 1,) int32, updated with the maximum (the last
-    entry collects the always-marked rows, whose paths :func:`path_levels` files).
+    mode : (m,) int8 as for :func:`row_blocks`; v0, o0 / v1, o1 : (m, 3) float64, the two frames'
+    velocities (m/s) and omega (rad/s) in merged order; h : m; scale : s/m, the frame's
+    duration / (cfl dx) (foamfx.foam.advection.substep_count's rule for one row).
     """
-    for p in range(mode.shape[0]):
-        lv = _level(_row_speed(mode[p], p, v0, o0, v1, o1, h), scale, cap)
-        if lv > levels[keys[p]]:
-            levels[keys[p]] = lv
+    for p in prange(mode.shape[0]):
+        out[p] = _level(_row_speed(mode[p], p, v0, o0, v1, o1, h), scale, cap)
+
+
+@njit
+def block_levels(keys, row_level, levels):
+    """levels[k] = max(levels[k], the largest ``row_level`` of the rows filed under key k).
+
+    keys : (m,) int64 from :func:`row_blocks`; row_level : (m,) int32 from :func:`row_levels`;
+    levels : (nblocks + 1,) int32, updated (the last entry collects the always-marked rows,
+    whose paths :func:`path_levels` files).
+    """
+    for p in range(keys.shape[0]):
+        if row_level[p] > levels[keys[p]]:
+            levels[keys[p]] = row_level[p]
 
 
 @njit
@@ -263,7 +272,7 @@ def path_levels(rows, mode, x0, x1, v0, o0, v1, o1, duration, h, scale, cap, ori
                 levels[key] = lv
 
 
-@njit_parallel
+@njit
 def dilate_max(src, rings, axis, out):
     """out = the maximum of ``src`` over the window of +-rings blocks along ``axis`` (0, 1 or 2).
 
@@ -271,7 +280,7 @@ def dilate_max(src, rings, axis, out):
     """
     n0, n1, n2 = src.shape
     if axis == 0:
-        for j in prange(n1):
+        for j in range(n1):
             for k in range(n2):
                 for i in range(n0):
                     top = src[i, j, k]
@@ -279,7 +288,7 @@ def dilate_max(src, rings, axis, out):
                         top = max(top, src[d, j, k])
                     out[i, j, k] = top
     elif axis == 1:
-        for i in prange(n0):
+        for i in range(n0):
             for k in range(n2):
                 for j in range(n1):
                     top = src[i, j, k]
@@ -287,7 +296,7 @@ def dilate_max(src, rings, axis, out):
                         top = max(top, src[i, d, k])
                     out[i, j, k] = top
     else:
-        for i in prange(n0):
+        for i in range(n0):
             for j in range(n1):
                 for k in range(n2):
                     top = src[i, j, k]
