@@ -200,7 +200,7 @@ def _row_speed(md, p, v0, o0, v1, o1, h):
 
 @njit_inline
 def _level(speed, scale, cap):
-    """ceil(speed * scale) (the frame's substep rule, foamfx.foam.advection.substep_count), at most cap."""
+    """ceil(speed * scale) (the frame's substep rule, foamfx.foam.water_field.substep_count), at most cap."""
     n = math.ceil(speed * scale - 1e-9)
     if n > cap:
         return cap
@@ -216,7 +216,7 @@ def row_levels(mode, v0, o0, v1, o1, h, scale, cap, out):
 
     mode : (m,) int8 as for :func:`row_blocks`; v0, o0 / v1, o1 : (m, 3) float64, the two frames'
     velocities (m/s) and omega (rad/s) in merged order; h : m; scale : s/m, the frame's
-    duration / (cfl dx) (foamfx.foam.advection.substep_count's rule for one row).
+    duration / (cfl dx) (foamfx.foam.water_field.substep_count's rule for one row).
     """
     for p in prange(mode.shape[0]):
         out[p] = _level(_row_speed(mode[p], p, v0, o0, v1, o1, h), scale, cap)
