@@ -123,6 +123,15 @@ def _copy_rows(dst, src):
         np.copyto(getattr(dst, name), getattr(src, name))
 
 
+def group_counts(levels, frame_count):
+    """Per-particle substep counts rounded up to a power of two, at most ``frame_count``: never fewer
+    than a particle needs, and at most four groups of rows for the usual counts up to 8 (every
+    group builds its own fields: many small groups cost more than their substeps save)."""
+    levels = np.asarray(levels, dtype=np.int64)
+    rounded = np.left_shift(1, np.ceil(np.log2(np.maximum(levels, 1))).astype(np.int64))
+    return np.minimum(rounded, max(int(frame_count), 1))
+
+
 def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     """Move ``foam`` (FoamParticles, in place) from ``water_prev.time`` to ``water_next.time``.
 
@@ -176,7 +185,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     order = field.visit_order(foam.x) if n else np.zeros(0, dtype=np.int64)
     if moving and p.substeps == "per_particle" and n:
         t1 = time.perf_counter()
-        levels = between.substep_levels(foam.x, speeds, ctx.dx, p)
+        levels = group_counts(between.substep_levels(foam.x, speeds, ctx.dx, p), substeps)
         _add(timings, levels=time.perf_counter() - t1)
         order = order[np.argsort(levels[order], kind="stable")]
         levels = levels[order]
