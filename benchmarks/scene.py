@@ -122,7 +122,8 @@ def frame_records(folder, frames=None):
             continue
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["__meta__"]))
-            out.append((f, meta, int(z["id"].shape[0]), path.stat().st_size))
+            # format 2 frames hold id.b2, format 1 frames id.npy; __meta__.count is in both
+            out.append((f, meta, int(meta["count"]), path.stat().st_size))
     return out
 
 

@@ -14,6 +14,7 @@ from foamfx.io.cache import FOAM_TYPES, META_KEY
 from foamfx.cli.main import main as foamfx_main
 from foamfx.core.errors import FoamfxError
 from foamfx.inspect.report import attribute_stats, histogram, inspect_cache, inspect_path, inspect_usd, inspect_vdb
+from helpers import write_old_layout
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "docs" / "examples"
@@ -130,8 +131,10 @@ def test_inspect_one_frame_and_importable_functions(water_cache):
 
 
 def write_nan_cache(src, dst):
-    """Copy a cache and overwrite frame 2 with np.savez directly (CacheWriter refuses NaN)."""
+    """Copy a cache and overwrite frame 2 with np.savez directly (CacheWriter refuses NaN): the
+    copy is in the format 1 layout, which a reader of format 2 still opens."""
     shutil.copytree(src, dst)
+    write_old_layout(dst)
     path = dst / "frame_000002.npz"
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files}

@@ -26,9 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from foamfx.core import kernel_cache
+from foamfx.core.errors import FoamfxError
 from foamfx.io import cache as cache_io
 from foamfx.io.atomic import write_text
-from foamfx.core.errors import FoamfxError
 from foamfx.farm.stage import task_runner
 
 RECORD = "run.json"
@@ -275,7 +276,8 @@ def run(job, names=None, log=None):
     for i, stage in enumerate(stages, 1):
         a, b = stage.frames(job)
         log(f"[{i}/{len(stages)}] {stage.name}: frames {a}-{b}")
-        results[stage.name] = stage.run(job)
+        with kernel_cache.announce_compiling(f"[{i}/{len(stages)}] {stage.name}", log):
+            results[stage.name] = stage.run(job)
     return results
 
 

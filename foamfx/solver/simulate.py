@@ -31,6 +31,7 @@ from foamfx.solver import preflight
 from foamfx.io.failures import FailureLog
 from foamfx.io.atomic import BackgroundSync
 from foamfx.io.lock import locks_output
+from foamfx.scene.storage import precision_of
 from foamfx.core.errors import CacheError, NumericalError, SceneError
 from foamfx.scene.model import LoadedScene, Scene, deep_merge, load
 from foamfx.solver import water_checkpoint as checkpoint
@@ -155,7 +156,7 @@ def _interval(name, value, default, minimum):
 
 @locks_output("out", "sim")
 def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, strict=False,
-             checkpoint_every=None, checkpoint_seconds=None, skip_preflight=False):
+             checkpoint_every=None, checkpoint_seconds=None, skip_preflight=False, cache_precision=None):
     """Run (or resume) a simulation; returns a summary dict.
 
     scene : scene file path, or a loaded :class:`foamfx.scene.model.LoadedScene`
@@ -169,13 +170,15 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     the frame resumed from, the particle count, wall seconds, the failure
     totals, each simulated frame's FrameStats (``frame_stats``) and its
     seconds of simulation, cache writing and checkpointing (``timings``).
+    cache_precision : "lossless" or "quantized" frames (``--cache-precision``); None: the
+    scene's ``[cache] precision``. Checkpoints keep the solver's full precision either way.
     """
     if not isinstance(scene, LoadedScene):
         scene = load_scene(scene, preset, frames)
     if scene.model.prescribed is not None:  # water from a formula (Fig. 9's wave), not the solver
         from foamfx.solver.prescribed import simulate_prescribed
 
-        return simulate_prescribed(scene, out, force=force, quiet=quiet)
+        return simulate_prescribed(scene, out, force=force, quiet=quiet, cache_precision=cache_precision)
     params = scene.model.solver
     every = int(_interval("checkpoint_every", checkpoint_every, params.checkpoint_every, 1))
     seconds = float(_interval("checkpoint_seconds", checkpoint_seconds, params.checkpoint_seconds, 0))
@@ -192,7 +195,8 @@ def simulate(scene, out, preset=None, frames=None, force=False, quiet=False, str
     if force:
         clear_water(water_dir)
     solver = FlipSolver(scene)
-    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES)  # cleans its temporaries
+    writer = cache_io.CacheWriter(water_dir, cache_io.WATER_ATTRIBUTES,  # cleans its temporaries
+                                  precision_of(scene.model, cache_precision))
     checkpoint.clean(water_dir)
     resume = _resume_frame(water_dir, scene)
     sync = BackgroundSync()
