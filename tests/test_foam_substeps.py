@@ -5,7 +5,7 @@ stay within a small fraction of a cell of the frame-wide result."""
 import numpy as np
 
 from foam_synthetic import FPS, context, foam_at, frame, water_block
-from foamfx.foam import motion
+from foamfx.foam import motion, spin_transfer as transfer, types
 
 CENTRE = np.array([0.5, 0.0, 0.5])
 CORE = 0.15  # m: the water spins inside this radius, and is still outside
@@ -22,7 +22,9 @@ def swirl_frames(dx):
     v0 = spin[:, None] * np.stack([rel[:, 2], np.zeros(len(x)), -rel[:, 0]], 1)
     rel1 = nxt - CENTRE
     v1 = spin[:, None] * np.stack([rel1[:, 2], np.zeros(len(x)), -rel1[:, 0]], 1)
-    return frame(1, x, v=v0), frame(2, nxt, v=v1)
+    omega = np.zeros((len(x), 3))
+    omega[:, 1] = -spin  # the particles' own spin in the core's sense (h |omega| keeps 2 substeps)
+    return frame(1, x, v=v0, omega=omega), frame(2, nxt, v=v1, omega=omega)
 
 
 def surface_points(water, dx, count, seed):
@@ -54,6 +56,12 @@ def test_slow_foam_takes_fewer_substeps_and_fast_foam_the_same_bits():
     assert (levels[radius < CORE + h + 2 * dx] == top).all()
     assert (levels[radius > CORE + 8 * dx] == 1).all()
     same = levels == top
+    # what a frame stores is sampled at the particles' final positions over the second frame's water
+    ref = transfer.sample(per_particle.x, per_particle.v, motion.WaterBetween(b, b, h).field(0.0),
+                          ctx_p.params.motion, types.full_weight(h, dx, 3), attributes=True)
+    assert np.abs(per_particle.omega[:, 1]).max() > 1.0
+    np.testing.assert_allclose(per_particle.omega, ref.omega, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(per_particle.omega_pf, ref.omega_pf, rtol=1e-12, atol=1e-9)
     for name in ("x", "v", "omega", "omega_pf", "foam_type", "age"):
         np.testing.assert_array_equal(getattr(per_particle, name)[same], getattr(shared, name)[same], err_msg=name)
     # foam in still water: one substep ends where two do, but for the few that change type within
