@@ -16,6 +16,22 @@ from foamfx.core.models import StrictModel as _Model  # strict types, no unknown
 
 # -- birth (paper §3.1) ---------------------------------------------------------------------------
 
+#: Node rows of the paper's projective space (Table 1). Lengths given "per node" (depth_jump, the
+#: step counts of old caches) are per node of this many rows: per 1/300 of the picture height.
+REFERENCE_ROWS = 300
+
+
+def _renamed(data, names):
+    """``data`` (the raw section) with old key names moved to their new ones (a new one given wins)."""
+    if not isinstance(data, dict) or not any(old in data for old in names):
+        return data
+    data = dict(data)
+    for old, new in names.items():
+        if old in data:
+            value = data.pop(old)
+            data.setdefault(new, value)
+    return data
+
 class BirthSection(_Model):
     """Where and how much foam is born (projection maps, regions, emission; docs/foam.md)."""
 
@@ -36,9 +52,27 @@ class BirthSection(_Model):
     mask: Optional[str] = None  # PNG scaling emission per pixel (white 1, black 0), scene-relative
     # maps (Eqs. 3-5, 9)
     splat_radius: float = Field(1.0, gt=0)  # r of Eq. (3), in water particle radii
-    curvature_iterations: int = Field(40, ge=0)  # steps of the curvature flow, Eq. (9)
-    curvature_step: float = Field(0.4, gt=0, le=0.5)  # tau of one flow step (stable <= 0.5)
-    depth_jump: float = Field(5.0, gt=0)  # a depth step above this many water radii is an edge
+    # the curvature flow of Eq. (9) smooths over this length, as a fraction of the picture height
+    # (4 nodes of the paper's 300 rows), whatever the node count: n = ceil((s N_y)^2 / tau) steps
+    curvature_smoothing: float = Field(4.0 / 300.0, ge=0, le=0.25)
+    curvature_step: float = Field(0.4, gt=0, le=0.5)  # largest tau of one flow step (stable <= 0.5)
+    # a depth step between neighbouring nodes above this many water radii per 1/300 of the picture
+    # height is an edge (a slope: the same surfaces are edges at any node count)
+    depth_jump: float = Field(5.0, gt=0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Caches written before the smoothing length: ``curvature_iterations`` n (the flow's steps
+        whatever the node count) reads as the length those steps smooth over on 300 node rows."""
+        if isinstance(data, dict) and "curvature_iterations" in data:
+            data = dict(data)
+            n = data.pop("curvature_iterations")
+            if "curvature_smoothing" not in data and isinstance(n, int) and not isinstance(n, bool) and n >= 0:
+                step = data.get("curvature_step", 0.4)
+                step = step if isinstance(step, (int, float)) and 0 < step <= 0.5 else 0.4
+                data["curvature_smoothing"] = (step * n) ** 0.5 / REFERENCE_ROWS
+        return data
 
     @model_validator(mode="after")
     def _weber_range(self):
@@ -49,6 +83,24 @@ class BirthSection(_Model):
 
 # -- motion (paper §3.2.2) ------------------------------------------------------------------------
 
+#: The eigenvalue of an isotropic neighbourhood's P = sum_p W_pf (I - r r^T / |r|^2) in Eq. (15):
+#: 2/3 in 3D. Solved implicitly, Eq. (15) moves the foam the share alpha lambda / (1 + alpha lambda)
+#: of the way from the base velocity to the water's rigid motion, which saturates past alpha ~ 3.
+ISOTROPIC_P = 2.0 / 3.0
+#: Largest transfer_fraction: the one of alpha = 100, the schema's cap.
+MAX_TRANSFER_FRACTION = 100.0 * ISOTROPIC_P / (1.0 + 100.0 * ISOTROPIC_P)
+
+
+def alpha_of_transfer_fraction(fraction):
+    """alpha of a transfer fraction f in [0, 1): f / (lambda (1 - f)), lambda = ISOTROPIC_P."""
+    return float(fraction) / (ISOTROPIC_P * (1.0 - float(fraction)))
+
+
+def transfer_fraction_of(alpha):
+    """The transfer fraction alpha lambda / (1 + alpha lambda) of an alpha >= 0."""
+    return float(alpha) * ISOTROPIC_P / (1.0 + float(alpha) * ISOTROPIC_P)
+
+
 class MotionSection(_Model):
     """How foam moves: base advection, types, angular-momentum transfer (docs/foam_motion.md)."""
 
@@ -56,7 +108,10 @@ class MotionSection(_Model):
     # sqrt(alpha)/2 times the rms rotational mismatch, so the range is capped where that bound
     # stops being useful)
     alpha: float = Field(10.0, ge=0, le=100)  # angular-momentum transfer constant of Eq. (15)
-    wave_only: bool = False  # apply Eq. (15) to wave foam only (paper §6)
+    # the same control on a scale that changes the look across its whole range: the share of the
+    # way to the water's rigid motion (alpha = f / (2/3 (1 - f)); 0.5 -> 1.5, 0.9 -> 13.5); sets alpha
+    transfer_fraction: Optional[float] = Field(None, ge=0, le=MAX_TRANSFER_FRACTION)
+    wave_only: bool = False  # apply Eq. (15) to the fast_surface motion type only (see docs/foam_motion.md)
     tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
     support: float = Field(1.0, gt=0, le=4)  # h = support * dx, foam-water kernel radius (cells)
     # k in the paper's I_f = k m (m^2); default None: I_f = the water cache's particle_inertia
@@ -71,12 +126,28 @@ class MotionSection(_Model):
     # types (re-evaluated every substep) by the water-neighbour fraction phi = sum w / w_full
     spray_fraction: float = Field(0.18, ge=0)  # phi below: spray (ballistic)
     bubble_fraction: float = Field(0.6, gt=0)  # phi above: bubble (buoyancy + drag)
-    wave_speed: float = Field(1.0, ge=0)  # m/s; foam at least this fast is wave foam
+    fast_speed: float = Field(1.0, ge=0)  # m/s; surface foam on water this fast is fast_surface
     spray_drag: float = Field(0.0, ge=0)  # 1/s, air drag of spray
     bubble_buoyancy: float = Field(2.0, ge=0)  # k_b: buoyant acceleration = -k_b * gravity
     bubble_drag: float = Field(80.0, ge=0)  # 1/s, drag of bubbles towards the water velocity
     surface_hold: float = Field(5.0, ge=0)  # 1/s, pull of surface foam to phi = surface_level
     surface_level: float = Field(0.4, gt=0, lt=1)  # the neighbour fraction surface foam sits at
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Caches written before the fast_surface type was named: ``wave_speed`` is ``fast_speed``."""
+        data = _renamed(data, {"wave_speed": "fast_speed"})
+        if isinstance(data, dict) and data.get("transfer_fraction") is not None:
+            f = data["transfer_fraction"]
+            if isinstance(f, (int, float)) and not isinstance(f, bool) and 0 <= f <= MAX_TRANSFER_FRACTION:
+                alpha = alpha_of_transfer_fraction(f)
+                given = data.get("alpha")
+                if given is not None and not (isinstance(given, (int, float)) and abs(given - alpha) <= 1e-9 *
+                                              max(1.0, alpha)):
+                    raise ValueError("alpha: give alpha or transfer_fraction, not both")
+                data = {**data, "alpha": alpha}
+        return data
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -101,12 +172,18 @@ class DissolutionSection(_Model):
     momentum_gain: float = Field(1.5, ge=0)  # s of life gained per s at momentum_speed or faster
     spray_decay: float = Field(1.0, ge=0)  # s of life lost per s, per type
     surface_decay: float = Field(1.0, ge=0)
-    wave_decay: float = Field(1.0, ge=0)
+    fast_surface_decay: float = Field(1.0, ge=0)
     bubble_decay: float = Field(1.0 / 3.0, ge=0)
     fade_in: float = Field(0.25, ge=0)  # s, opacity ramp after birth
     fade_out: float = Field(0.5, ge=0)  # s, opacity ramp before death (fading is irreversible)
     screen_density: float = Field(0.0, ge=0)  # foam particles per pixel above which foam is culled; 0 = off
     screen_cell: int = Field(4, ge=1, le=64)  # pixels, side of the culling cells
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_keys(cls, data):
+        """Caches written before the fast_surface type was named: ``wave_decay`` is its decay."""
+        return _renamed(data, {"wave_decay": "fast_surface_decay"})
 
     @model_validator(mode="after")
     def _ordered(self):
