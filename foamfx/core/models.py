@@ -76,7 +76,7 @@ def read_toml(path):
     before a byte is read, so a FIFO, a device or a symlink loop given as the
     scene is an error instead of a hang or a traceback.
     """
-    from foamfx.io.atomic import file_problem
+    from foamfx.core.paths import file_problem
 
     problem = file_problem(path)  # the one path check of every reader: no FIFO, directory or link loop
     if problem == "a directory, not a file":

@@ -22,7 +22,7 @@ from typing import Optional
 import numpy as np
 
 from foamfx.core.errors import FoamfxError
-from foamfx.io.atomic import check_readable
+from foamfx.core.paths import check_readable
 from foamfx.foam import curvature, emission, projection, regions
 from foamfx.scene.foam import REFERENCE_ROWS
 from foamfx.foam.projection import ProjectiveSpace
@@ -83,7 +83,7 @@ def load_mask(path, nodes, where="mask"):
     """(ny, nx) float64 in 0..1 from a PNG (grey value, white = 1), resampled to the nodes.
 
     Row 0 of the result is the *bottom* of the picture (node rows count up).
-    The file must be a regular file (foamfx.atomic.check_readable: no FIFO,
+    The file must be a regular file (foamfx.core.paths.check_readable: no FIFO,
     no link loop) of at most :data:`MASK_MAX_PIXELS`, checked from its header
     before the pixels are decoded.
     """

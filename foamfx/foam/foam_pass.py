@@ -36,7 +36,7 @@ from foamfx import __version__
 from foamfx.core import limits
 from foamfx.io import cache as cache_io
 from foamfx.io import cache_schema
-from foamfx.io.atomic import check_readable
+from foamfx.core.paths import check_readable
 from foamfx.world.camera import select_camera
 from foamfx.core.errors import CacheError, FoamfxError, SceneError
 from foamfx.foam import foam_checkpoint as checkpoint, diagnostics, dissolution, motion

@@ -29,7 +29,8 @@ from tqdm import tqdm
 from foamfx.io import cache as cache_io
 from foamfx.core import limits
 from foamfx.io import cache_schema
-from foamfx.io.atomic import BackgroundSync, check_readable
+from foamfx.core.paths import check_readable
+from foamfx.io.atomic import BackgroundSync
 from foamfx.core.errors import CacheError, FoamfxError, SceneError
 from foamfx.io.water_manifest import clear_water, water_manifest
 from foamfx.core.frames import select_frames

@@ -19,7 +19,8 @@ from typing import Optional
 
 import numpy as np
 
-from foamfx.io.atomic import atomic_open, check_readable
+from foamfx.core.paths import check_readable
+from foamfx.io.atomic import atomic_open
 from foamfx.core.errors import FoamfxError
 from foamfx.io.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
                               mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,

@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from foamfx.io import cache_codec, cache_schema
-from foamfx.io.atomic import atomic_open, check_readable, remove_stale_temporaries
+from foamfx.core.paths import check_readable
+from foamfx.io.atomic import atomic_open, remove_stale_temporaries
 from foamfx.core.errors import CacheError, NumericalError, OutputError
 
 #: Format 2: Blosc2-compressed frames (foamfx.io.cache_codec). Readers take format 1 caches

@@ -66,7 +66,7 @@ def load(path, prefix, trailing, extra=()):
     import json
 
     from foamfx.core.errors import CacheError
-    from foamfx.io.atomic import check_readable
+    from foamfx.core.paths import check_readable
     from foamfx.io.cache_schema import BROKEN_FILE_ERRORS
 
     check_readable(path, error=CacheError, missing="checkpoint missing")

@@ -35,7 +35,7 @@ def read_triangles(path):
     import meshio
 
     from foamfx.core.models import MAX_COORD
-    from foamfx.io.atomic import check_readable
+    from foamfx.core.paths import check_readable
 
     path = Path(path)
     check_readable(path, error=SceneError, missing="mesh file not found")
