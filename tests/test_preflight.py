@@ -6,10 +6,10 @@ from both sides, and that a run that cannot fit is refused in one line
 naming what it needs and what the machine has.
 """
 
-import os
 import shutil
 import time
 
+import numpy as np
 import pytest
 
 from foamfx.io import cache
@@ -110,20 +110,40 @@ def test_particle_and_disk_estimates_match_a_real_run(tmp_path, capsys, volume, 
     assert need.checkpoint * 0.95 < size < need.checkpoint * 1.05 + 8192, (size, need.checkpoint)
 
 
-def test_the_estimate_grows_with_cells_and_particles():
-    one = preflight.Estimate(cells=100, particles=0, frames=1)
-    assert preflight.Estimate(cells=1100, particles=0, frames=1).memory - one.memory == 1000 * preflight.BYTES_PER_CELL
-    assert preflight.Estimate(cells=100, particles=10, frames=1).memory - one.memory == \
-        10 * preflight.BYTES_PER_PARTICLE
-    five = preflight.Estimate(cells=100, particles=10, frames=5)
-    assert five.disk - preflight.Estimate(cells=100, particles=10, frames=1).disk == \
-        4 * 10 * preflight.DISK_BYTES_PER_PARTICLE
+def _peak_rss_of_sim(scene, out):
+    """Peak resident memory (bytes) of ``foamfx sim SCENE`` in a process of its own."""
+    import subprocess
+    import sys
+
+    code = ("import resource, sys; from foamfx.cli.main import main; status = main(sys.argv[1:]); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(status)")
+    done = subprocess.run([sys.executable, "-c", code, "sim", str(scene), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return int(done.stdout.split()[-1]) * 1024  # ru_maxrss is in KiB on Linux
+
+
+def test_the_memory_estimate_follows_what_a_real_run_uses(tmp_path):
+    """Measured, not restated: the estimate's growth from a small to a larger tank matches the
+    growth of a real run's peak memory, and the estimate is never below what the run used."""
+    small, large = scene_file(tmp_path, resolution=12, name="small.toml"), scene_file(tmp_path, resolution=32)
+    rss = {s: _peak_rss_of_sim(s, tmp_path / s.stem) for s in (small, large)}
+    need = {s: preflight.estimate(load(s)).memory for s in (small, large)}
+    grown_rss, grown_estimate = rss[large] - rss[small], need[large] - need[small]
+    assert grown_rss > 20 << 20  # 32^3 cells and 131 k particles: a difference the estimate must see
+    assert 0.7 * grown_rss <= grown_estimate <= 2.5 * grown_rss, (grown_estimate, grown_rss)
+    assert need[large] >= rss[large] * 0.8, (need[large], rss[large])
 
 
 def test_machine_figures_are_real():
     available, total = preflight.available_memory()
+    meminfo = dict(line.split(":", 1) for line in open("/proc/meminfo"))
+    kib = {k: int(v.split()[0]) * 1024 for k, v in meminfo.items() if v.strip().endswith("kB")}
     assert 0 < available <= total
-    assert total == os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    assert total == pytest.approx(kib["MemTotal"], rel=0.05)  # another source than the one preflight reads
+    touched = np.ones(1 << 27)  # 1 GiB written: the memory a run may still ask for drops with it
+    assert preflight.available_memory()[0] < available - (512 << 20)
+    del touched
     # a folder still to be made is on the file system of its nearest existing ancestor
     assert preflight.free_disk("/nonexistent/deeper/still") == pytest.approx(shutil.disk_usage("/").free, rel=0.01)
 
