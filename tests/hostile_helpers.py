@@ -70,15 +70,18 @@ def half_written(folder):
             if p.is_file() and not any(cache.FRAME_PATTERN.match(q.name) for q in p.parent.iterdir())]
 
 
-def assert_clean(status, lines, folder):
-    """Exit 0, 2 or 3; a failure is exactly one ``foamfx: error:`` line; no temporaries, no manifest alone."""
+def assert_clean(status, lines, folder, manifests_alone=False):
+    """Exit 0, 2 or 3; a failure is exactly one ``foamfx: error:`` line; no temporaries; and no
+    manifest without a frame beside it (unless ``manifests_alone``: the scene and water-cache
+    groups, where ``sim`` writes its manifest with the seeded frame)."""
     assert status in (0, 2, 3), (status, lines)
     assert not any("Traceback" in line for line in lines), lines
     if status != 0:
         errors = [line for line in lines if "warning:" not in line]
         assert len(errors) == 1 and errors[0].startswith("foamfx: error: "), lines
     assert leftovers(folder) == []
-    assert half_written(folder) == []
+    if not manifests_alone:
+        assert half_written(folder) == []
 
 
 def assert_refused(status, lines, *needles):

@@ -27,11 +27,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from foamfx.io import cache
 from foamfx.cli.main import main
+
+import hostile_helpers
 
 pytestmark = pytest.mark.fuzz
 
@@ -177,11 +179,6 @@ def mutate(scene, path, how, value):
     return scene
 
 
-def leftovers(folder):
-    """Temporary files (foamfx.io.atomic's ``.NAME.PID.tmp.EXT``) under ``folder``."""
-    return [p for p in Path(folder).rglob("*") if p.name.startswith(".") and ".tmp" in p.name]
-
-
 def run_main(capsys, args):
     """(status, stderr lines) of foamfx.cli.main; an exception other than argparse's exit propagates."""
     try:
@@ -193,12 +190,7 @@ def run_main(capsys, args):
 
 
 def assert_clean(status, lines, folder):
-    assert status in (0, 2, 3), (status, lines)
-    assert not any("Traceback" in line for line in lines), lines
-    if status != 0:
-        errors = [line for line in lines if "warning:" not in line]
-        assert len(errors) == 1 and errors[0].startswith("foamfx: error: "), lines
-    assert leftovers(folder) == []
+    return hostile_helpers.assert_clean(status, lines, folder, manifests_alone=True)
 
 
 # -- scenes -------------------------------------------------------------------------------------

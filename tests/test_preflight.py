@@ -127,6 +127,7 @@ def test_the_memory_estimate_follows_what_a_real_run_uses(tmp_path):
     """Measured, not restated: the estimate's growth from a small to a larger tank matches the
     growth of a real run's peak memory, and the estimate is never below what the run used."""
     small, large = scene_file(tmp_path, resolution=12, name="small.toml"), scene_file(tmp_path, resolution=32)
+    _peak_rss_of_sim(small, tmp_path / "warm")  # whatever still compiles (LLVM's memory) does so here
     rss = {s: _peak_rss_of_sim(s, tmp_path / s.stem) for s in (small, large)}
     need = {s: preflight.estimate(load(s)).memory for s in (small, large)}
     grown_rss, grown_estimate = rss[large] - rss[small], need[large] - need[small]

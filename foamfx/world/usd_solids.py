@@ -34,7 +34,7 @@ import numpy as np
 from foamfx.core.errors import FoamfxError, SceneError
 from foamfx.kernels import sdf as sdf_kernels
 from foamfx.world import meshes
-from foamfx.world.colliders import Shape, TriangleMesh, _positive
+from foamfx.world.colliders import TriangleMesh, _positive
 
 #: Time codes between the two evaluations of a finite-difference velocity (inside one sample interval).
 VELOCITY_STEP = 1e-3
@@ -235,7 +235,7 @@ class UsdRigidMotion:
         return v + np.cross(w, pts - pivot)
 
 
-class DeformingUsdMesh(Shape):
+class DeformingUsdMesh(TriangleMesh):
     """A USD mesh whose points (or scaling transforms) change: SDF and velocity grids per time.
 
     World frame (identity placement). At each new time code the world
@@ -243,10 +243,10 @@ class DeformingUsdMesh(Shape):
     (:func:`meshes.build_sdf_grid`), and each node gets the velocity of its
     closest surface point (the triangle corners' velocities, barycentric;
     :func:`foamfx.kernels.sdf.closest_point_velocity`). The last
-    ``KEPT_TIMES`` builds are kept.
+    ``KEPT_TIMES`` builds are kept. A :class:`TriangleMesh` whose grids
+    :meth:`at` replaces (its packing and bounds are the mesh's).
     """
 
-    kind = sdf_kernels.MESH
     time_varying = True
 
     def __init__(self, source, resolution, band_cells=DEFORMING_BAND_CELLS):
@@ -305,20 +305,8 @@ class DeformingUsdMesh(Shape):
         self.__dict__.pop("_packs", None)
         return True
 
-    def params(self):
-        p = super().params()
-        p[:3] = self.grid_origin
-        p[3] = self.resolution
-        return p
-
-    def grid_data(self):
-        return self.phi_grid.reshape(-1), self.phi_grid.shape
-
     def velocity_data(self):
         return self.velocity_grid.reshape(-1)
-
-    def local_bound(self):
-        return 0.5 * (self.lo + self.hi), 0.5 * float(np.linalg.norm(self.hi - self.lo))
 
 
 def usd_body(model, scene, dx, key, has_motion=False):
