@@ -93,6 +93,12 @@ nodes = [40, 30]
 
 [render]
 size = [32, 24]
+
+[export]
+attributes = ["velocity", "omega"]
+
+[cache]
+precision = "quantized"
 """
 BASE = tomllib.loads(TINY)
 
