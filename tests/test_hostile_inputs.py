@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from foamfx.core.errors import CacheError
 from foamfx.io import cache
 from foamfx.cli.main import main
 
@@ -122,23 +123,81 @@ def _reader_args(work, reader):
         [*READERS[reader], work / "shot"]
 
 
+def _attributes(shot_dir, kind, frame):
+    with cache.open(shot_dir, kind)[frame] as f:
+        return {name: np.array(a) for name, a in f.items()}
+
+
+def _assert_intact(work, shot, kind, frame):
+    """The frame of ``work`` reads back bit for bit as the undamaged one of ``shot``: the flipped byte
+    was one no reader uses (a zip header's time stamp or 'made by' field, the central directory's
+    file attributes) and the data, which the zip's CRC-32 and Blosc2's headers guard, is whole."""
+    damaged, pristine = _attributes(work / "shot", kind, frame), _attributes(shot / "shot", kind, frame)
+    assert damaged.keys() == pristine.keys()
+    for name in pristine:
+        assert np.array_equal(damaged[name], pristine[name], equal_nan=True), name
+
+
 @pytest.mark.parametrize("reader", list(READERS))
 @pytest.mark.parametrize("kind", ["water", "foam"])
 @pytest.mark.parametrize("where", [0.05, 0.5, 0.95])
-def test_a_flipped_byte_in_a_frame_is_one_line(capsys, work, reader, kind, where):
+def test_a_flipped_byte_in_a_frame_is_one_line(capsys, shot, work, reader, kind, where):
     frame = work / "shot" / kind / cache.frame_filename(2)
     _flip_byte(frame, where)
     status, lines = run_case(capsys, work, _reader_args(work, reader))
     if status == 0:
-        # the renderer reads only the attributes it draws: a damaged member it never opens is no harm
-        # to its images (inspect and export read every member and refuse the file)
-        assert reader == "render", lines
-        with zipfile.ZipFile(frame) as z:
-            damaged = z.testzip()
-        assert damaged not in ("position.npy", "id.npy", "foam_type.npy", "opacity.npy"), damaged
-        assert list((work / "rendered").glob("*.png"))
+        if reader == "render":
+            # the renderer reads only the attributes it draws: a damaged member it never opens is no
+            # harm to its images (inspect and export read every member and refuse the file)
+            with zipfile.ZipFile(frame) as z:
+                damaged = z.testzip()
+            assert damaged not in ("position.npy", "id.npy", "foam_type.npy", "opacity.npy"), damaged
+            assert list((work / "rendered").glob("*.png"))
+        if reader != "render" or zipfile.ZipFile(frame).testzip() is None:
+            _assert_intact(work, shot, kind, 2)
         return
     assert_refused(status, lines, frame.name)
+
+
+def _structural_offsets(path, stride):
+    """Byte offsets of ``path`` to flip: every byte of each zip header (local and central) and of each
+    member's first 128 bytes (the .npy header, Blosc2's chunk header), and every ``stride``-th byte
+    of the rest."""
+    size = path.stat().st_size
+    offsets = set(range(0, size, stride))
+    with zipfile.ZipFile(path) as z:
+        infos = z.infolist()
+        central = z.start_dir
+    for info in infos:
+        offsets.update(range(info.header_offset, min(size, info.header_offset + 30 + len(info.filename) + 128)))
+    offsets.update(range(central, size))
+    return sorted(offsets)
+
+
+@pytest.mark.parametrize("kind", ["water", "foam"])
+def test_every_header_byte_flipped_is_refused_or_harmless(shot, tmp_path, kind):
+    """A byte sweep through the reader (the command line above samples three places): each flip is
+    a CacheError naming the file, or a file whose attributes read back bit for bit; never another
+    exception (numpy parses a .npy header with the tokenizer: a flipped quote was a TokenError)."""
+    shutil.copytree(shot / "shot" / kind, tmp_path / kind)
+    source = shot / "shot" / kind / cache.frame_filename(2)
+    target = tmp_path / kind / cache.frame_filename(2)
+    original = source.read_bytes()
+    pristine = _attributes(shot / "shot", kind, 2)
+    refused = harmless = 0
+    for i in _structural_offsets(source, stride=13):
+        data = bytearray(original)
+        data[i] ^= 0xFF
+        target.write_bytes(bytes(data))
+        try:
+            got = _attributes(tmp_path, kind, 2)
+        except CacheError as e:
+            assert str(target) in str(e), (i, str(e))
+            refused += 1
+            continue
+        assert all(np.array_equal(got[n], pristine[n], equal_nan=True) for n in pristine), i
+        harmless += 1
+    assert refused > harmless > 0, (refused, harmless)
 
 
 @pytest.mark.parametrize("reader", list(READERS))

@@ -110,28 +110,40 @@ def test_particle_and_disk_estimates_match_a_real_run(tmp_path, capsys, volume, 
     assert need.checkpoint * 0.95 < size < need.checkpoint * 1.05 + 8192, (size, need.checkpoint)
 
 
-def _peak_rss_of_sim(scene, out):
-    """Peak resident memory (bytes) of ``foamfx sim SCENE`` in a process of its own."""
+_PEAK_AFTER_WARM_RUN = """
+import sys
+from foamfx.cli.main import main
+warm, scene, out = sys.argv[1:]
+assert main(["sim", warm, "--out", out + ".warm", "--quiet"]) == 0
+with open("/proc/self/clear_refs", "w") as f:  # Linux: "5" resets the peak resident set (VmHWM)
+    f.write("5")
+status = main(["sim", scene, "--out", out, "--quiet"])
+print(next(line.split()[1] for line in open("/proc/self/status") if line.startswith("VmHWM:")))
+sys.exit(status)
+"""
+
+
+def _peak_rss_of_sim(scene, out, warm):
+    """Peak resident memory (bytes) of ``foamfx sim SCENE`` in a process of its own, measured after a
+    first run of ``warm`` in the same process has loaded every kernel: the peak of loading them
+    (LLVM's memory, which a fresh cache can make larger than a small run's data) is not counted."""
     import subprocess
     import sys
 
-    code = ("import resource, sys; from foamfx.cli.main import main; status = main(sys.argv[1:]); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(status)")
-    done = subprocess.run([sys.executable, "-c", code, "sim", str(scene), "--out", str(out), "--quiet"],
+    done = subprocess.run([sys.executable, "-c", _PEAK_AFTER_WARM_RUN, str(warm), str(scene), str(out)],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
-    return int(done.stdout.split()[-1]) * 1024  # ru_maxrss is in KiB on Linux
+    return int(done.stdout.split()[-1]) * 1024  # VmHWM is in KiB
 
 
 def test_the_memory_estimate_follows_what_a_real_run_uses(tmp_path):
     """Measured, not restated: the estimate's growth from a small to a larger tank matches the
     growth of a real run's peak memory, and the estimate is never below what the run used."""
     small, large = scene_file(tmp_path, resolution=12, name="small.toml"), scene_file(tmp_path, resolution=32)
-    _peak_rss_of_sim(small, tmp_path / "warm")  # whatever still compiles (LLVM's memory) does so here
-    rss = {s: _peak_rss_of_sim(s, tmp_path / s.stem) for s in (small, large)}
+    rss = {s: _peak_rss_of_sim(s, tmp_path / s.stem, warm=small) for s in (small, large)}
     need = {s: preflight.estimate(load(s)).memory for s in (small, large)}
     grown_rss, grown_estimate = rss[large] - rss[small], need[large] - need[small]
-    assert grown_rss > 20 << 20  # 32^3 cells and 131 k particles: a difference the estimate must see
+    assert grown_rss > 20 << 20, rss  # 32^3 cells and 131 k particles: a difference the estimate must see
     assert 0.7 * grown_rss <= grown_estimate <= 2.5 * grown_rss, (grown_estimate, grown_rss)
     assert need[large] >= rss[large] * 0.8, (need[large], rss[large])
 

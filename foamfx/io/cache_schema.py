@@ -17,6 +17,7 @@ dtype other than the manifest's or a length other than the frame's
 
 import math
 import zipfile
+import tokenize
 import zlib
 from typing import Annotated, Literal, Optional
 
@@ -27,9 +28,10 @@ from foamfx.core.errors import CacheError
 
 
 #: What numpy and zipfile raise on a damaged .npz (a flipped byte, a torn or foreign file); readers
-#: of frames, checkpoints and import states turn exactly these into CacheError.
+#: of frames, checkpoints and import states turn exactly these into CacheError. numpy parses a
+#: member's .npy header with the tokenizer: a flipped quote there is a TokenError.
 BROKEN_FILE_ERRORS = (zipfile.BadZipFile, zlib.error, NotImplementedError, ValueError, OSError, EOFError,
-                      KeyError, RecursionError, UnicodeDecodeError)
+                      KeyError, RecursionError, UnicodeDecodeError, SyntaxError, tokenize.TokenError)
 
 
 def _finite(value):
