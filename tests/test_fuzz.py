@@ -487,14 +487,15 @@ def test_fuzz_foam_caches(capsys, foam_shot, corruption, reader):
 
 
 SOURCE_MUTATIONS = st.sampled_from(["identical", "flat", "offset_1e6", "nan", "huge", "few", "short_binary",
-                                    "flip_binary", "gap", "billion", "fifo_frame", "ids_top", "strings", "none"])
+                                    "flip_binary", "gap", "billion", "fifo_frame", "ids_top", "strings", "none",
+                                    "vtu_points", "vtu_flip", "vtu_short"])
 IMPORT_OPTIONS = st.sampled_from([[], ["--fps", "0"], ["--fps", "nan"], ["--fps", "1e9"], ["--fps", "-1"],
                                   ["--map", "velocity=id"], ["--map", "velocity=x"], ["--map", "id=x"],
                                   ["--map", "position=nope"], ["--prim", "/water"], ["--collider", "nope.obj"],
                                   ["--omega", "vorticity"], ["--frames", "5:9"]])
 #: Mutations after which no valid import exists (an option may add its own refusal).
 NONSENSE_SOURCES = {"identical", "flat", "offset_1e6", "nan", "huge", "few", "short_binary", "billion",
-                    "fifo_frame", "strings"}
+                    "fifo_frame", "strings", "vtu_short"}
 NONSENSE_OPTIONS = {"0", "nan", "1e9", "-1", "velocity=id", "position=nope", "nope.obj", "5:9"}
 
 
@@ -525,6 +526,18 @@ def _source(folder, how, seed):
         frames = {f: x[:5] for f, x in frames.items()}
     elif how == "billion":
         frames = {1: frames[1], 999_999_999: frames[2]}
+    if how.startswith("vtu_"):
+        from test_vtu_points import write_point_only_vtu
+
+        for f, x in frames.items():
+            path = write_point_only_vtu(folder / f"frame_{f:04d}.vtu", x, rng, velocity=x * 0.1)
+            data = bytearray(path.read_bytes())
+            if how == "vtu_flip":
+                data[int(rng.integers(0, len(data)))] ^= 0xFF
+            elif how == "vtu_short":
+                data = data[:int(rng.integers(len(data) // 4, len(data) - 30))]
+            path.write_bytes(bytes(data))
+        return str(folder / "frame_####.vtu")
     if how in ("short_binary", "flip_binary"):
         for f, x in frames.items():
             path = write_binary_ply(folder / f"frame_{f:04d}.ply", x if how == "flip_binary" else x[:108],

@@ -450,7 +450,6 @@ def test_prim_given_for_a_ply_sequence_is_refused(capsys, work):
     assert_refused(status, lines, "--prim")
 
 
-@pytest.mark.xfail(strict=True, reason="meshio's VTU reader cannot read a piece of NumberOfCells=0 (issue 25: open)")
 def test_a_point_only_vtu_with_no_cells_imports(capsys, work):
     (work / "src").mkdir()
     for f in (1, 2):

@@ -22,6 +22,7 @@ import numpy as np
 from foamfx.core.paths import check_readable
 from foamfx.io.atomic import atomic_open
 from foamfx.core.errors import FoamfxError
+from foamfx.importer import vtu_points
 from foamfx.io.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
                               mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,
                               world_transform)
@@ -342,7 +343,7 @@ def ply_vertex_count(path):
 
 
 class MeshSequence:
-    """One PLY or VTU point file per frame, read through meshio."""
+    """One PLY or VTU point file per frame, read through meshio (a VTU of points alone: vtu_points)."""
 
     kind = "points"
 
@@ -364,18 +365,21 @@ class MeshSequence:
         where = str(path)
         check_readable(path)
         promised = ply_vertex_count(path) if path.suffix.lower() == ".ply" else None
-        # the format's own reader: meshio.read prints and calls sys.exit(1) on a file it cannot read
-        reader = meshio.ply.read if path.suffix.lower() == ".ply" else meshio.vtu.read
-        try:
-            mesh = reader(str(path))
-        except Exception as e:  # noqa: BLE001 - meshio raises many kinds for a bad file
-            text = str(e).strip().splitlines()
-            raise FoamfxError(f"{path}: unreadable point file ({text[0] if text else type(e).__name__})") from None
-        data = dict(mesh.point_data)
+        if path.suffix.lower() == ".vtu" and vtu_points.has_no_cells(path):  # meshio cannot read these
+            points, data = vtu_points.read(path)
+        else:
+            # the format's own reader: meshio.read prints and calls sys.exit(1) on a file it cannot read
+            reader = meshio.ply.read if path.suffix.lower() == ".ply" else meshio.vtu.read
+            try:
+                mesh = reader(str(path))
+            except Exception as e:  # noqa: BLE001 - meshio raises many kinds for a bad file
+                text = str(e).strip().splitlines()
+                raise FoamfxError(f"{path}: unreadable point file ({text[0] if text else type(e).__name__})") from None
+            points, data = mesh.points, dict(mesh.point_data)
         if "position" in self.mapping:
             x = _column(data, self.mapping["position"], where, required=True)
         else:
-            x = np.asarray(mesh.points)
+            x = np.asarray(points)
         if x.ndim != 2 or x.shape[1] != 3:
             raise FoamfxError(f"{where}: points: shape {x.shape}, expected (n, 3)")
         if promised is not None and x.shape[0] != promised:
