@@ -23,7 +23,7 @@ from foamfx.core.paths import check_readable
 from foamfx.io.atomic import atomic_open
 from foamfx.core.errors import FoamfxError
 from foamfx.importer import vtu_points
-from foamfx.io.usd_stage import (USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
+from foamfx.io.usd_stage import (METERS_PER_UNIT, USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
                               mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,
                               world_transform)
 MESH_SUFFIXES = (".ply", ".vtu")
@@ -33,7 +33,6 @@ _HASHES = re.compile(r"#+")
 #: scale, and ids (the importer gives new particles ids above the largest it has seen).
 MAX_FRAMES = 100_000
 MAX_FPS = 1000.0
-METERS_PER_UNIT = (1e-6, 1e6)
 MAX_ID = 2**62
 
 

@@ -26,6 +26,18 @@ from foamfx.core.errors import FoamfxError
 #: z-up -> y-up: the rotation by -90 degrees about x, (x, y, z) -> (x, z, -y).
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 USD_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz")
+#: The stage units foamfx reads: metres per unit and time codes per second.
+METERS_PER_UNIT = (1e-6, 1e6)
+TIME_CODES_PER_SECOND = (1e-3, 1e3)
+
+
+def _message(e):
+    """USD's exception text, or its class when even ``str`` fails (a damaged binary layer's message
+    can hold bytes that are not UTF-8)."""
+    try:
+        return str(e)
+    except Exception:  # noqa: BLE001 - whatever str() raises, there is still a file to name
+        return type(e).__name__
 
 
 def open_stage(path):
@@ -39,12 +51,28 @@ def open_stage(path):
         stage = Usd.Stage.Open(str(path))
     except Tf.ErrorException as e:
         # the last quoted part of USD's message says what failed ('Failed to open layer @x@')
-        parts = str(e).strip().split("'")
+        parts = _message(e).strip().split("'")
         reason = parts[-2].strip() if len(parts) >= 3 else "error"
         raise FoamfxError(f"{path}: not a readable USD file ({reason})") from None
     if stage is None:
         raise FoamfxError(f"{path}: not a readable USD file")
     return stage
+
+
+def check_units(stage, path):
+    """The stage's (metersPerUnit, timeCodesPerSecond), each finite and in foamfx's range, or
+    FoamfxError naming the file and the field."""
+    from pxr import UsdGeom
+
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
+    lo, hi = METERS_PER_UNIT
+    if not lo <= mpu <= hi:
+        raise FoamfxError(f"{path}: metersPerUnit: {mpu!r} is outside {lo:g}..{hi:g}")
+    tcps = float(stage.GetTimeCodesPerSecond())
+    lo, hi = TIME_CODES_PER_SECOND
+    if not lo <= tcps <= hi:
+        raise FoamfxError(f"{path}: timeCodesPerSecond: {tcps!r} is outside {lo:g}..{hi:g}")
+    return mpu, tcps
 
 
 def to_foamfx_axes(a, meters_per_unit, z_up):

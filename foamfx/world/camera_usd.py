@@ -60,7 +60,9 @@ def _pose(prim, time, meters_per_unit, z_up):
     forward /= np.linalg.norm(forward)
     up /= np.linalg.norm(up)
     cam = UsdGeom.Camera(prim)
-    focal, vertical = cam.GetFocalLengthAttr().Get(tc), cam.GetVerticalApertureAttr().Get(tc)
+    focal, vertical = (float(a.Get(tc) or 0.0) for a in (cam.GetFocalLengthAttr(), cam.GetVerticalApertureAttr()))
+    if not (math.isfinite(focal) and math.isfinite(vertical) and focal > 0.0 and vertical > 0.0):
+        return position, position + forward, up, math.nan, math.nan  # refused by the caller, naming the lens
     fov = math.degrees(2.0 * math.atan(0.5 * vertical / focal))
     aperture_mm = vertical * 100.0 * meters_per_unit  # tenths of a scene unit -> mm
     return position, position + forward, up, fov, aperture_mm
@@ -75,13 +77,14 @@ def read_usd_camera(path, prim_path, fps, where, name=None):
     from pxr import UsdGeom
 
     from foamfx.core.errors import FoamfxError
-    from foamfx.io.usd_stage import file_digest, open_stage
+    from foamfx.io.usd_stage import check_units, file_digest, open_stage
 
     path = Path(path)
     if not path.is_file():
         raise SceneError(f"{where}.file: {path}: no such file")
     try:
         stage = open_stage(path)
+        mpu, tcps = check_units(stage, path)
     except FoamfxError as e:
         raise SceneError(f"{where}.file: {e}") from None
     prim = stage.GetPrimAtPath(prim_path) if str(prim_path).startswith("/") else None
@@ -96,16 +99,16 @@ def read_usd_camera(path, prim_path, fps, where, name=None):
         values = [attr.Get(t) for t in attr.GetTimeSamples()] or [attr.Get()]
         if any(abs(v or 0.0) > 0.0 for v in values):
             raise SceneError(f"{where}.prim: {prim_path}: {attr.GetName()} is not 0; foamfx lenses are centred")
-    mpu = UsdGeom.GetStageMetersPerUnit(stage)
     z_up = UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
-    tcps = stage.GetTimeCodesPerSecond()
     times = _sample_times(prim)
     keys = []
     for time in times or [None]:
         position, look_at, up, fov, aperture = _pose(prim, time, mpu, z_up)
         if not all(np.isfinite(v).all() for v in (position, look_at, up)) or not 0.0 < fov < 180.0:
+            lens = f"focalLength {cam.GetFocalLengthAttr().Get(time or 0.0)}, verticalAperture " \
+                f"{cam.GetVerticalApertureAttr().Get(time or 0.0)}"
             raise SceneError(f"{where}.prim: {prim_path}: no usable camera at time code {time} "
-                             f"(field of view {fov:g} degrees)")
+                             f"(field of view {fov:g} degrees from {lens}; position {position.tolist()})")
         keys.append({"frame": None if time is None else float(time) * float(fps) / tcps,
                      "position": position.tolist(), "look_at": look_at.tolist(), "up": up.tolist(),
                      "fov_deg": fov, "aperture": aperture})

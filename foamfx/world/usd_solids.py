@@ -85,6 +85,7 @@ class UsdMeshSource:
         self.key = key
         try:
             stage = usd_stage.open_stage(path)
+            usd_stage.check_units(stage, path)
         except FoamfxError as e:
             raise SceneError(f"{label}: {key}.file: {e}") from None
         self.where = f"{label}: {key}.prim: {self.path}: {self.prim_path}"
@@ -95,7 +96,7 @@ class UsdMeshSource:
         self.stage = stage  # the prim needs its stage alive
         self.prim = self.mesh.GetPrim()
         self.axes = usd_stage.stage_axes(stage)
-        self.tcps = float(stage.GetTimeCodesPerSecond() or 24.0)
+        self.tcps = float(stage.GetTimeCodesPerSecond())
         self.start_seconds = float(frame_start) / float(fps)
         self._world_transform = usd_stage.world_transform
         self._points = usd_stage.mesh_points
