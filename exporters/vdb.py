@@ -83,13 +83,21 @@ def _slabs(positions, settings, lo, nx, reach):
     return order, starts
 
 
+#: The finest VDB voxel: the cache's dx split this many times along each axis.
+MIN_VOXELS_PER_CELL = 16
+
+
 class GridSettings:
     """Voxel size (m), world origin (m), band and precision shared by a frame's grids."""
 
     def __init__(self, manifest, voxel_size=None, half=True, surface_radius=None, band_voxels=BAND_VOXELS):
         self.voxel = float(voxel_size if voxel_size is not None else manifest["dx"])
-        if not self.voxel > 0.0:
-            raise FoamfxError(f"--voxel-size: {voxel_size!r} must be a positive length in metres")
+        dx = float(manifest["dx"])
+        extent = max((manifest.get("domain") or {}).get("size") or [dx])
+        lo, hi = dx / MIN_VOXELS_PER_CELL, max(dx, float(extent))
+        if not lo <= self.voxel <= hi:  # NaN too; a far finer voxel is a narrow band of 4096x the voxels
+            raise FoamfxError(f"--voxel-size: {voxel_size!r} m is outside {lo:.4g}..{hi:.4g} m (the cache's "
+                              f"dx / {MIN_VOXELS_PER_CELL} to its domain's size)")
         self.origin = domain_origin(manifest)
         self.translation = grid_translation(self.origin, self.voxel)
         self.half = bool(half)

@@ -620,3 +620,42 @@ def test_fuzz_render_and_wedge_options(capsys, foam_shot, option, pick):
         before = sorted(p.name for p in (shot / "water").iterdir())
         check_stage(capsys, "render_wedge", args, tmp, nonsense)
         assert sorted(p.name for p in (shot / "water").iterdir()) == before  # the cache is never written
+
+
+#: Export and cache-writing options: (command, option, values); VALID_WRITE_OPTIONS are the ones with a reading.
+WRITE_OPTIONS = [
+    ("export", "--attributes", ["", ",", "velocity", "all", "nope", "velocity,velocity", "position", "id",
+                                "omega,age", "x" * 300, "velocity,nope", "ALL", "foam_type", "acceleration"]),
+    ("export", "--voxel-size", ["0", "-1", "nan", "inf", "1e-300", "1e300", "0.05", "0.02"]),
+    ("foam", "--cache-precision", ["", "lossless", "quantized", "lossy", "QUANTIZED", " quantized"]),
+    ("import", "--cache-precision", ["lossless", "quantized", "bits"]),
+]
+VALID_WRITE_OPTIONS = {"", ",", "position", "id", "velocity", "all", "velocity,velocity", "omega,age", "foam_type", "acceleration",
+                       "0.05", "0.02", "lossless", "quantized"}
+
+
+@LATER
+@given(option=st.sampled_from(WRITE_OPTIONS), pick=st.integers(0, 100))
+def test_fuzz_export_and_cache_precision_options(capsys, foam_shot, option, pick):
+    command, name, values = option
+    value = values[pick % len(values)]
+    with tempfile.TemporaryDirectory(prefix="foamfx-fuzz-") as tmp:
+        tmp = Path(tmp)
+        shot = tmp / "shot"
+        shutil.copytree(foam_shot / "shot", shot, symlinks=True)
+        if command == "export":
+            args = ["export", shot, "--out", tmp / "x", "--usd", "--vdb", name, value, "--quiet"]
+        elif command == "foam":
+            args = ["foam", foam_shot / "scene.toml", "--water", shot, "--out", tmp / "f", name, value, "--quiet"]
+        else:
+            src = _source(tmp / "src", "none", pick)
+            args = ["import", src, "--out", tmp / "imp", name, value, "--quiet"]
+        status = check_stage(capsys, "write_options", args, tmp, value not in VALID_WRITE_OPTIONS)
+        if status == 0 and name == "--cache-precision":
+            written = cache.open(tmp / ("f" if command == "foam" else "imp"), "foam" if command == "foam" else "water")
+            assert written.manifest["compression"]["precision"] == value
+        if status == 0 and name == "--attributes" and value != "all":
+            from pxr import Usd
+
+            layer = sorted((tmp / "x" / "usd").rglob("*.usd*"))
+            assert layer and Usd.Stage.Open(str(layer[0]))
