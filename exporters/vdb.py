@@ -96,8 +96,8 @@ class GridSettings:
         extent = max((manifest.get("domain") or {}).get("size") or [dx])
         lo, hi = dx / MIN_VOXELS_PER_CELL, max(dx, float(extent))
         if not lo <= self.voxel <= hi:  # NaN too; a far finer voxel is a narrow band of 4096x the voxels
-            raise FoamfxError(f"--voxel-size (export.voxel_size): {voxel_size!r} m is outside {lo:.4g}..{hi:.4g} m (the cache's "
-                              f"dx / {MIN_VOXELS_PER_CELL} to its domain's size)")
+            raise FoamfxError(f"--voxel-size (export.voxel_size): {voxel_size!r} m is outside {lo:.4g}..{hi:.4g} m "
+                              f"(the cache's dx / {MIN_VOXELS_PER_CELL} to its domain's size)")
         self.origin = domain_origin(manifest)
         self.translation = grid_translation(self.origin, self.voxel)
         self.half = bool(half)

@@ -622,7 +622,7 @@ def test_fuzz_render_and_wedge_options(capsys, foam_shot, option, pick):
         assert sorted(p.name for p in (shot / "water").iterdir()) == before  # the cache is never written
 
 
-#: Export and cache-writing options: (command, option, values); VALID_WRITE_OPTIONS are the ones with a reading.
+#: Export and cache-writing options: (command, option, values); VALID_WRITE_OPTIONS have a reading.
 WRITE_OPTIONS = [
     ("export", "--attributes", ["", ",", "velocity", "all", "nope", "velocity,velocity", "position", "id",
                                 "omega,age", "x" * 300, "velocity,nope", "ALL", "foam_type", "acceleration"]),
@@ -630,8 +630,8 @@ WRITE_OPTIONS = [
     ("foam", "--cache-precision", ["", "lossless", "quantized", "lossy", "QUANTIZED", " quantized"]),
     ("import", "--cache-precision", ["lossless", "quantized", "bits"]),
 ]
-VALID_WRITE_OPTIONS = {"", ",", "position", "id", "velocity", "all", "velocity,velocity", "omega,age", "foam_type", "acceleration",
-                       "0.05", "0.02", "lossless", "quantized"}
+VALID_WRITE_OPTIONS = {"", ",", "position", "id", "velocity", "all", "velocity,velocity", "omega,age", "foam_type",
+                       "acceleration", "0.05", "0.02", "lossless", "quantized"}
 
 
 @LATER

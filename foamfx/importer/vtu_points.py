@@ -103,7 +103,8 @@ class _File:
             if len(text) != expected:
                 raise self.error(where, f"{len(text)} values, {count} points x {components} need {expected}")
             try:
-                values = np.array(text, dtype=np.float64 if dtype.kind == "f" else np.int64).astype(dtype.newbyteorder("="))
+                parsed = np.array(text, dtype=np.float64 if dtype.kind == "f" else np.int64)
+                values = parsed.astype(dtype.newbyteorder("="))
             except (ValueError, OverflowError) as e:
                 raise self.error(where, f"not a number ({e})") from None
         elif fmt == "binary":
