@@ -11,19 +11,20 @@ from foamfx.core.errors import CacheError, SceneError
 from helpers import needs_threads
 from foamfx.foam import motion, spin_transfer as transfer, types
 from foamfx.foam.water_field import WaterBetween, match_ids
+from foamfx.io.cache import BIRTH_CRITERIA
 from foamfx.scene.foam import FoamSection
 
 SPRAY, SURFACE, WAVE, BUBBLE = 0, 1, 2, 3
 
 
-def sample_at(foam_x, water, ctx, foam_v=None, attributes=True):
-    """The kernel outputs for foam at foam_x against one water frame."""
+def sample_at(foam_x, water, ctx, foam_v=None, attributes=True, criterion=None):
+    """The kernel outputs for foam at foam_x against one water frame (``criterion``: birth_criterion)."""
     foam_x = np.ascontiguousarray(foam_x, dtype=float).reshape(-1, 3)
     foam_v = np.zeros_like(foam_x) if foam_v is None else np.ascontiguousarray(foam_v, dtype=float)
     h = motion.kernel_support(ctx)
     field = WaterBetween(water, water, h).field(0.0)
     return transfer.sample(foam_x, foam_v, field, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
-                           attributes=attributes)
+                           attributes=attributes, criterion=criterion)
 
 
 # -- Eq. (14) and Eq. (15) ------------------------------------------------------------------------
@@ -430,16 +431,23 @@ def test_water_frames_out_of_order_or_with_repeated_ids_are_cache_errors():
         motion.advance(foam_at(x), frame(1, x, ids=[4, 4]), frame(2, x, ids=[4, 5]), ctx)
 
 
-def test_wave_only_restricts_the_transfer_to_fast_surface_foam():
+def test_wave_only_restricts_the_transfer_to_foam_born_in_the_wave_region():
+    # two particles at one point, one born in C (acceleration), one in C* (wave, Eq. 10): with
+    # wave_only only the wave-born one is turned by Eq. (15), on slow water and on fast alike
     water = frame(1, np.zeros((1, 3)), omega=[0.0, 0.0, 4.0])
-    at = [[0.3, 0.0, 0.0]]
+    at = [[0.3, 0.0, 0.0], [0.3, 0.0, 0.0]]
+    born = np.array([BIRTH_CRITERIA["acceleration"], BIRTH_CRITERIA["wave"]], dtype=np.int32)
     base = {"spray_fraction": 0.0, "bubble_fraction": 1e9, "support": 2.0, "tangential_surface": False}
-    for fast_speed, wave_only, moved in ((0.0, True, True), (10.0, True, False), (10.0, False, True)):
-        ctx = context(0.25, lower=(-3, -3, -3), upper=(3, 3, 3),
-                      motion={**base, "fast_speed": fast_speed, "wave_only": wave_only})
-        s = sample_at(at, water, ctx)
-        assert s.foam_type[0] == (WAVE if fast_speed == 0.0 else SURFACE)
-        assert (abs(s.u[0, 1]) > 0.1) == moved
+    for fast_speed in (0.0, 10.0):
+        for wave_only in (True, False):
+            ctx = context(0.25, lower=(-3, -3, -3), upper=(3, 3, 3),
+                          motion={**base, "fast_speed": fast_speed, "wave_only": wave_only})
+            s = sample_at(at, water, ctx, criterion=born)
+            assert (s.foam_type == (WAVE if fast_speed == 0.0 else SURFACE)).all()
+            moved = np.abs(s.u[:, 1]) > 0.1
+            assert moved[1] and moved[0] == (not wave_only), (fast_speed, wave_only, s.u)
+    with pytest.raises(ValueError, match="birth_criterion"):
+        sample_at(at, water, context(0.25, lower=(-3, -3, -3), upper=(3, 3, 3), motion={**base, "wave_only": True}))
 
 
 # -- issue 23: the parts a mutation showed untested ---------------------------------------------

@@ -149,7 +149,7 @@ def speed_ratios(foam, water, ctx):
         field = between.field(0.0, near=foam.x, scratch=True)
     sample = transfer.Sample.empty(len(foam))
     sample_over(between, field, foam.x, foam.v, ctx.params.motion, types.full_weight(h, ctx.dx, ctx.dim),
-                np.asarray(field.visit_order(foam.x)), False, sample)
+                np.asarray(field.visit_order(foam.x)), False, sample, criterion=foam.birth_criterion)
     carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["fast_surface"])
     # moved foam only: a newborn (age 0) has the velocity of its birth triangle's vertices, which
     # Eq. (15) never acted on, so its ratio says nothing about the motion stage's bound

@@ -95,10 +95,12 @@ def _check_finite(foam, where):
 LAST_FIELD = "motion_last_field"
 
 
-def sample_over(between, field, x, v, params, w_full, visit, attributes, out, timings=None, built_for=False):
+def sample_over(between, field, x, v, params, w_full, visit, attributes, out, timings=None, built_for=False,
+                criterion=None):
     """transfer.sample of the rows ``visit`` of ``x`` over ``field`` (a field of ``between``); the
     points it does not serve (moved away from where it was built for) over a field of their own.
-    built_for : the field was built near exactly these points (nothing to check)."""
+    built_for : the field was built near exactly these points (nothing to check); criterion :
+    the rows' birth_criterion (foamfx.foam.spin_transfer.sample)."""
     t0 = time.perf_counter()
     if visit.size and field.reach is not None and not built_for:
         ok = field.served(x[visit])
@@ -106,9 +108,10 @@ def sample_over(between, field, x, v, params, w_full, visit, attributes, out, ti
             rest = visit[~ok]
             extra = between.field(field.s, timings, near=x[rest])
             t0 = time.perf_counter()
-            transfer.sample(x, v, extra, params, w_full, visit=rest, attributes=attributes, out=out)
+            transfer.sample(x, v, extra, params, w_full, visit=rest, attributes=attributes, out=out,
+                            criterion=criterion)
             visit = visit[ok]
-    transfer.sample(x, v, field, params, w_full, visit=visit, attributes=attributes, out=out)
+    transfer.sample(x, v, field, params, w_full, visit=visit, attributes=attributes, out=out, criterion=criterion)
     if timings is not None:
         _add(timings, sample=time.perf_counter() - t0)
 
@@ -197,7 +200,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     _add(timings, order=time.perf_counter() - t0)
     out = transfer.Sample.empty(n)
     sample_over(between, field, foam.x, foam.v, p, w_full, field.visit_order(foam.x), not moving, out, timings,
-                built_for=True)
+                built_for=True, criterion=foam.birth_criterion)
     max_ratio = 0.0
     groups = {}
     if moving and n:
@@ -245,7 +248,8 @@ def _substeps(foam, out, substeps, between, ctx, p, h, w_full, water_at, timings
     dt = between.duration / substeps
 
     def sample(x, v, field, visit, attributes, into, built_for=False):
-        sample_over(between, field, x, v, p, w_full, visit, attributes, into, timings, built_for)
+        sample_over(between, field, x, v, p, w_full, visit, attributes, into, timings, built_for,
+                    criterion=foam.birth_criterion)
 
     heun = p.integrator == "heun"
     if heun:

@@ -101,8 +101,11 @@ class Sample:
                    np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)))
 
 
-def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None):
+def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None, criterion=None):
     """Run the foam-water pass for foam at ``x`` (n, 3) with velocities ``v`` over ``field``.
+
+    criterion : (n,) int32 birth_criterion of each particle (needed with
+    ``params.wave_only``: Eq. 15 then acts on wave foam, born in C*, only).
 
     field : foamfx.foam.water_field.WaterField; params : MotionSection;
     w_full : full-neighbourhood weight (foamfx.foam.types.full_weight);
@@ -120,8 +123,12 @@ def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None):
     h = field.h
     if not g.cell_size >= h:
         raise ValueError(f"foam sample: the water grid's cell ({g.cell_size} m) is smaller than h ({h} m)")
+    if criterion is None:
+        if params.wave_only:
+            raise ValueError("foam sample: wave_only needs each particle's birth_criterion")
+        criterion = np.zeros(n, dtype=np.int32)
     foam_sample.sample_water(
-        x, v, visit, h, g.cell_start, g.origin, 1.0 / g.cell_size, g.dims, g.table_size,
+        x, v, np.ascontiguousarray(criterion, dtype=np.int32), visit, h, g.cell_start, g.origin, 1.0 / g.cell_size, g.dims, g.table_size,
         field.water, float(w_full), float(params.alpha), bool(params.wave_only),
         bool(params.tangential_surface), float(params.spray_fraction), float(params.bubble_fraction),
         float(params.fast_speed), (EPS_FRACTION * h) ** 2, bool(attributes),

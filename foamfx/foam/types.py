@@ -20,10 +20,10 @@ surface     otherwise                                       with the water, held
 
 The defaults match Ihmsen et al.'s neighbour counts (spray below 6, bubbles
 above 20 of about 33 in a full neighbourhood of support h = 4 r = 1 dx).
-Eq. (15) acts on bubbles, surface and fast-surface foam (``wave_only``: the
-fast-surface type only); surface foam keeps its tangential part
-(``tangential_surface``). These are motion types, not the paper's wave foam:
-that is foam born in C* (Eq. 10), ``birth_criterion`` 1, whatever its type.
+Eq. (15) acts on bubbles, surface and fast-surface foam; surface foam keeps
+its tangential part (``tangential_surface``). These are motion types, not the
+paper's wave foam: that is foam born in C* (Eq. 10), ``birth_criterion`` 1,
+whatever its type, and ``wave_only`` restricts Eq. (15) to it (§6).
 
 Solids: after each substep the foam is kept inside the domain box and pushed
 out of the scene's colliders (:meth:`foamfx.world.ColliderSet.push_out`),
@@ -34,12 +34,13 @@ import math
 
 import numpy as np
 
-from foamfx.io.cache import FOAM_TYPES
+from foamfx.io.cache import BIRTH_CRITERIA, FOAM_TYPES
 from foamfx.kernels import foam_integrate, foam_sample
 from foamfx.core.constants import PARTICLES_PER_CELL
 
 assert (foam_sample.SPRAY, foam_sample.SURFACE, foam_sample.FAST_SURFACE, foam_sample.BUBBLE) == (
     FOAM_TYPES["spray"], FOAM_TYPES["surface"], FOAM_TYPES["fast_surface"], FOAM_TYPES["bubble"])
+assert foam_sample.WAVE_BORN == BIRTH_CRITERIA["wave"]
 
 #: Water particles per cell in the cache (2 x 2 x 2 seeding, kept by the solver).
 

@@ -67,6 +67,8 @@ from foamfx.kernels import hashgrid
 
 #: foamfx.io.cache.FOAM_TYPES, repeated as constants the kernels can fold.
 SPRAY, SURFACE, FAST_SURFACE, BUBBLE = 0, 1, 2, 3
+#: birth_criterion of wave foam, born in the wave region C* (Eq. 10)
+WAVE_BORN = 1
 
 #: |r|^2 below this fraction of h^2 counts as coincident: the particle adds
 #: weight and velocity but no lever arm (Eq. 14 is undefined at r = 0).
@@ -170,8 +172,8 @@ def _no_water(f, attributes, u_out, type_out, frac_out, grad_out, local_out, ome
 
 
 @njit_inline
-def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full, alpha, wave_only,
-              tangential_surface, spray_fraction, bubble_fraction, fast_speed, eps2, attributes,
+def _one_foam(f, xf, vf, criterion, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full, alpha,
+              wave_only, tangential_surface, spray_fraction, bubble_fraction, fast_speed, eps2, attributes,
               u_out, type_out, frac_out, grad_out, local_out, omega_out, omega_pf_out):
     """Sums over the candidates and the outputs of foam particle f (see sample_water).
 
@@ -282,7 +284,7 @@ def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tin
         t = FAST_SURFACE
     else:
         t = SURFACE
-    transfer = alpha > 0.0 and t != SPRAY and (t == FAST_SURFACE or not wave_only)
+    transfer = alpha > 0.0 and t != SPRAY and (not wave_only or criterion[f] == WAVE_BORN)
     if transfer:
         # P = sum W P_r = I - S / sw (sum W = 1); c = b - P v~; (I + alpha P) d = alpha c
         p00 = 1.0 - s00 * inv
@@ -330,14 +332,15 @@ def _one_foam(f, xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tin
 
 
 @njit_parallel(fastmath={"reassoc"})
-def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_size, water, w_full,
+def sample_water(xf, vf, criterion, visit, h, cell_start, origin, inv_cell, dims, table_size, water, w_full,
                  alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction, fast_speed,
                  eps2, attributes, u_out, type_out, frac_out, grad_out, local_out, omega_out,
                  omega_pf_out):
     """The fused foam-water pass (module doc).
 
     Foam (nf rows): xf (nf, 3) float64 m; vf (nf, 3) float64 m/s, the particles'
-    own velocity (Eq. 14 of spray and bubbles); visit (m,) int64, the rows to
+    own velocity (Eq. 14 of spray and bubbles); criterion (nf,) int32, why each
+    was born (foamfx.io.cache.BIRTH_CRITERIA; WAVE_BORN: in C*, Eq. 10); visit (m,) int64, the rows to
     process, in this order (best in half-cell order, :func:`hashgrid.half_cell_keys`:
     consecutive foam in one half-cell share one gathered candidate list); other
     rows are not written. A row's result depends neither on the order nor on
@@ -348,7 +351,8 @@ def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_siz
     The grid (cell_start, origin, inv_cell, dims, table_size) is
     ``hashgrid.build(x_water, h)``'s: cells of edge h (1 + 1e-6), so h < cell.
     h : m, kernel support; w_full : sum of w of a full neighbourhood;
-    alpha : Eq. (15); wave_only, tangential_surface : bool;
+    alpha : Eq. (15); wave_only : bool, Eq. (15) on wave foam (criterion WAVE_BORN) only;
+    tangential_surface : bool;
     spray_fraction, bubble_fraction : phi thresholds; fast_speed : m/s;
     eps2 : m^2, floor of |r|^2 in Eq. (14); attributes : bool, also write omega, omega_pf.
 
@@ -403,8 +407,8 @@ def sample_water(xf, vf, visit, h, cell_start, origin, inv_cell, dims, table_siz
                 nb = _gather_candidates(hi, hj, hk, origin, cell, reach2, dims, table_size, keys,
                                         rows, cell_start, water, cand)
             for jj in range(j, stop):
-                _one_foam(visit[jj], xf, vf, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny, w_full,
-                          alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction,
+                _one_foam(visit[jj], xf, vf, criterion, cand, cand_bits, nb, scalar_bits, scalar_float, h2, tiny,
+                          w_full, alpha, wave_only, tangential_surface, spray_fraction, bubble_fraction,
                           fast_speed, eps2, attributes, u_out, type_out, frac_out, grad_out,
                           local_out, omega_out, omega_pf_out)
             j = stop

@@ -128,7 +128,7 @@ class MotionSection(_Model):
     # the same control on a scale that changes the look across its whole range: the share of the
     # way to the water's rigid motion (alpha = f / (2/3 (1 - f)); 0.5 -> 1.5, 0.9 -> 13.5); sets alpha
     transfer_fraction: Optional[float] = Field(None, ge=0, le=MAX_TRANSFER_FRACTION)
-    wave_only: bool = False  # apply Eq. (15) to the fast_surface motion type only (see docs/foam_motion.md)
+    wave_only: bool = False  # apply Eq. (15) to wave foam only: born in C* (birth_criterion 1; docs/foam_motion.md)
     tangential_surface: bool = True  # surface foam keeps only the tangential part of Eq. (15)
     support: float = Field(1.0, ge=0.05, le=4)  # h = support * dx, foam-water kernel radius (cells)
     # k in the paper's I_f = k m (m^2); default None: I_f = the water cache's particle_inertia
