@@ -89,6 +89,9 @@ NAMED = [
      "p.rate * phi * area * (1.0 / 30.0)", ["tests/test_foam_frame_rate.py"]),
     ("triangles across depth jumps", "foamfx/foam/birth.py", "expected[across] = 0.0", "pass",
      ["tests/test_foam_birth_emission.py", "-k", "hides"]),
+    ("wave_only by motion type, not birth", "foamfx/kernels/foam_sample.py",
+     "(not wave_only or criterion[f] == WAVE_BORN)", "(t == FAST_SURFACE or not wave_only)",
+     ["tests/test_foam_motion.py", "-k", "wave_only"]),
 ]
 
 #: module -> fast tests that exercise it (pytest arguments) for the sampled mutants.
