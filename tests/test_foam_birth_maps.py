@@ -199,6 +199,47 @@ def test_curvature_of_planes_is_zero_and_of_a_sphere_is_one_over_r():
         np.testing.assert_allclose(F[ring], 1.0 / R, rtol=0.05)
 
 
+def _usable_interior(dist, jump):
+    """Nodes whose 8 neighbours are all surface within ``jump`` of the node (the curvature's stencil)."""
+    ok = np.zeros(dist.shape, dtype=bool)
+    c = dist[1:-1, 1:-1]
+    inner = np.isfinite(c)
+    for dj in (-1, 0, 1):
+        for di in (-1, 0, 1):
+            n = dist[1 + dj:dist.shape[0] - 1 + dj, 1 + di:dist.shape[1] - 1 + di]
+            inner &= np.isfinite(n) & (np.abs(n - c) <= jump)
+    ok[1:-1, 1:-1] = inner
+    return ok
+
+
+def test_curvature_holds_up_to_the_image_edge_and_on_both_sides_of_a_depth_jump():
+    # a sphere of R = 2 m that every node sees (F = 1/R) with a tilted plane 1.5 m behind it showing
+    # through a rectangle of the picture (F = 0): every node whose stencil lies on one surface, the
+    # first and last rows and columns and the rows and columns on both sides of the jump included
+    space = ProjectiveSpace.from_camera(CAM, (160, 120), 2.0)
+    R = 2.0
+    dist = analytic_sphere_distance(space, np.zeros(3), R)
+    rays = node_rays(space)
+    forward = rays[60, 80] / np.linalg.norm(rays[60, 80])
+    normal = forward + np.array([0.3, -0.2, 0.0])
+    wall = (2.5 * forward) @ normal / (rays @ normal)
+    hole = (slice(40, 90), slice(50, 120))
+    dist[hole] = wall[hole]
+    jump = 0.2
+    assert np.isfinite(dist).all()
+    _, F = curvature_flow(dist, space, 0, 0.4, jump)
+    inside = _usable_interior(dist, jump)
+    sphere = {"edge rows": ([1, 2, -3, -2], slice(1, -1)), "edge columns": (slice(1, -1), [1, 2, -3, -2]),
+              "above and below the hole": ([37, 38, 91, 92], slice(50, 120)),
+              "left and right of the hole": (slice(40, 90), [47, 48, 121, 122])}
+    for where, (rows, cols) in sphere.items():
+        assert inside[rows, cols].all(), where
+        np.testing.assert_allclose(F[rows, cols], 1.0 / R, rtol=0.05, err_msg=where)
+    for rows, cols in (([41, 42, 87, 88], slice(51, 119)), (slice(41, 89), [51, 52, 117, 118])):
+        assert inside[rows, cols].all()
+        assert np.abs(F[rows, cols]).max() < 1e-3  # the wall, next to the jump
+
+
 def test_curvature_flow_on_a_particle_sphere_recovers_its_mean_curvature():
     # 200 k particles of radius 4 mm fill a ball of 0.3 m, seen at the centre of 400 x 300 nodes
     r, R = 0.004, 0.3
