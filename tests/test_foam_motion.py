@@ -542,3 +542,30 @@ def test_transfer_fraction_is_the_share_of_the_way_eq15_goes_in_an_isotropic_nei
     big = sample_at(at, water, context(dx, motion={**settings, "alpha": 1e4 / 100}))  # alpha = 100
     for f, c in change.items():
         assert c / np.linalg.norm(big.u[0]) == pytest.approx(f / transfer_fraction_of(100.0), rel=0.1)
+
+
+def test_grad_phi_is_the_derivative_of_phi_in_every_direction():
+    # the kernel's grad phi against central differences of its own phi, at points inside, on and
+    # outside a jittered block of water, whose surfaces face +-x, +-y and +-z
+    dx = 0.1
+    water = frame(1, water_block((0.0, 0.0, 0.0), (0.6, 0.5, 0.7), dx, seed=3))
+    ctx = context(dx, lower=(-1, -1, -1), upper=(2, 2, 2), motion={"support": 1.5})
+    rng = np.random.default_rng(11)
+    points = np.concatenate([rng.uniform((-0.1, -0.1, -0.1), (0.7, 0.6, 0.8), (60, 3)),
+                             [[0.62, 0.25, 0.35], [-0.02, 0.25, 0.35], [0.3, 0.52, 0.35], [0.3, 0.25, 0.72]]])
+    step = 1e-5
+    s = sample_at(points, water, ctx)
+    checked = 0
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = step
+        up, down = sample_at(points + e, water, ctx), sample_at(points - e, water, ctx)
+        fd = (up.frac - down.frac) / (2.0 * step)
+        seen = (s.frac > 0.0) & (up.frac > 0.0) & (down.frac > 0.0)
+        np.testing.assert_allclose(s.grad[seen, a], fd[seen], rtol=1e-4, atol=1e-6 / dx)
+        checked += int(seen.sum())
+    assert checked > 100
+    # the four surface points: grad phi points into the water, along the face's normal
+    for k, inward in zip(range(-4, 0), ([-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 0, -1])):
+        g = s.grad[k] / np.linalg.norm(s.grad[k])
+        assert g @ np.asarray(inward, float) > 0.9, (k, g)
