@@ -171,9 +171,10 @@ def test_screen_density_culling_fades_crowded_foam_out_without_popping():
 def test_opacity_ramps_in_from_zero_at_birth_and_initial_lifespans_follow_the_potential():
     ctx = context(0.05)
     d = ctx.params.dissolution
-    age = np.array([0.0, 0.5 * d.fade_in, d.fade_in, 3.0, 3.0])
-    life = np.array([4.0, 4.0, 4.0, 0.5 * d.fade_out, -0.1])
-    np.testing.assert_allclose(dissolution.opacity(age, life, ctx), [0.0, 0.5, 1.0, 0.5, 0.0])
+    age = np.array([0.0, 0.5 * d.fade_in, d.fade_in, 3.0, 3.0, 1.5 * d.fade_in])
+    life = np.array([4.0, 4.0, 4.0, 0.5 * d.fade_out, -0.1, d.threshold + 1.5 * d.fade_out])
+    # past both ramps (1.5 fade_in old, 1.5 fade_out of life left) the opacity is 1, not more
+    np.testing.assert_allclose(dissolution.opacity(age, life, ctx), [0.0, 0.5, 1.0, 0.5, 0.0, 1.0])
     a = dissolution.initial_lifespan(np.zeros(5), ctx, np.random.default_rng(3))
     np.testing.assert_allclose(a, d.lifespan_min)
     b1 = dissolution.initial_lifespan(np.full(1000, 2.0), ctx, np.random.default_rng(3))

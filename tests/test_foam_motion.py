@@ -569,3 +569,41 @@ def test_grad_phi_is_the_derivative_of_phi_in_every_direction():
     for k, inward in zip(range(-4, 0), ([-1, 0, 0], [1, 0, 0], [0, -1, 0], [0, 0, -1])):
         g = s.grad[k] / np.linalg.norm(s.grad[k])
         assert g @ np.asarray(inward, float) > 0.9, (k, g)
+
+
+@pytest.mark.parametrize("kind", ["spray", "bubble"])
+def test_spray_and_bubble_drag_steps_are_the_exact_solution_of_their_linear_ode(kind):
+    # dv/dt = a + k (target - v) has v(t) = v_inf + (v0 - v_inf) e^(-kt), v_inf = target + a / k,
+    # x(t) = x0 + v_inf t + (v0 - v_inf)(1 - e^(-kt)) / k: one step of any length lands on it
+    k, dt = 6.0, 0.2  # k dt = 1.2: far from the small-k dt branch
+    settings = {"spray_drag": k, "bubble_drag": k, "bubble_buoyancy": 2.0, "surface_hold": 0.0}
+    ctx = context(0.1, lower=(-50, -50, -50), upper=(50, 50, 50), motion=settings)
+    x0, v0, u = np.array([[0.1, 0.2, 0.3]]), np.array([[1.5, -0.5, 2.0]]), np.array([[0.4, 0.7, -0.3]])
+    g = np.asarray(ctx.gravity)
+    is_spray = kind == "spray"
+    a, target = (g, 0.0 * u) if is_spray else (-2.0 * g, u)
+    sample = transfer.Sample.empty(1)
+    sample.u[:] = u
+    sample.foam_type[:] = SPRAY if is_spray else BUBBLE
+    sample.frac[:] = 0.0 if is_spray else 1.0
+    x, v = x0.copy(), v0.copy()
+    types.integrate(x, v, np.zeros(1, np.int32), sample, dt, ctx, 0.1)
+    v_inf = target + a / k
+    decay = math.exp(-k * dt)
+    np.testing.assert_allclose(v, v_inf + (v0 - v_inf) * decay, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(x, x0 + v_inf * dt + (v0 - v_inf) * (1.0 - decay) / k, rtol=1e-12, atol=1e-12)
+
+
+def test_the_omega_attribute_is_the_weighted_mean_of_the_waters_omega():
+    # water spinning at one omega everywhere: the foam's omega attribute is exactly that omega,
+    # wherever the foam is and however many neighbours it has
+    dx = 0.1
+    x = water_block((0.0, 0.0, 0.0), (0.5, 0.4, 0.5), dx, seed=4)
+    omega = np.array([0.7, -1.3, 2.1])
+    water = frame(1, x, omega=omega)
+    ctx = context(dx, lower=(-1, -1, -1), upper=(2, 2, 2))
+    points = np.random.default_rng(2).uniform((0.0, 0.0, 0.0), (0.5, 0.45, 0.5), (40, 3))
+    s = sample_at(points, water, ctx, attributes=True)
+    seen = s.frac > 0.0
+    assert seen.sum() > 30
+    np.testing.assert_allclose(s.omega[seen], np.broadcast_to(omega, (int(seen.sum()), 3)), rtol=1e-12)

@@ -22,7 +22,8 @@ def brute_nearest(points):
 def test_nearest_distances_match_brute_force(dim):
     rng = np.random.default_rng(dim)
     pts = rng.random((700, dim)) * [3.0, 1.0, 0.5][:dim]
-    pts[::50] += 10.0  # a few far outliers: past the ring search, found by the full scan
+    pts[::50] += 10.0  # a few far outliers, found by the ring search among themselves
+    pts = np.concatenate([pts, [[40.0, 55.0, 70.0][:dim]]])  # one alone, past the rings: the full scan
     np.testing.assert_allclose(diagnostics.nearest_distances(pts), brute_nearest(pts), rtol=0, atol=1e-12)
 
 
