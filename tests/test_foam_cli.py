@@ -104,6 +104,28 @@ def test_a_killed_pass_resumes_to_the_same_frames(shot, tmp_path):
     assert len(list((out / "foam" / "checkpoints").glob("state_*.npz"))) == 2
 
 
+def test_sparse_checkpoints_and_diagnostics_resume_to_the_same_frames(shot, tmp_path, capsys):
+    """[foam] checkpoint_every / diagnostics_every are run settings: a pass checkpointing every third
+    frame, cut short after a frame it did not checkpoint, resumes from the checkpoint before and
+    writes the frames of an uninterrupted pass; the full diagnostics sit on every third frame and
+    the last, the counts on all; the fingerprint is the default pass's, so either resumes the other."""
+    scene, water_dir = shot
+    reference = foam_pass(scene, water_dir, tmp_path / "ref")
+    out = tmp_path / "sparse"
+    sparse = ["--set", "foam.checkpoint_every=3", "--set", "foam.diagnostics_every=3", "--quiet"]
+    assert run_cli(capsys, scene, "--water", water_dir, "--out", out, "--frames", "1:6", *sparse)[0] == 0
+    foam_dir = out / "foam"
+    assert sorted(p.name for p in (foam_dir / "checkpoints").iterdir()) == ["state_000004.npz", "state_000006.npz"]
+    (foam_dir / "checkpoints" / "state_000006.npz").unlink()  # as if killed before frame 6's checkpoint
+    written = cache_io.open(foam_dir)
+    assert {f for f in written.frames if "clumping_3d" in written[f].meta["diagnostics"]} == {1, 4, 6}
+    table = written.manifest["diagnostics"]
+    assert all(table[str(f)]["count"] == written[f].count for f in written.frames)
+    assert reference.manifest["fingerprint"] == cache_io.open(foam_dir).manifest["fingerprint"]
+    assert run_cli(capsys, scene, "--water", water_dir, "--out", out, "--quiet")[0] == 0  # defaults: resumes
+    assert_same_frames(frames_of(cache_io.open(foam_dir)), frames_of(reference))
+
+
 def test_other_settings_are_refused_unless_forced_and_passes_share_a_water_cache(shot, tmp_path, capsys):
     scene, water_dir = shot
     out = tmp_path / "pass"

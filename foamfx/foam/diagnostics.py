@@ -158,6 +158,13 @@ def speed_ratios(foam, water, ctx):
     return speed / sample.local_speed[keep]
 
 
+def frame_counts(foam):
+    """The cheap part of :func:`frame_diagnostics` (count, types, mean opacity): the frames between
+    two full diagnostics (``[foam] diagnostics_every``)."""
+    return {"count": len(foam), "types": types.counts_by_type(foam.foam_type),
+            "mean_opacity": float(foam.opacity.mean()) if len(foam) else 0.0}
+
+
 def frame_diagnostics(foam, water, ctx):
     """The foam frame's diagnostics as a JSON-ready dict (for frame meta and the manifest).
 
@@ -167,11 +174,10 @@ def frame_diagnostics(foam, water, ctx):
     screen = clumping_screen(foam, ctx)
     space = clumping_space(foam, ctx)
     own, at_water = rotational_energy(foam, ctx)
-    out = {"count": len(foam), "types": types.counts_by_type(foam.foam_type),
+    out = {**frame_counts(foam),
            "clumping_screen": screen["ratio"], "clumping_3d": space["ratio"],
            "clumping_screen_detail": screen, "clumping_3d_detail": space,
-           "rotational_energy_J": own, "water_rotational_energy_J": at_water,
-           "mean_opacity": float(foam.opacity.mean()) if len(foam) else 0.0}
+           "rotational_energy_J": own, "water_rotational_energy_J": at_water}
     if water is not None:
         ratios = speed_ratios(foam, water, ctx)
         stats = {f"p{q}": float(np.percentile(ratios, q)) for q in (50, 90, 99)} if ratios.size else {}

@@ -42,6 +42,7 @@ from foamfx.core.errors import CacheError, FoamfxError, SceneError
 from foamfx.foam import foam_checkpoint as checkpoint, diagnostics, dissolution, motion
 from foamfx.foam.birth import Birth, load_mask
 from foamfx.foam.context import context_from_water
+from foamfx.scene.foam import RUN_SETTINGS
 from foamfx.foam.settings import load_settings
 from foamfx.foam.state import FoamParticles
 from foamfx.foam.water import WaterFrame
@@ -94,7 +95,8 @@ def _water_density(manifest):
 
 def pass_fingerprint(settings, camera, water, first_frame, mask_hash):
     """Hash of everything that shapes this pass's frames except its last frame number."""
-    return _hash({"foam": settings.params.model_dump(mode="json"), "camera": camera.to_dict(),
+    foam = {k: v for k, v in settings.params.model_dump(mode="json").items() if k not in RUN_SETTINGS}
+    return _hash({"foam": foam, "camera": camera.to_dict(),
                   "water": water.manifest.get("fingerprint"), "first_frame": int(first_frame),
                   "mask": mask_hash, "format": cache_io.FORMAT_VERSION})
 
@@ -182,8 +184,8 @@ def _summary_row(diag, born, seconds):
     """One frame's line of the manifest's ``diagnostics`` table (``wall_seconds``, the frame with its
     writes, is added once its checkpoint is written)."""
     return {"count": diag["count"], "born": born, "seconds": seconds, "types": diag["types"],
-            "clumping_screen": diag["clumping_screen"], "clumping_3d": diag["clumping_3d"],
-            "rotational_energy_J": diag["rotational_energy_J"],
+            "clumping_screen": diag.get("clumping_screen"), "clumping_3d": diag.get("clumping_3d"),
+            "rotational_energy_J": diag.get("rotational_energy_J"),
             "speed_ratio_max": (diag.get("speed_ratio") or {}).get("max")}
 
 
@@ -285,7 +287,11 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
         foam.append(born)
         next_id += len(born)
         t_diag = time.perf_counter()
-        diag = diagnostics.frame_diagnostics(foam, water_now, ctx)
+        last = f == chosen[-1]
+        if last or (f - chosen[0]) % params.diagnostics_every == 0:
+            diag = diagnostics.frame_diagnostics(foam, water_now, ctx)
+        else:
+            diag = diagnostics.frame_counts(foam)
         stats["diagnostics_seconds"] = time.perf_counter() - t_diag
         seconds = time.perf_counter() - t0
         counts = _counts(foam)
@@ -298,14 +304,15 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
             from foamfx.foam.maps import write_maps
 
             write_maps(foam_dir, f, birth.last_maps)
-        checkpoint.write(foam_dir, f, foam, rng, next_id, fingerprint)
+        if last or (f - chosen[0]) % params.checkpoint_every == 0:
+            checkpoint.write(foam_dir, f, foam, rng, next_id, fingerprint)
         # the frame as `foamfx foam` waits for it: reading the water, the stages, the writes
         summary[str(f)]["wall_seconds"] = time.perf_counter() - t0
         writer.write_manifest({**manifest, "diagnostics": summary})
         water_prev = water_now
         bar.set_postfix_str(f"frame {f} | {counts['foam']:,} foam | +{len(born):,} born | "
-                            f"clumping {_fmt(diag['clumping_screen'])} | {seconds:.2f} s/frame")
-        if frame_lines and not quiet:
+                            f"clumping {_fmt(diag.get('clumping_screen'))} | {seconds:.2f} s/frame")
+        if frame_lines and not quiet and "clumping_3d" in diag:
             bar.write(f"frame {f}: {counts['foam']:,} foam (+{len(born):,}), clumping "
                       f"{_fmt(diag['clumping_screen'])} screen / {_fmt(diag['clumping_3d'])} 3D, "
                       f"rotational energy {diag['rotational_energy_J']:.3g} J")

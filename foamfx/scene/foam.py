@@ -209,6 +209,10 @@ class DissolutionSection(_Model):
         return self
 
 
+#: [foam] keys that say how the pass runs, not what it computes (left out of its fingerprint).
+RUN_SETTINGS = ("checkpoint_every", "diagnostics_every")
+
+
 class FoamSection(_Model):
     """``[foam]``: the projective space and the shared settings of the foam pass."""
 
@@ -221,6 +225,12 @@ class FoamSection(_Model):
     birth: BirthSection = BirthSection()
     motion: MotionSection = MotionSection()
     dissolution: DissolutionSection = DissolutionSection()
+    # run settings (not part of the pass's fingerprint: a resumed pass may change them): a checkpoint
+    # every n frames and the pass's last frame (a resume redoes at most n - 1 frames); the full
+    # diagnostics (clumping, rotational energy, speed ratios: a sample and two neighbour searches
+    # over all foam) every n frames and the last, the counts on every frame
+    checkpoint_every: int = Field(1, ge=1, le=100000)  # frames
+    diagnostics_every: int = Field(1, ge=1, le=100000)  # frames
 
     @model_validator(mode="after")
     def _image(self):
