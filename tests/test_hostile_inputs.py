@@ -66,6 +66,8 @@ FOAM_SETTINGS = [
     ("foam.motion.inertia_factor=1e300", "foam.motion.inertia_factor"),
     ("foam.dissolution.lifespan_max=1e300", "foam.dissolution.lifespan_max"),
     ("foam.birth.curvature_iterations=1000000000", "foam.birth.curvature"),  # now curvature_smoothing
+    ("foam.birth.curvature_step=5e-324", "birth.curvature_step"),  # infinitely many flow steps
+    ("foam.birth.curvature_step=1e-300", "flow steps per frame"),
 ]
 
 

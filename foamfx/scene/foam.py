@@ -209,6 +209,9 @@ class DissolutionSection(_Model):
         return self
 
 
+#: Most curvature-flow steps (Eq. 9) per frame: the default is 40; 400 x 300 nodes smoothed over
+#: the whole picture height (curvature_smoothing 0.25) would be 14 k.
+MAX_CURVATURE_STEPS = 20000
 #: [foam] keys that say how the pass runs, not what it computes (left out of its fingerprint).
 RUN_SETTINGS = ("checkpoint_every", "diagnostics_every")
 
@@ -231,6 +234,16 @@ class FoamSection(_Model):
     # over all foam) every n frames and the last, the counts on every frame
     checkpoint_every: int = Field(1, ge=1, le=100000)  # frames
     diagnostics_every: int = Field(1, ge=1, le=100000)  # frames
+
+    @model_validator(mode="after")
+    def _curvature_steps(self):
+        b = self.birth
+        steps = (b.curvature_smoothing * self.nodes[1]) ** 2 / b.curvature_step  # flow_schedule's n
+        if not steps <= MAX_CURVATURE_STEPS:
+            raise ValueError(f"birth.curvature_smoothing: {b.curvature_smoothing:g} of {self.nodes[1]} node rows at "
+                             f"birth.curvature_step {b.curvature_step:g} is {steps:.3g} flow steps per frame (at most "
+                             f"{MAX_CURVATURE_STEPS}); lower it or foam.nodes, or raise birth.curvature_step")
+        return self
 
     @model_validator(mode="after")
     def _image(self):
