@@ -66,6 +66,9 @@ def add_arguments(parser):
     parser.add_argument("--preconditioner", nargs="+", default=None, choices=["mg", "mic0", "jacobi"],
                         help="[solver.pressure] preconditioner of the runs (default: the scene's); "
                              "several: rows for each, run one after the other per size")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="run each configuration this many times in a row (fresh processes) and add a "
+                             "'spread' row: the runs' median substeps and (slowest / fastest - 1)")
     parser.add_argument("--volume-correction", nargs="+", default=["density"],
                         choices=["density", "divergence", "none"],
                         help="[solver] volume_correction of the runs (several: rows for each, "
@@ -180,8 +183,25 @@ def run(args):
     rows = []
     for size in args.sizes:
         for preconditioner in args.preconditioner or [""]:
-            rows += _size_rows(args, size, preconditioner)
+            runs = []
+            for k in range(max(1, args.repeat)):
+                these = _size_rows(args, size, preconditioner)
+                for r in these:
+                    r["run"] = k + 1
+                runs.append(these)
+                rows += these
+            if len(runs) > 1:
+                rows.append(_spread(runs))
     return rows
+
+
+def _spread(runs):
+    """How far apart consecutive runs of one configuration are (issue #26: within 10 %)."""
+    substeps = [next(r for r in these if r["stage"] == "substep")["substep_s"] for these in runs]
+    first = runs[0][0]
+    return {"N": first["N"], "angular": first["angular"], "preconditioner": first["preconditioner"],
+            "stage": "spread", "runs": len(runs), "substep_s": statistics.median(substeps),
+            "fastest_s": min(substeps), "slowest_s": max(substeps), "spread": max(substeps) / min(substeps) - 1.0}
 
 
 def _size_rows(args, size, preconditioner):
