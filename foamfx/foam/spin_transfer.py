@@ -128,7 +128,8 @@ def sample(x, v, field, params, w_full, visit=None, attributes=False, out=None, 
             raise ValueError("foam sample: wave_only needs each particle's birth_criterion")
         criterion = np.zeros(n, dtype=np.int32)
     foam_sample.sample_water(
-        x, v, np.ascontiguousarray(criterion, dtype=np.int32), visit, h, g.cell_start, g.origin, 1.0 / g.cell_size, g.dims, g.table_size,
+        x, v, np.ascontiguousarray(criterion, dtype=np.int32), visit, h, g.cell_start, g.origin,
+        1.0 / g.cell_size, g.dims, g.table_size,
         field.water, float(w_full), float(params.alpha), bool(params.wave_only),
         bool(params.tangential_surface), float(params.spray_fraction), float(params.bubble_fraction),
         float(params.fast_speed), (EPS_FRACTION * h) ** 2, bool(attributes),

@@ -23,9 +23,9 @@ from foamfx.core.paths import check_readable
 from foamfx.io.atomic import atomic_open
 from foamfx.core.errors import FoamfxError
 from foamfx.importer import vtu_points
-from foamfx.io.usd_stage import (METERS_PER_UNIT, USD_SUFFIXES, Z_UP_TO_Y_UP, mesh_points, mesh_prim,  # noqa: F401 - re-exported
-                              mesh_triangles, open_stage as _open_stage, stage_axes, to_foamfx_axes,
-                              world_transform)
+from foamfx.io.usd_stage import (METERS_PER_UNIT, USD_SUFFIXES, Z_UP_TO_Y_UP,  # noqa: F401 - re-exported
+                              mesh_points, mesh_prim, mesh_triangles, open_stage as _open_stage, stage_axes,
+                              to_foamfx_axes, world_transform)
 MESH_SUFFIXES = (".ply", ".vtu")
 SOURCE_ATTRIBUTES = ("position", "velocity", "id")
 _HASHES = re.compile(r"#+")

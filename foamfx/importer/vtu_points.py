@@ -44,7 +44,8 @@ class _File:
 
     def __init__(self, path):
         self.path = path
-        data = open(path, "rb").read()
+        with open(path, "rb") as f:
+            data = f.read()
         head_end = data.find(b"<AppendedData")
         self.appended = None
         if head_end >= 0:
