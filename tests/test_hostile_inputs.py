@@ -148,14 +148,14 @@ def test_a_flipped_byte_in_a_frame_is_one_line(capsys, shot, work, reader, kind,
     _flip_byte(frame, where)
     status, lines = run_case(capsys, work, _reader_args(work, reader))
     if status == 0:
+        with zipfile.ZipFile(frame) as z:
+            damaged = z.testzip()
         if reader == "render":
             # the renderer reads only the attributes it draws: a damaged member it never opens is no
             # harm to its images (inspect and export read every member and refuse the file)
-            with zipfile.ZipFile(frame) as z:
-                damaged = z.testzip()
             assert damaged not in ("position.npy", "id.npy", "foam_type.npy", "opacity.npy"), damaged
             assert list((work / "rendered").glob("*.png"))
-        if reader != "render" or zipfile.ZipFile(frame).testzip() is None:
+        if reader != "render" or damaged is None:
             _assert_intact(work, shot, kind, 2)
         return
     assert_refused(status, lines, frame.name)

@@ -287,8 +287,10 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
         foam.append(born)
         next_id += len(born)
         t_diag = time.perf_counter()
-        last = f == chosen[-1]
-        if last or (f - chosen[0]) % params.diagnostics_every == 0:
+        def due(every):  # a run setting's frame: every n-th from the pass's first, and its last
+            return f == chosen[-1] or (f - chosen[0]) % every == 0
+
+        if due(params.diagnostics_every):
             diag = diagnostics.frame_diagnostics(foam, water_now, ctx)
         else:
             diag = diagnostics.frame_counts(foam)
@@ -304,7 +306,7 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
             from foamfx.foam.maps import write_maps
 
             write_maps(foam_dir, f, birth.last_maps)
-        if last or (f - chosen[0]) % params.checkpoint_every == 0:
+        if due(params.checkpoint_every):
             checkpoint.write(foam_dir, f, foam, rng, next_id, fingerprint)
         # the frame as `foamfx foam` waits for it: reading the water, the stages, the writes
         summary[str(f)]["wall_seconds"] = time.perf_counter() - t0

@@ -54,8 +54,8 @@ class _File:
             close = data.rfind(b"</AppendedData>")
             if tag_end < 0 or marker < 0 or close < marker:
                 raise self.error("AppendedData", "no '_' marker or no closing tag")
-            self.appended_encoding = re.search(rb"encoding\s*=\s*[\"'](\w+)[\"']", data[head_end:tag_end])
-            self.appended_encoding = self.appended_encoding.group(1).decode() if self.appended_encoding else "raw"
+            encoding = re.search(rb"encoding\s*=\s*[\"'](\w+)[\"']", data[head_end:tag_end])
+            self.appended_encoding = encoding.group(1).decode() if encoding else "raw"
             self.appended = memoryview(data)[marker + 1:close]
             xml = data[:head_end] + b"</VTKFile>"
         else:
