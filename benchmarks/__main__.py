@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-NAMES = ["water", "angular", "foam", "foam_nodes", "foam_motion", "foam_source", "export", "render", "farm", "importer", "preflight",
+NAMES = ["water", "angular", "foam", "foam_nodes", "foam_motion", "foam_source", "foam_accuracy", "export", "render", "farm", "importer", "preflight",
          "threading_layer", "scene", "usd_solids", "compile", "cache"]
 
 

@@ -83,6 +83,24 @@ def test_foam_pass_writes_a_foam_cache_and_leaves_the_water_alone(shot, tmp_path
     assert not np.array_equal(other[other.frames[-1]]["position"][:100], last["position"][:100])
 
 
+def test_foam_angular_momentum_is_its_inertia_times_omega_from_birth_and_stored_as_a_residual(shot, tmp_path,
+                                                                                              capsys):
+    scene, water_dir = shot
+    run_cli(capsys, scene, "--water", water_dir, "--out", tmp_path / "a", "--quiet")
+    foam = cache_io.open(tmp_path / "a" / "foam")
+    inertia = foam.manifest["particle_inertia"]
+    assert inertia == cache_io.open(water_dir).manifest["particle_inertia"] > 0  # I_f: the water's own I
+    newborn = 0
+    for f in foam.frames:
+        frame = foam[f]
+        omega, L = np.asarray(frame["omega"], dtype=np.float64), np.asarray(frame["angular_momentum"])
+        # L = I_f omega, rounded once to float32 from the float64 state: within one float32 ulp
+        np.testing.assert_allclose(L, inertia * omega, rtol=2.0 ** -23, atol=0, err_msg=f"frame {f}")
+        assert frame.encoding["angular_momentum"]["stored"] == "residual"
+        newborn += int((np.asarray(frame["birth_frame"]) == f).sum())
+    assert newborn > 1000  # the frames' newest foam is in it
+
+
 def test_a_killed_pass_resumes_to_the_same_frames(shot, tmp_path):
     scene, water_dir = shot
     reference = frames_of(foam_pass(scene, water_dir, tmp_path / "ref"))

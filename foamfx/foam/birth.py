@@ -24,6 +24,7 @@ import numpy as np
 from foamfx.core.errors import FoamfxError
 from foamfx.core.paths import check_readable
 from foamfx.foam import curvature, emission, projection, regions
+from foamfx.foam.motion import foam_inertia
 from foamfx.scene.foam import REFERENCE_ROWS
 from foamfx.foam.projection import ProjectiveSpace
 from foamfx.foam.state import FoamParticles
@@ -169,6 +170,7 @@ class Birth:
             parts.append(born)
         born = parts[0]
         born.append(parts[1])
+        born.L[...] = foam_inertia(ctx) * born.omega  # L = I_f omega from birth on, as motion keeps it
         seconds["emission"] = time.perf_counter() - t0 - seconds["triangulate"]
         stats["born"] = len(born)
         stats["seconds"] = seconds

@@ -157,7 +157,7 @@ def build_manifest(settings, ctx, water, camera, fingerprint, digests, frames, a
         "parameters": settings.params.model_dump(mode="json"),
         "fingerprint": fingerprint, "fps": ctx.fps, "frame_start": frames[0], "frame_end": frames[-1],
         "dx": ctx.dx, "dim": m.get("dim", ctx.dim), "domain": m.get("domain"),
-        "particle_radius": radius, "up_axis": m.get("up_axis", "Y"),
+        "particle_radius": radius, "particle_inertia": motion.foam_inertia(ctx), "up_axis": m.get("up_axis", "Y"),
         "meters_per_unit": m.get("meters_per_unit", 1.0), "cameras": [camera.to_dict()],
         "seed": settings.params.seed,
         "water": {"path": str(water.folder.resolve()), "fingerprint": _hash([m.get("fingerprint"), digests]),
@@ -256,6 +256,7 @@ def run_foam(scene_path, water_dir, out, preset=None, sets=(), gamma=None, beta=
     if auto_chosen is not None:
         birth.gamma, birth.beta = auto_chosen["gamma"], auto_chosen["beta"]
     manifest = build_manifest(settings, ctx, water, cam, fingerprint, digests, chosen, auto_chosen, mask_hash)
+    writer.encode_for(manifest)  # a fresh pass writes its first frame before its manifest
     # per-frame diagnostics of the frames already written (a resumed pass keeps them)
     summary = {k: v for k, v in ((previous or {}).get("diagnostics") or {}).items()
                if cache_io.open(foam_dir).has_frame(int(k))} if previous is not None else {}

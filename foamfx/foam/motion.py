@@ -27,13 +27,14 @@ with Heun, n + 1 with Euler.
 """
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from foamfx.core.errors import NumericalError
 from foamfx.foam import spin_transfer as transfer, types
 from foamfx.foam.water_field import WaterBetween, substep_count
-from foamfx.kernels import particles
+from foamfx.kernels import foam_substep, particles
 from foamfx.core.constants import PAPER_INERTIA_FACTOR
 
 #: Speed ratios |v_f| / U_loc are taken where U_loc exceeds this (m/s): still water has none.
@@ -62,13 +63,32 @@ def foam_inertia(ctx):
     return float(PAPER_INERTIA_FACTOR if k is None else k) * float(ctx.particle_mass)
 
 
-def _max_ratio(foam, sample):
-    carried = (foam.foam_type == types.FOAM_TYPES["surface"]) | (foam.foam_type == types.FOAM_TYPES["fast_surface"])
-    keep = carried & (sample.local_speed > RATIO_FLOOR)
-    if not keep.any():
-        return 0.0
-    speed = np.sqrt((foam.v[keep] ** 2).sum(axis=1))
-    return float((speed / sample.local_speed[keep]).max())
+@dataclass
+class MovingRows:
+    """The foam arrays the motion reads and moves (FoamParticles' dtypes and shapes), rows in the
+    frame's work order; every other array of the foam is written once, after the substeps."""
+
+    x: np.ndarray
+    v: np.ndarray
+    foam_type: np.ndarray
+    age: np.ndarray
+    birth_criterion: np.ndarray
+
+    #: the arrays the motion changes, put back into the caller's rows at the end
+    MOVED = ("x", "v", "foam_type", "age")
+
+    def __len__(self):
+        return self.x.shape[0]
+
+    @classmethod
+    def of(cls, foam, order=None, scratch=None):
+        """``foam``'s arrays themselves (order None: writes go through) or copies in ``order``, kept in
+        ``scratch`` from frame to frame (fresh memory for 2-3 M rows costs its page faults)."""
+        names = cls.__dataclass_fields__
+        if order is None:
+            return cls(**{name: getattr(foam, name) for name in names})
+        return cls(**{name: particles.permute_into(getattr(foam, name), order, particles.scratch(
+            scratch, f"moving_{name}", getattr(foam, name).shape, getattr(foam, name).dtype)) for name in names})
 
 
 def permute_rows(foam, order):
@@ -195,12 +215,11 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     else:
         levels = np.full(n, substeps if moving else 0, dtype=np.int64)
     reordered = n > 1 and bool((order[1:] < order[:-1]).any())
-    if reordered:
-        permute_rows(foam, order)
+    work = MovingRows.of(foam, order if reordered else None, ctx.scratch)
     _add(timings, order=time.perf_counter() - t0)
     out = transfer.Sample.empty(n)
-    sample_over(between, field, foam.x, foam.v, p, w_full, field.visit_order(foam.x), not moving, out, timings,
-                built_for=True, criterion=foam.birth_criterion)
+    sample_over(between, field, work.x, work.v, p, w_full, field.visit_order(work.x), not moving, out, timings,
+                built_for=True, criterion=work.birth_criterion)
     max_ratio = 0.0
     groups = {}
     if moving and n:
@@ -212,20 +231,22 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
         for g in np.argsort(sizes, kind="stable"):
             a, b, steps = int(starts[g]), int(ends[g]), int(counts[g])
             groups[steps] = b - a
-            sub, sub_out = _rows(foam, a, b), _rows(out, a, b)
+            sub, sub_out = _rows(work, a, b), _rows(out, a, b)
             field, final, ratio = _substeps(sub, sub_out, steps, between, ctx, p, h, w_full, water_at, timings)
             if final is not sub_out:
                 _copy_rows(sub_out, final)
             max_ratio = max(max_ratio, ratio)
-    types.integrate(foam.x, foam.v, foam.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
-    foam.omega[...] = out.omega
-    foam.omega_pf[...] = out.omega_pf
+    types.integrate(work.x, work.v, work.foam_type, out, 0.0, ctx, h)  # the frame's types and foam v
     if reordered:
         t0 = time.perf_counter()
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(n, dtype=np.int64)
-        permute_rows(foam, inverse)
+        for name in MovingRows.MOVED:
+            particles.unpermute_into(getattr(work, name), order, getattr(foam, name))
+        particles.unpermute_into(out.omega, order, foam.omega)
+        particles.unpermute_into(out.omega_pf, order, foam.omega_pf)
         _add(timings, order=time.perf_counter() - t0)
+    else:
+        foam.omega[...] = out.omega
+        foam.omega_pf[...] = out.omega_pf
     foam.L[...] = foam_inertia(ctx) * foam.omega
     _check_finite(foam, "after motion")
     ctx.scratch[LAST_FIELD] = (water_next, between, field)
@@ -239,7 +260,7 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
 
 
 def _substeps(foam, out, substeps, between, ctx, p, h, w_full, water_at, timings):
-    """Move the rows ``foam`` (FoamParticles views) over the frame in ``substeps`` equal substeps.
+    """Move the rows ``foam`` (MovingRows views) over the frame in ``substeps`` equal substeps.
 
     out : their transfer.Sample at the frame's start (views). Returns (the last field, the Sample
     at the frame's end with attributes (``out`` or a buffer of the same shape), max speed ratio).
@@ -257,6 +278,7 @@ def _substeps(foam, out, substeps, between, ctx, p, h, w_full, water_at, timings
         x_pred = np.empty_like(foam.x)
         v_pred = np.empty_like(foam.v)
         type_pred = np.empty_like(foam.foam_type)
+        off = np.empty(n, dtype=np.bool_)
     max_ratio = 0.0
     field = None
     for k in range(substeps):
@@ -271,27 +293,25 @@ def _substeps(foam, out, substeps, between, ctx, p, h, w_full, water_at, timings
             _add(timings, integrate=time.perf_counter() - t0)
             field = water_at(s_end, x_pred)
             sample(x_pred, v_pred, field, field.visit_order(x_pred), False, ahead, built_for=True)
-            # where the predicted point sees no water, keep the start's velocity (Euler)
-            found = ahead.frac > 0.0
-            out.u[found] = 0.5 * (out.u[found] + ahead.u[found])
-            # the mean is bounded by the larger speed scale of the two ends
-            np.maximum(out.local_speed, ahead.local_speed, out=out.local_speed, where=found)
+            # the mean of both ends' velocities, bounded by the larger speed scale of the two; where
+            # the predicted point sees no water, the start's velocity (Euler)
+            foam_substep.heun_mean(out.u, out.local_speed, ahead.u, ahead.local_speed, ahead.frac)
         t0 = time.perf_counter()
         types.integrate(foam.x, foam.v, foam.foam_type, out, dt, ctx, h)
         t1 = time.perf_counter()
         types.keep_out_of_solids(foam, ctx, between.time0 + (k + 1) * dt)
         foam.age += dt
-        max_ratio = max(max_ratio, _max_ratio(foam, out))
+        max_ratio = max(max_ratio, foam_substep.max_speed_ratio(foam.v, foam.foam_type, out.local_speed,
+                                                                RATIO_FLOOR))
         _add(timings, integrate=t1 - t0, solids=time.perf_counter() - t1)
         # the water at the start of the next substep
         if heun and not final:
             # the predicted points' sample serves, except where the corrector or a solid
             # moved a particle more than REUSE_TOLERANCE h away from its prediction
             out, ahead = ahead, out
-            off = ((foam.x - x_pred) ** 2).sum(axis=1) > (REUSE_TOLERANCE * h) ** 2
-            if off.any():
-                now = field.visit_order(foam.x)
-                sample(foam.x, foam.v, field, now[off[now]], False, out)
+            if foam_substep.moved_from(foam.x, x_pred, (REUSE_TOLERANCE * h) ** 2, off):
+                rest = np.flatnonzero(off)
+                sample(foam.x, foam.v, field, rest[field.visit_order(foam.x[rest])], False, out)
         else:
             if not heun:
                 field = water_at(s_end, foam.x)

@@ -150,13 +150,18 @@ class CacheWriter:
             raise OutputError(f"{self.folder}: cannot create the cache folder ({e.strerror or e})") from None
         remove_stale_temporaries(self.folder)
 
+    def encode_for(self, manifest):
+        """Take the manifest fields the encoder uses (``dx``, the domain's origin, ``particle_inertia``)
+        from ``manifest``, for frames written before the manifest itself is."""
+        self._context = {"dx": manifest.get("dx"), "origin": (manifest.get("domain") or {}).get("origin"),
+                         "particle_inertia": manifest.get("particle_inertia")}
+
     def write_manifest(self, manifest, sync=None):
         """Write manifest.json atomically (``sync``: as for :meth:`write_frame`)."""
         manifest = dict(manifest)
         manifest["format_version"] = FORMAT_VERSION
         manifest["compression"] = cache_codec.settings(self.precision)
-        self._context = {"dx": manifest.get("dx"), "origin": (manifest.get("domain") or {}).get("origin"),
-                         "particle_inertia": manifest.get("particle_inertia")}
+        self.encode_for(manifest)
         manifest["attributes"] = {
             a.name: {"dtype": a.dtype, "components": a.components, "units": a.units,
                      "description": a.description}

@@ -49,6 +49,36 @@ def gather_rows(src, order, dst):
             dst[i, c] = src[s, c]
 
 
+@njit_parallel
+def scatter_rows(src, order, dst):
+    """dst[order[i]] = src[i] for 2D arrays (n, m): the inverse of :func:`gather_rows`, in place."""
+    m = src.shape[1]
+    for i in prange(order.shape[0]):
+        d = order[i]
+        for c in range(m):
+            dst[d, c] = src[i, c]
+
+
+def _rows2d(array):
+    if not array.flags.c_contiguous:
+        raise ValueError("particles: a row permutation needs C-contiguous arrays")
+    return array.reshape(array.shape[0], -1)
+
+
+def permute_into(array, order, dst):
+    """dst = array[order] (rows; any trailing shape; dst C-contiguous, of that shape and dtype)."""
+    if array.shape[0]:
+        gather_rows(_rows2d(array), order, _rows2d(dst))
+    return dst
+
+
+def unpermute_into(array, order, dst):
+    """dst[order] = array: the inverse of :func:`permute_into`, in place."""
+    if array.shape[0]:
+        scatter_rows(_rows2d(array), order, _rows2d(dst))
+    return dst
+
+
 def permute(array, order):
     """A copy of ``array`` with rows in ``order`` (any trailing shape, any dtype)."""
     if array.shape[0] == 0:
