@@ -91,6 +91,10 @@ def add_arguments(parser):
     parser.add_argument("--render-size", default="1280x720", help="render image size (default 1280x720)")
     parser.add_argument("--threads", type=int, default=0, help="NUMBA_NUM_THREADS for the stages (default: all)")
     parser.add_argument("--out", type=Path, help="keep the shot here (default: a temporary folder, removed)")
+    parser.add_argument("--cache-precision", choices=("lossless", "quantized"),
+                        help="how sim and foam store their frames (default: the scene's [cache] precision)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a foam setting for the foam stage (foamfx foam --set), repeatable")
 
 
 def _foamfx():
@@ -232,6 +236,8 @@ def run(args):
         out = Path(tmp)
     out.mkdir(parents=True, exist_ok=True)
     fx = _foamfx()
+    precision = ["--cache-precision", args.cache_precision] if args.cache_precision else []
+    sets = [item for value in args.set for item in ("--set", value)]
     rows = []
     load_before = os.getloadavg()
     span = f"{window[0]}:{window[1]}"
@@ -254,13 +260,13 @@ def run(args):
             rows.append(_sim_rows(rec, None, None, None, "from the cache"))
         elif "sim" in stages:
             wall, cpu, rss = run_stage(fx + ["sim", str(args.scene), "--preset", args.preset, "--out", str(out),
-                                             "--frames", f"{first}:{last}", "--quiet", "--force"], env)
+                                             "--frames", f"{first}:{last}", "--quiet", "--force", *precision], env)
             rows.append(_sim_rows(frame_records(out / "water"), wall, cpu, rss,
                                   "wall includes start-up, seeding and writing"))
         if "foam" in stages:
             wall, cpu, rss = run_stage(fx + ["foam", str(args.scene), "--preset", args.preset, "--water",
                                              str(out / "water"), "--out", str(out), "--frames", f"{first}:{last}",
-                                             "--quiet", "--force"], env)
+                                             "--quiet", "--force", *precision, *sets], env)
             rec = frame_records(out / "foam")
             rows += _foam_rows(rec, window, wall, cpu, rss, foam_frame_seconds(out / "foam", rec))
         n_frames = window[1] - window[0] + 1
