@@ -6,16 +6,25 @@ grid (see :mod:`foamfx.core.grid`). The affine matrix ``C`` of a particle has ro
 G2P it is the gradient of the interpolated component (mantaflow's MAC APIC),
 and on P2G it adds ``w * c_a . (x_face - x_p)`` to each face's momentum.
 
-P2G is a scatter. It runs in parallel without races by colouring x-slabs of
-two cells: particles are sorted by cell (x slowest), slab ``s`` owns cells
-``[2s, 2s+2)`` and writes only x-indices ``2s-1 .. 2s+2``, so every second slab
-can run concurrently. Each face is summed in a fixed order, so the result does
-not depend on the thread count.
+P2G, a gather over runs of face x-planes on the same stencil, is
+:mod:`foamfx.kernels.p2g`; this module has the stencil, G2P, the faces'
+normalisation and the advection through the grid.
 """
 
 import math
 
 from foamfx.core.jit import njit, njit_parallel, prange
+
+
+@njit(inline="always")
+def axis_stencil(g, n):
+    """``(lo, hi, frac)`` of the tent stencil at grid coordinate ``g`` (cells) on ``n`` faces.
+
+    ``lo = floor(g)`` clamped into [0, max(n - 2, 0)], ``hi = min(lo + 1, n - 1)``,
+    ``frac = g - lo`` clamped into [0, 1]: one axis of :func:`component_stencil`.
+    """
+    lo = min(max(int(math.floor(g)), 0), max(n - 2, 0))
+    return lo, min(lo + 1, n - 1), min(max(g - lo, 0.0), 1.0)
 
 
 @njit(inline="always")
@@ -40,62 +49,6 @@ def component_stencil(px, py, pz, a, ox, oy, oz, dx, nx, ny, nz):
     j1 = min(j0 + 1, ny - 1)
     k1 = min(k0 + 1, nz - 1)
     return i0, j0, k0, i1, j1, k1, fx, fy, fz
-
-
-@njit(inline="always")
-def _scatter_component(grid_num, grid_den, a, px, py, pz, vel_a, c0, c1, c2, affine,
-                       ox, oy, oz, dx):
-    nx, ny, nz = grid_num.shape
-    i0, j0, k0, i1, j1, k1, fx, fy, fz = component_stencil(px, py, pz, a, ox, oy, oz, dx, nx, ny, nz)
-    offx = 0.0 if a == 0 else 0.5
-    offy = 0.0 if a == 1 else 0.5
-    offz = 0.0 if a == 2 else 0.5
-    for di in range(2):
-        i = i1 if di else i0
-        wx = fx if di else 1.0 - fx
-        for dj in range(2):
-            j = j1 if dj else j0
-            wy = fy if dj else 1.0 - fy
-            for dk in range(2):
-                k = k1 if dk else k0
-                wz = fz if dk else 1.0 - fz
-                wgt = wx * wy * wz
-                if wgt == 0.0:
-                    continue
-                val = vel_a
-                if affine:
-                    val += (c0 * (ox + (i + offx) * dx - px) + c1 * (oy + (j + offy) * dx - py)
-                            + c2 * (oz + (k + offz) * dx - pz))
-                grid_num[i, j, k] += wgt * val
-                grid_den[i, j, k] += wgt
-
-
-@njit_parallel
-def p2g(x, v, C, slab_start, colour, affine, origin, dx,
-        u_num, u_den, v_num, v_den, w_num, w_den):
-    """Accumulate particle momentum onto faces (one colour of slabs).
-
-    x : (n, 3) float64, m, sorted by cell with x-index slowest
-    v : (n, 3) float64, m/s
-    C : (n, 3, 3) float32, 1/s, affine velocity gradient (used when ``affine``)
-    slab_start : (nslabs + 1,) int64, first particle of each 2-cell x-slab
-    colour : 0 or 1, which slabs to process (call both, in order)
-    *_num, *_den : face arrays (float64), momentum-weighted sums and weight sums,
-        zeroed by the caller before colour 0. Velocity = num / den afterwards.
-    """
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    nslabs = slab_start.shape[0] - 1
-    count = (nslabs - colour + 1) // 2
-    for t in prange(count):
-        s = colour + 2 * t
-        for p in range(slab_start[s], slab_start[s + 1]):
-            px, py, pz = x[p, 0], x[p, 1], x[p, 2]
-            _scatter_component(u_num, u_den, 0, px, py, pz, v[p, 0], C[p, 0, 0], C[p, 0, 1], C[p, 0, 2],
-                               affine, ox, oy, oz, dx)
-            _scatter_component(v_num, v_den, 1, px, py, pz, v[p, 1], C[p, 1, 0], C[p, 1, 1], C[p, 1, 2],
-                               affine, ox, oy, oz, dx)
-            _scatter_component(w_num, w_den, 2, px, py, pz, v[p, 2], C[p, 2, 0], C[p, 2, 1], C[p, 2, 2],
-                               affine, ox, oy, oz, dx)
 
 
 @njit  # serial: the loop is too cheap for a parallel region to pay (docs/performance.md)

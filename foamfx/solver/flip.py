@@ -37,6 +37,7 @@ from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
 from foamfx.kernels import pressure_density as kpd
 from foamfx.kernels import apic as transfer
+from foamfx.kernels import p2g as p2g_kernels
 from foamfx.kernels.angular_grid import CellSort
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
 from foamfx.kernels.hashgrid import counting_sort
@@ -372,24 +373,15 @@ class FlipSolver:
         if spare is not None:
             self._spare = left
 
-    def _slab_start(self):
-        g = self.grid
-        cells_per_slab = 2 * g.ny * g.nz
-        nslabs = (g.nx + 1) // 2
-        idx = np.minimum(np.arange(nslabs + 1) * cells_per_slab, g.nx * g.ny * g.nz)
-        return self.cell_start[idx].copy()
-
     def _transfer_to_grid(self):
         g = self.grid
         p = self.particles
-        for num, den in zip(self.faces, self.face_den):
-            num[...] = 0.0
-            den[...] = 0.0
-        slabs = self._slab_start()
-        for colour in (0, 1):
-            transfer.p2g(p.x, p.v, p.C, slabs, colour, self.affine, g.origin_array, g.dx,
-                         self.faces[0], self.face_den[0], self.faces[1], self.face_den[1],
-                         self.faces[2], self.face_den[2])
+        # runs of face x-planes holding equal shares of the particles, one per thread;
+        # p2g overwrites every face
+        bounds = p2g_kernels.plane_blocks(self.cell_start, g.ny * g.nz, g.nx + 1)
+        p2g_kernels.p2g(p.x, p.v, p.C, self.cell_start, bounds, self.affine, g.origin_array, g.dx,
+                        self.faces[0], self.face_den[0], self.faces[1], self.face_den[1],
+                        self.faces[2], self.face_den[2])
         for num, den, valid in zip(self.faces, self.face_den, self.valid):
             transfer.normalise_faces(num, den, num)
             # faces no particle reached get their neighbours' velocity, so the
