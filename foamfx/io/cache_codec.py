@@ -116,8 +116,15 @@ def round_checked(a):
 
 
 def _predicted(of, scale):
-    """float32(of * scale), computed in float64: what ``residual`` and ``derived`` predict."""
-    return (of.astype(np.float64) * scale).astype(np.float32)
+    """float32(of * scale), computed in float64: what ``residual`` and ``derived`` predict.
+
+    One ufunc pass with a float64 loop and a float32 output: numpy casts in
+    buffers of a few thousand elements, so no (n, 3) float64 temporary is made
+    (the numbers of ``(of.astype(float64) * scale).astype(float32)``).
+    """
+    out = np.empty(of.shape, dtype=np.float32)
+    np.multiply(of, np.float64(scale), out=out, dtype=np.float64, casting="same_kind")
+    return out
 
 
 def _relative_ok(decoded, original):
@@ -151,9 +158,11 @@ def encode(arrays, attributes, precision, context):
                 records[name] = {"stored": "derived", "of": "omega", "scale": float(inertia)}
                 continue
             if not quantized:
-                residual = a.view(np.int32) - predicted.view(np.int32)  # wraps around: exact both ways
-                small = (residual + np.int32(RESIDUAL_LIMIT)).view(np.uint32) <= 2 * RESIDUAL_LIMIT
-                if small.all():
+                # wraps around: exact both ways; into the prediction's buffer, no new array
+                residual = np.subtract(a.view(np.int32), predicted.view(np.int32), out=predicted.view(np.int32))
+                small = residual.size == 0 or (residual.min() >= -RESIDUAL_LIMIT
+                                               and residual.max() <= RESIDUAL_LIMIT)
+                if small:
                     record, stored = {"stored": "residual", "of": "omega", "scale": float(inertia)}, residual
         if quantized and record["stored"] == "bits" and a.dtype == np.float32:
             if name == "position":  # on the grid, else (no dx, far outside it) every bit kept

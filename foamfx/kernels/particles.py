@@ -99,6 +99,20 @@ def frame_acceleration(v, v_frame, frame_dt, d_out):
         d_out[p] = math.sqrt(ax * ax + ay * ay + az * az) * inv
 
 
+@njit  # serial, as frame_acceleration
+def frame_acceleration_vector(v, v_frame, fps, out):
+    """out = (v - v_frame) * fps, the frame's acceleration vector, straight into ``out``.
+
+    v : (n, 3) float64, m/s; v_frame : (n, 3) float32, m/s; fps : 1/s;
+    out : (n, 3) float64 or float32, m/s^2. Computed in float64 and rounded once
+    into ``out``: the numbers of ``((v - v_frame) * fps).astype(out.dtype)``
+    without its two (n, 3) float64 temporaries.
+    """
+    for p in range(v.shape[0]):
+        for a in range(3):
+            out[p, a] = (v[p, a] - v_frame[p, a]) * fps
+
+
 @njit_parallel
 def _count_nonfinite_blocks(flat, partial):
     nblocks = partial.shape[0]

@@ -366,6 +366,7 @@ class FlipSolver:
         pk.cell_index(p.x, g.origin_array, g.dx, g.nx, g.ny, g.nz, keys)
         order = np.empty(len(p), dtype=np.int64)
         counting_sort(keys, g.nx * g.ny * g.nz, self.cell_start, order)
+        del keys  # 8 B per particle less while the arrays are permuted below
         # the angular stage's spare velocity rows (free until g2p) take the permuted x, v, L
         # in turn: those rows are written into pages already mapped, not fresh ones
         spare = self._spare if (self._spare is not None and self._spare.shape == p.v.shape) else None
@@ -486,10 +487,14 @@ class FlipSolver:
             return out
         return self.angular.omega(p.L, p.C, out=out)
 
-    def frame_arrays(self, omega_out=None):
+    def frame_arrays(self, omega_out=None, acceleration_vector_out=None):
         """The cache attributes of the current state (cast to float32 by the writer);
-        omega is computed into ``omega_out`` when given."""
+        omega and the acceleration vector are computed into ``omega_out`` and
+        ``acceleration_vector_out`` ((n, 3) float64 or float32) when given."""
         p = self.particles
+        accel = acceleration_vector_out
+        if accel is None:
+            accel = np.empty_like(p.v)
+        pk.frame_acceleration_vector(p.v, p.v_frame, self.fps, accel)
         return {"id": p.id, "position": p.x, "velocity": p.v, "omega": self.omega(omega_out),
-                "angular_momentum": p.L, "acceleration": p.d,
-                "acceleration_vector": (p.v - p.v_frame) * self.fps}
+                "angular_momentum": p.L, "acceleration": p.d, "acceleration_vector": accel}

@@ -137,7 +137,8 @@ class FrameSnapshot:
             self._written.wait()
         n = len(solver.particles)
         out = {name: self._array(name, n) for name in self.attributes}
-        for name, a in solver.frame_arrays(omega_out=out["omega"]).items():
+        for name, a in solver.frame_arrays(omega_out=out["omega"],
+                                           acceleration_vector_out=out["acceleration_vector"]).items():
             if a is not out[name]:
                 np.copyto(out[name], a, casting="same_kind")
         return out
