@@ -223,50 +223,68 @@ def max_speed(v):
     return float(np.sqrt(partial.max()))
 
 
-@njit_parallel
-def separate_clumps(x, cell_start, nx, ny, nz, threshold, spacing, out):
-    """Displacements (m) that spread particles packed into overfull cells.
+@njit_inline
+def _clump_push(x, cell_start, p, i, j, k, nx, ny, nz, spacing):
+    """Half the overlap with every neighbour (this and the adjacent cells) closer than ``spacing``."""
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    for a in range(max(i - 1, 0), min(i + 2, nx)):
+        for b in range(max(j - 1, 0), min(j + 2, ny)):
+            for d in range(max(k - 1, 0), min(k + 2, nz)):
+                cc = (a * ny + b) * nz + d
+                for q in range(cell_start[cc], cell_start[cc + 1]):
+                    if q == p:
+                        continue
+                    rx = x[p, 0] - x[q, 0]
+                    ry = x[p, 1] - x[q, 1]
+                    rz = x[p, 2] - x[q, 2]
+                    r = math.sqrt(rx * rx + ry * ry + rz * rz)
+                    if r < spacing and r > 1e-12:
+                        push = 0.5 * (spacing - r) / r
+                        sx += push * rx
+                        sy += push * ry
+                        sz += push * rz
+    return sx, sy, sz
 
-    x : (n, 3) float64 sorted by cell; cell_start : (nx*ny*nz + 1,) int64.
-    For every particle of a cell holding more than ``threshold`` particles,
-    each neighbour (same or adjacent cell) closer than ``spacing`` pushes it
-    away by half the overlap. out : (n, 3) float64, zero for everyone else.
+
+@njit_parallel
+def clump_shifts(x, cell_start, cells, offsets, nx, ny, nz, spacing, out):
+    """Displacements (m) that spread the particles of overfull cells.
+
+    x : (n, 3) float64 sorted by cell; cell_start : (nx*ny*nz + 1,) int64;
+    cells : (m,) int64, the overfull cells (``counts > threshold``); offsets : (m + 1,)
+    int64, row of ``out`` where each cell's particles start. Each neighbour (same or
+    adjacent cell) closer than ``spacing`` pushes a particle away by half the overlap.
+    out : (offsets[-1], 3) float64, one row per particle of those cells, in order.
 
     The interpolated MAC velocity is not divergence-free point by point, so
     slow water drifts into stagnation points near the floor and packs there:
     the one place FLIP loses volume. Only packed cells pay for this pass.
     """
-    for c in prange(nx * ny * nz):
-        first, last = cell_start[c], cell_start[c + 1]
-        if last - first <= threshold:
-            for p in range(first, last):
-                out[p, 0] = 0.0
-                out[p, 1] = 0.0
-                out[p, 2] = 0.0
-            continue
+    for t in prange(cells.shape[0]):
+        c = cells[t]
         i = c // (ny * nz)
         j = (c // nz) % ny
         k = c % nz
-        for p in range(first, last):
-            sx = 0.0
-            sy = 0.0
-            sz = 0.0
-            for a in range(max(i - 1, 0), min(i + 2, nx)):
-                for b in range(max(j - 1, 0), min(j + 2, ny)):
-                    for d in range(max(k - 1, 0), min(k + 2, nz)):
-                        cc = (a * ny + b) * nz + d
-                        for q in range(cell_start[cc], cell_start[cc + 1]):
-                            if q == p:
-                                continue
-                            rx = x[p, 0] - x[q, 0]
-                            ry = x[p, 1] - x[q, 1]
-                            rz = x[p, 2] - x[q, 2]
-                            r = math.sqrt(rx * rx + ry * ry + rz * rz)
-                            if r < spacing and r > 1e-12:
-                                push = 0.5 * (spacing - r) / r
-                                sx += push * rx
-                                sy += push * ry
-                                sz += push * rz
-            out[p, 0] = sx
-            out[p, 1] = sy
-            out[p, 2] = sz
+        row = offsets[t]
+        for p in range(cell_start[c], cell_start[c + 1]):
+            sx, sy, sz = _clump_push(x, cell_start, p, i, j, k, nx, ny, nz, spacing)
+            out[row, 0] = sx
+            out[row, 1] = sy
+            out[row, 2] = sz
+            row += 1
+
+
+@njit  # serial: only the overfull cells' particles
+def apply_clump_shifts(x, cell_start, cells, shift, planar):
+    """x += shift for the particles of ``cells`` (rows of :func:`clump_shifts`); z kept when planar."""
+    row = 0
+    for t in range(cells.shape[0]):
+        c = cells[t]
+        for p in range(cell_start[c], cell_start[c + 1]):
+            x[p, 0] += shift[row, 0]
+            x[p, 1] += shift[row, 1]
+            if not planar:
+                x[p, 2] += shift[row, 2]
+            row += 1

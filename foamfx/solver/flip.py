@@ -63,6 +63,8 @@ DENSITY_LIMIT = 1.0
 #: momentum below 0.3 % of its spin (3 let it reach 0.8 %).
 DENSITY_TOLERANCE = 1e-4
 DENSITY_MAX_ITERATIONS = 8
+#: A cell holding more particles than this (twice the nominal 8) is spread apart after advection.
+CLUMP_THRESHOLD = 16
 #: Share of the density deviation the "divergence" correction removes per substep.
 DIVERGENCE_RATE = 1.0
 
@@ -459,15 +461,20 @@ class FlipSolver:
 
         Uses this substep's cell sort: clumps sit in slow water, so the cells
         found before advection still hold each clumped particle's neighbours,
-        and no second sort is paid for.
+        and no second sort is paid for. Only the overfull cells' particles get a
+        shift row (usually none, then nothing runs).
         """
         g = self.grid
         p = self.particles
-        shift = np.empty_like(p.x)
-        pk.separate_clumps(p.x, self.cell_start, g.nx, g.ny, g.nz, 16, 0.5 * g.dx, shift)
-        if self.planar:
-            shift[:, 2] = 0.0
-        p.x += shift
+        counts = np.diff(self.cell_start)
+        cells = np.flatnonzero(counts > CLUMP_THRESHOLD).astype(np.int64)
+        if cells.size == 0:
+            return
+        offsets = np.zeros(cells.size + 1, dtype=np.int64)
+        np.cumsum(counts[cells], out=offsets[1:])
+        shift = np.empty((offsets[-1], 3))
+        pk.clump_shifts(p.x, self.cell_start, cells, offsets, g.nx, g.ny, g.nz, 0.5 * g.dx, shift)
+        pk.apply_clump_shifts(p.x, self.cell_start, cells, shift, self.planar)
 
     def _check_finite(self, stage, name, array):
         bad = pk.count_nonfinite(array)
