@@ -370,10 +370,13 @@ class FlipSolver:
         counting_sort(keys, g.nx * g.ny * g.nz, self.cell_start, order)
         del keys  # 8 B per particle less while the arrays are permuted below
         # the angular stage's spare velocity rows (free until g2p) take the permuted x, v, L
-        # in turn: those rows are written into pages already mapped, not fresh ones
-        spare = self._spare if (self._spare is not None and self._spare.shape == p.v.shape) else None
+        # in turn: those rows are written into pages already mapped, not fresh ones. Without
+        # them one fresh (n, 3) array takes that part and the last old one is let go: the
+        # same peak as permuting each into a fresh array, a third of the fresh pages
+        kept = self._spare is not None and self._spare.shape == p.v.shape
+        spare = self._spare if kept else np.empty_like(p.v)
         left = p.reorder(order, spare)
-        if spare is not None:
+        if kept:
             self._spare = left
 
     def _transfer_to_grid(self):
