@@ -91,7 +91,9 @@ class Particles:
         (the same shape; None without ``spare``).
         """
         dropped = self.affine_dropped
-        for name in self.names():
+        # the rows the spare takes go last: the one it frees at the end is not held while
+        # the others are permuted into fresh arrays
+        for name in sorted(self.names(), key=lambda n: n in self.ROWS64):
             if name == "C" and dropped:
                 continue
             a = getattr(self, name)
