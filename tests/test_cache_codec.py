@@ -303,3 +303,12 @@ def test_a_corrupted_compressed_frame_is_one_line_naming_the_file(tmp_path, shot
     assert_one_line(status, capsys.readouterr().err, str(path), needle)
     with pytest.raises(CacheError, match="frame_000003.npz"):
         WaterFrame.from_cache_frame(cache_io.open(out)[3], {})
+
+
+def test_the_l_prediction_is_the_float64_product_rounded_once():
+    """_predicted takes no float64 temporary and gives (of.astype(float64) * scale).astype(float32)."""
+    rng = np.random.default_rng(9)
+    of = (rng.normal(0.0, 1.0, (40001, 3)) * rng.choice([1e-30, 1e-5, 1.0, 1e20], (40001, 3))).astype(np.float32)
+    for scale in (7.947285970052083e-05, 1.0 / 3.0, 2.5e4):
+        expected = (of.astype(np.float64) * scale).astype(np.float32)
+        assert np.array_equal(cache_codec._predicted(of, scale).view(np.int32), expected.view(np.int32))

@@ -132,3 +132,26 @@ def test_drop_hitting_a_pool_reads_loud_and_the_pool_far_away_stays_quiet():
     assert np.mean(d >= LOUD) >= 0.5, f"only {np.mean(d >= LOUD):.1%} of the drop read >= {LOUD} m/s^2"
     corners = (np.minimum(p.x[:, 0], 1 - p.x[:, 0]) < 0.15) & (np.minimum(p.x[:, 2], 1 - p.x[:, 2]) < 0.15)
     assert np.mean(p.d[corners & ~drop] < LOUD) >= 0.99
+
+
+def test_acceleration_vector_goes_straight_into_the_snapshot_with_the_numbers_of_the_float64_cast():
+    """frame_acceleration_vector rounds (v - v_frame) * fps once, as the float64 temporaries then
+    the writer's cast did; the snapshot's float32 array is written in place, not copied into."""
+    from foamfx.kernels import particles as pk
+    from foamfx.solver.simulate import FrameSnapshot
+    from foamfx.io.cache import WATER_ATTRIBUTES
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(0.0, 3.0, (5003, 3))
+    v_frame = (v + rng.normal(0.0, 1e-3, v.shape)).astype(np.float32)
+    for dtype in (np.float32, np.float64):
+        out = np.empty(v.shape, dtype=dtype)
+        pk.frame_acceleration_vector(v, v_frame, 30.0, out)
+        assert np.array_equal(out.view(np.uint8), ((v - v_frame) * 30.0).astype(dtype).view(np.uint8))
+    solver = FlipSolver(scene_with(SCENES / "dam_break.toml", "tiny"))
+    solver.initialize()
+    solver.advance_frame()
+    p = solver.particles
+    taken = FrameSnapshot(WATER_ATTRIBUTES).take(solver)
+    expected = ((p.v - p.v_frame) * solver.fps).astype(np.float32)
+    assert np.array_equal(taken["acceleration_vector"].view(np.uint8), expected.view(np.uint8))
