@@ -37,6 +37,7 @@ from foamfx.kernels import forces as force_kernels
 from foamfx.kernels import particles as pk
 from foamfx.kernels import pressure_density as kpd
 from foamfx.kernels import apic as transfer
+from foamfx.kernels import p2g as p2g_kernels
 from foamfx.kernels.angular_grid import CellSort
 from foamfx.kernels.extrapolate import extrapolate_velocity, valid_faces
 from foamfx.kernels.hashgrid import counting_sort
@@ -62,6 +63,8 @@ DENSITY_LIMIT = 1.0
 #: momentum below 0.3 % of its spin (3 let it reach 0.8 %).
 DENSITY_TOLERANCE = 1e-4
 DENSITY_MAX_ITERATIONS = 8
+#: A cell holding more particles than this (twice the nominal 8) is spread apart after advection.
+CLUMP_THRESHOLD = 16
 #: Share of the density deviation the "divergence" correction removes per substep.
 DIVERGENCE_RATE = 1.0
 
@@ -365,31 +368,26 @@ class FlipSolver:
         pk.cell_index(p.x, g.origin_array, g.dx, g.nx, g.ny, g.nz, keys)
         order = np.empty(len(p), dtype=np.int64)
         counting_sort(keys, g.nx * g.ny * g.nz, self.cell_start, order)
+        del keys  # 8 B per particle less while the arrays are permuted below
         # the angular stage's spare velocity rows (free until g2p) take the permuted x, v, L
-        # in turn: those rows are written into pages already mapped, not fresh ones
-        spare = self._spare if (self._spare is not None and self._spare.shape == p.v.shape) else None
+        # in turn: those rows are written into pages already mapped, not fresh ones. Without
+        # them one fresh (n, 3) array takes that part and the last old one is let go: the
+        # same peak as permuting each into a fresh array, a third of the fresh pages
+        kept = self._spare is not None and self._spare.shape == p.v.shape
+        spare = self._spare if kept else np.empty_like(p.v)
         left = p.reorder(order, spare)
-        if spare is not None:
+        if kept:
             self._spare = left
-
-    def _slab_start(self):
-        g = self.grid
-        cells_per_slab = 2 * g.ny * g.nz
-        nslabs = (g.nx + 1) // 2
-        idx = np.minimum(np.arange(nslabs + 1) * cells_per_slab, g.nx * g.ny * g.nz)
-        return self.cell_start[idx].copy()
 
     def _transfer_to_grid(self):
         g = self.grid
         p = self.particles
-        for num, den in zip(self.faces, self.face_den):
-            num[...] = 0.0
-            den[...] = 0.0
-        slabs = self._slab_start()
-        for colour in (0, 1):
-            transfer.p2g(p.x, p.v, p.C, slabs, colour, self.affine, g.origin_array, g.dx,
-                         self.faces[0], self.face_den[0], self.faces[1], self.face_den[1],
-                         self.faces[2], self.face_den[2])
+        # runs of face x-planes holding equal shares of the particles, one per thread;
+        # p2g overwrites every face
+        bounds = p2g_kernels.plane_blocks(self.cell_start, g.ny * g.nz, g.nx + 1)
+        p2g_kernels.p2g(p.x, p.v, p.C, self.cell_start, bounds, self.affine, g.origin_array, g.dx,
+                        self.faces[0], self.face_den[0], self.faces[1], self.face_den[1],
+                        self.faces[2], self.face_den[2])
         for num, den, valid in zip(self.faces, self.face_den, self.valid):
             transfer.normalise_faces(num, den, num)
             # faces no particle reached get their neighbours' velocity, so the
@@ -466,15 +464,20 @@ class FlipSolver:
 
         Uses this substep's cell sort: clumps sit in slow water, so the cells
         found before advection still hold each clumped particle's neighbours,
-        and no second sort is paid for.
+        and no second sort is paid for. Only the overfull cells' particles get a
+        shift row (usually none, then nothing runs).
         """
         g = self.grid
         p = self.particles
-        shift = np.empty_like(p.x)
-        pk.separate_clumps(p.x, self.cell_start, g.nx, g.ny, g.nz, 16, 0.5 * g.dx, shift)
-        if self.planar:
-            shift[:, 2] = 0.0
-        p.x += shift
+        counts = np.diff(self.cell_start)
+        cells = np.flatnonzero(counts > CLUMP_THRESHOLD).astype(np.int64)
+        if cells.size == 0:
+            return
+        offsets = np.zeros(cells.size + 1, dtype=np.int64)
+        np.cumsum(counts[cells], out=offsets[1:])
+        shift = np.empty((offsets[-1], 3))
+        pk.clump_shifts(p.x, self.cell_start, cells, offsets, g.nx, g.ny, g.nz, 0.5 * g.dx, shift)
+        pk.apply_clump_shifts(p.x, self.cell_start, cells, shift, self.planar)
 
     def _check_finite(self, stage, name, array):
         bad = pk.count_nonfinite(array)
@@ -494,10 +497,14 @@ class FlipSolver:
             return out
         return self.angular.omega(p.L, p.C, out=out)
 
-    def frame_arrays(self, omega_out=None):
+    def frame_arrays(self, omega_out=None, acceleration_vector_out=None):
         """The cache attributes of the current state (cast to float32 by the writer);
-        omega is computed into ``omega_out`` when given."""
+        omega and the acceleration vector are computed into ``omega_out`` and
+        ``acceleration_vector_out`` ((n, 3) float64 or float32) when given."""
         p = self.particles
+        accel = acceleration_vector_out
+        if accel is None:
+            accel = np.empty_like(p.v)
+        pk.frame_acceleration_vector(p.v, p.v_frame, self.fps, accel)
         return {"id": p.id, "position": p.x, "velocity": p.v, "omega": self.omega(omega_out),
-                "angular_momentum": p.L, "acceleration": p.d,
-                "acceleration_vector": (p.v - p.v_frame) * self.fps}
+                "angular_momentum": p.L, "acceleration": p.d, "acceleration_vector": accel}
