@@ -163,8 +163,8 @@ def advance(foam, water_prev, water_next, ctx, rng=None, restrict=True):
     restrict : build each substep's water from only the rows that can come near the foam
     (foamfx.foam.water_field.WaterBetween.field with ``near``: the same result, less work
     where foam covers part of the water; False: all of it).
-    The rows keep their order, but ``foam``'s arrays may be replaced by new
-    ones (the frame works on them in grid-cell order): re-read them afterwards.
+    The rows keep their order and ``foam``'s arrays are written in place (the frame works on
+    copies of the arrays it moves, in grid-cell order, and writes them back).
     Updates x, v, foam_type, omega, L, omega_pf and age.
 
     With ``motion.substeps = "per_particle"`` (default) each particle takes the
