@@ -72,6 +72,11 @@ def _run_group(name, folder):
     statuses = []
     with kernel_cache.CompileLog() as log:
         if name == "solver":
+            from foamfx.solver import flip
+
+            # the clump separation runs only where a cell packs more than CLUMP_THRESHOLD particles,
+            # which the tiny run never does: every occupied cell counts here, so its kernels compile too
+            flip.CLUMP_THRESHOLD = 0
             statuses.append(main(["run", SCENE, "--preset", "tiny", "--out", folder / "solver", "--quiet"]))
         elif name == "downstream":
             from foamfx.foam import water_field
